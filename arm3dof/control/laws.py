@@ -1,0 +1,215 @@
+"""The thesis's controllers: feedback linearization with the "MPC" law or with PID.
+
+Feedback linearization (eq. 4.2) computes tau = M_nom(q) chi + h_nom(q, qd) with a
+*nominal* model, which leaves three double integrators qdd_i = chi_i (eq. 4.5) when the
+nominal model equals the plant. The plant saturates tau at its torque limit.
+
+Each controller here is a small frozen description; :meth:`kernel_vector` packs it for the
+compiled closed-loop kernel (:func:`arm3dof.model._kernels.closed_loop_batch`), which
+evaluates it inside the integrator's right-hand side, as the thesis's continuous-time
+Simulink diagram does.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from arm3dof.model import _kernels as K
+from arm3dof.model.dynamics import ArmModel
+
+__all__ = [
+    "THESIS_PID_GAINS",
+    "XI_MIN",
+    "MPCController",
+    "MPCParameters",
+    "OpenLoop",
+    "PIDController",
+    "mpc_parameters",
+    "mpc_parameters_from_horizon",
+]
+
+#: The smallest damping ratio for which c = omega0 p = 2 xi - sqrt(4 xi^2 - 2) is real.
+XI_MIN = 1.0 / math.sqrt(2.0)
+
+#: Thesis Table 5.1 (PIDGA gains).
+THESIS_PID_GAINS = {
+    "kp": (59.8715, 57.1300, 59.8410),
+    "ki": (0.0023, 0.2977, 0.1017),
+    "kd": (9.7203, 8.8529, 9.6193),
+}
+
+
+@dataclass(frozen=True)
+class MPCParameters:
+    """The MPC law's parameters (eqs. 4.17-4.30)."""
+
+    omega0: float  #: [rad/s] natural frequency of the closed loop
+    xi: float  #: damping ratio
+    c: float  #: omega0 p
+    p: float  #: [s] prediction horizon
+    w: float  #: weight of the terminal velocity-error term
+    alpha: float  #: [1/s^2] position gain, = omega0^2
+    beta: float  #: [1/s] velocity gain, = 2 xi omega0
+
+
+def mpc_parameters(omega0: float, xi: float = 0.74) -> MPCParameters:
+    """MPC parameters that match alpha / (s^2 + beta s + alpha) to (omega0, xi).
+
+    c = omega0 p = 2 xi - sqrt(4 xi^2 - 2) (eq. 4.29, needs xi >= 1/sqrt(2)),
+    w = (2 p - p^3 omega0^2) / (4 omega0^2) (eq. 4.27), and then
+    alpha = 2p / (p^3 + 4w), beta = (2p^3 + 4w) / (p^4 + 4pw) (eq. 4.21), which equal
+    omega0^2 and 2 xi omega0.
+    """
+    omega0 = float(omega0)
+    xi = float(xi)
+    if not math.isfinite(omega0) or omega0 <= 0:
+        raise ValueError(f"omega0 must be a positive finite number, got {omega0!r}")
+    if not math.isfinite(xi) or xi < XI_MIN:
+        raise ValueError(f"xi must be >= 1/sqrt(2) = {XI_MIN:.6f} for a real horizon (eq. 4.29), got {xi!r}")
+    c = 2.0 * xi - math.sqrt(4.0 * xi * xi - 2.0)
+    p = c / omega0
+    w = (2.0 * p - p**3 * omega0**2) / (4.0 * omega0**2)
+    return _from_pw(p, w, omega0=omega0, xi=xi)
+
+
+def _from_pw(p: float, w: float, omega0: float | None = None, xi: float | None = None) -> MPCParameters:
+    alpha = 2.0 * p / (p**3 + 4.0 * w)
+    beta = (2.0 * p**3 + 4.0 * w) / (p**4 + 4.0 * p * w)
+    if omega0 is None:
+        omega0 = math.sqrt(alpha)
+    if xi is None:
+        xi = beta / (2.0 * math.sqrt(alpha))
+    return MPCParameters(omega0=omega0, xi=xi, c=omega0 * p, p=p, w=w, alpha=alpha, beta=beta)
+
+
+def mpc_parameters_from_horizon(p: float, w: float) -> MPCParameters:
+    """MPC parameters from the horizon p [s] and weight w directly (eq. 4.21)."""
+    p = float(p)
+    w = float(w)
+    if not math.isfinite(p) or p <= 0:
+        raise ValueError(f"p must be a positive finite number, got {p!r}")
+    if not math.isfinite(w) or w < 0:
+        raise ValueError(f"w must be a non-negative finite number, got {w!r}")
+    return _from_pw(p, w)
+
+
+class _FLController:
+    model: ArmModel | None
+
+    def kernel_vector(self) -> np.ndarray:
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class MPCController(_FLController):
+    """Feedback linearization + the thesis's analytic "MPC" law (eqs. 4.17-4.22).
+
+    chi_i = alpha (r_i - q_i) - beta qd_i: the minimiser of
+    J = w e_d(t+p)^2 + int_t^{t+p} e^2 for a synthetic control held constant over the
+    horizon p. The law is a fixed linear state feedback: it has **no online constraint
+    handling**; the torque limit is met only by the choice of omega0 (see ``tune-mpc``),
+    and beyond it the plant simply saturates.
+
+    Construct with (omega0, xi) or with ``MPCController.from_horizon(p, w)``.
+    ``model`` is the nominal model of the feedback linearization (None: the plant's).
+    """
+
+    omega0: float = 7.5
+    xi: float = 0.74
+    model: ArmModel | None = None
+    parameters: MPCParameters = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "parameters", mpc_parameters(self.omega0, self.xi))
+
+    @classmethod
+    def from_horizon(cls, p: float, w: float, model: ArmModel | None = None) -> MPCController:
+        par = mpc_parameters_from_horizon(p, w)
+        if par.xi < XI_MIN:
+            raise ValueError(f"(p, w) = ({p}, {w}) give xi = {par.xi:.4f} < 1/sqrt(2)")
+        return cls(omega0=par.omega0, xi=par.xi, model=model)
+
+    @property
+    def alpha(self) -> float:
+        return self.parameters.alpha
+
+    @property
+    def beta(self) -> float:
+        return self.parameters.beta
+
+    def kernel_vector(self) -> np.ndarray:
+        v = np.zeros(K.CTRL_SIZE)
+        v[K.CTRL_MODE] = K.MODE_FL_LINEAR
+        v[K.CTRL_KP : K.CTRL_KP + 3] = self.alpha
+        v[K.CTRL_KD : K.CTRL_KD + 3] = self.beta
+        v[K.CTRL_DERR] = 0.0  # derivative on the measurement: chi = alpha e - beta qd
+        v[K.CTRL_ZMAX] = np.inf
+        return v
+
+
+def _gains(name: str, value) -> tuple[float, float, float]:
+    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {np.asarray(value).tolist()}")
+    if np.any(arr < 0):
+        raise ValueError(f"{name} must be non-negative, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class PIDController(_FLController):
+    """Feedback linearization + PID on the synthetic control (eq. 4.32, Fig. 4.3).
+
+    chi_i = Kp_i e_i + Ki_i int(e_i) + Kd_i de_i/dt with e = r - q, the derivative taken
+    on the error (so chi(0) = Kp e(0) for a step from rest, as the thesis's Table 5.6-5.8
+    values imply). ``integrator_limit`` clamps |int e| (conditional integration).
+    """
+
+    kp: tuple[float, float, float] = THESIS_PID_GAINS["kp"]
+    ki: tuple[float, float, float] = THESIS_PID_GAINS["ki"]
+    kd: tuple[float, float, float] = THESIS_PID_GAINS["kd"]
+    model: ArmModel | None = None
+    integrator_limit: float = math.inf
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "kp", _gains("kp", self.kp))
+        object.__setattr__(self, "ki", _gains("ki", self.ki))
+        object.__setattr__(self, "kd", _gains("kd", self.kd))
+        lim = float(self.integrator_limit)
+        if math.isnan(lim) or lim <= 0:
+            raise ValueError(f"integrator_limit must be positive, got {self.integrator_limit!r}")
+        object.__setattr__(self, "integrator_limit", lim)
+
+    def kernel_vector(self) -> np.ndarray:
+        v = np.zeros(K.CTRL_SIZE)
+        v[K.CTRL_MODE] = K.MODE_FL_LINEAR
+        v[K.CTRL_KP : K.CTRL_KP + 3] = self.kp
+        v[K.CTRL_KI : K.CTRL_KI + 3] = self.ki
+        v[K.CTRL_KD : K.CTRL_KD + 3] = self.kd
+        v[K.CTRL_DERR] = 1.0
+        v[K.CTRL_ZMAX] = self.integrator_limit
+        return v
+
+
+@dataclass(frozen=True)
+class OpenLoop(_FLController):
+    """No feedback: a constant torque on each joint (thesis Fig. 5.2 uses 5 N m)."""
+
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    model: ArmModel | None = None
+
+    def __post_init__(self) -> None:
+        arr = np.broadcast_to(np.asarray(self.torque, dtype=np.float64), (3,))
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f"torque must be finite, got {self.torque!r}")
+        object.__setattr__(self, "torque", tuple(float(v) for v in arr))
+
+    def kernel_vector(self) -> np.ndarray:
+        v = np.zeros(K.CTRL_SIZE)
+        v[K.CTRL_MODE] = K.MODE_OPEN_LOOP
+        v[K.CTRL_U0 : K.CTRL_U0 + 3] = self.torque
+        v[K.CTRL_ZMAX] = np.inf
+        return v

@@ -1,0 +1,564 @@
+"""Compiled (numba) kernels: the one place where the equations of motion are evaluated.
+
+Everything that simulates the arm (the Python model classes, the closed-loop and batch
+runners, the Gymnasium environments, the tuners) ends up in these functions.
+
+Conventions
+-----------
+* ``P`` is a kernel parameter vector (:func:`kernel_params`): the physical parameters in
+  :data:`arm3dof.model.params.PARAM_FIELDS` order, then derived coefficients.
+* ``model`` is :data:`THESIS` (0) or :data:`RIGID_BODY` (1).
+* Both models have the inertia block structure M01 = M02 = M10 = M20 = 0, so every
+  term function returns ``(m11, m22, m23, m32, m33, h1, h2, h3)`` where ``h`` collects
+  everything but ``M qdd``: velocity products, gravity and friction, so that
+  ``tau = M qdd + h``.
+* Coulomb friction uses a sign vector ``sg`` supplied by the caller. The integrators
+  evaluate ``sg = sign(qd)`` once at the start of every integration step and hold it over
+  the RK4 stages (see :func:`closed_loop_batch`), so that the right-hand side is smooth
+  inside a step and plant and controller always see the same friction direction.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from arm3dof.model._rigid_body_terms import rb_terms
+
+THESIS = 0
+RIGID_BODY = 1
+
+# Indices into P.
+_D1, _A2, _A3, _M1, _M2, _M3, _R1, _G, _FV, _FS, _TAU = range(11)
+
+# Controller vector layout (see closed_loop_batch).
+CTRL_SIZE = 16
+CTRL_MODE, CTRL_KP, CTRL_KI, CTRL_KD, CTRL_DERR, CTRL_ZMAX, CTRL_U0, CTRL_SAMPLED = (
+    0,
+    1,
+    4,
+    7,
+    10,
+    11,
+    12,
+    15,
+)
+MODE_OPEN_LOOP = 0  # tau = u0 (constant torque, no feedback)
+MODE_FL_LINEAR = 1  # feedback linearization + chi = kp e + ki int(e) + kd (derr rd - qd)
+
+# Metric vector layout (per simulation) filled by closed_loop_batch.
+MET_SIZE = 24
+(MET_IAE, MET_ISE, MET_ITAE, MET_SAT, MET_DIVERGED, MET_TMIN, MET_TMAX, MET_PEAKDEV, MET_LASTOUT, MET_EFINAL) = (
+    0,
+    1,
+    2,
+    3,
+    4,
+    5,
+    8,
+    11,
+    14,
+    17,
+)
+MET_STEPS = 20  # number of steps actually simulated
+DIVERGENCE_RATE = 1.0e4  # [rad/s] joint rate treated as a runaway state
+
+
+# Derived coefficients of the thesis model, stored after the 11 physical parameters in
+# the kernel parameter vector (see kernel_params), so that the hot loop does not form
+# the same products of masses and lengths at every stage.
+_NCOEF = 12
+KERNEL_PARAM_SIZE = 11 + _NCOEF
+_KA0, _KA1, _KA2, _KA3, _KB0, _KB1, _KE0, _KF0, _KG1, _KG2, _KH1, _KJ1 = range(11, 11 + _NCOEF)
+
+
+@njit(cache=True)
+def kernel_params(P):
+    """The kernel parameter vector: ``P`` (11 entries) followed by derived coefficients."""
+    a2 = P[_A2]
+    a3 = P[_A3]
+    m1 = P[_M1]
+    m2 = P[_M2]
+    m3 = P[_M3]
+    r1 = P[_R1]
+    g = P[_G]
+    out = np.empty(KERNEL_PARAM_SIZE)
+    out[:11] = P[:11]
+    out[_KA0] = m1 * r1**2
+    out[_KA1] = m2 * a2**2 / 4.0 + m3 * a2**2
+    out[_KA2] = m3 * a3**2 / 4.0
+    out[_KA3] = m2 * a2 * a3 / 2.0
+    out[_KB0] = m2 * a2**2 / 4.0 + m3 * a2**2 + m3 * a3**2 / 4.0
+    out[_KB1] = m3 * a2 * a3
+    out[_KE0] = m3 * a3**2 / 4.0
+    out[_KF0] = m3 * a3**2 / 3.0
+    out[_KG1] = m2 * a2 * g / 2.0 + m3 * a2 * g
+    out[_KG2] = m3 * a3 * g / 2.0
+    out[_KH1] = m3 * a2**2 / 4.0
+    out[_KJ1] = m2 * a2 * a3
+    return out
+
+
+@njit(cache=True, inline="always")
+def thesis_terms(c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
+    """Appendix B ``fcn1``/``fcn2`` (thesis eqs. 3.73-3.76), term by term.
+
+    Written with the coefficients of :func:`kernel_params` (e.g. A1 = m2 a2^2/4 + m3 a2^2
+    multiplies c2^2 in m11 and sin(2 q2) in b11) and with the trigonometric functions of
+    multiple angles formed from those of q2 and q3. ``tests/test_dynamics.py`` checks it
+    against a literal transcription of the appendix code:
+
+        m11 = m1 r1^2 + m2 a2^2 C2^2/4 + m3 a3^2 C23^2/4 + m3 a2^2 C2^2 + m2 a2 a3 C2 C23/2
+        m22 = m2 a2^2/4 + m3 a2^2 + m3 a3^2/4 + m3 a2 a3 C3,  m23 = m3 a2 a3 C3/2 + m3 a3^2/4
+        m32 = -m23,  m33 = m3 a3^2/3
+        b11 = (-m2 a2^2 S(2q2)/4 - m3 a2^2 S(2q2) - m3 a2 a3 S(2q2+q3) - m3 a2^2 S(2q2+2q3)/4) qd1 qd2
+              + (-m3 a2 a3 C2 S23 - m3 a3^2 S(2q2+2q3)/4) qd1 qd3
+        b21 = -m2 a2 a3 S3 qd2 qd3,  b31 = m3 a2 a3 S3/2 qd2 qd3
+        c21 = (m2 a2^2 S(2q2)/8 + m3 a2^2 S(2q2)/2 + a2 a3 m3 S(2q2+q3)/2 + m3 a3^2 S(2q2+2q3)/8) qd1^2
+              - m3 a2 a3 S3/2 qd3 + Fv qd2 + Fs sgn(qd2)
+        c31 = (m3 a3 S23 a2 C2/2 + m3 a3 S23 a3 C23/4) qd2^2 + Fv qd3 + Fs sgn(qd3)
+    """
+    fv = P[_FV]
+    fs = P[_FS]
+    A1 = P[_KA1]
+    A2 = P[_KA2]
+    B1 = P[_KB1]
+    c23 = c2 * c3 - s2 * s3
+    s23 = s2 * c3 + c2 * s3
+    s2q2 = 2.0 * s2 * c2  # sin(2 q2)
+    c2q2 = c2 * c2 - s2 * s2  # cos(2 q2)
+    s2q2q3 = s2q2 * c3 + c2q2 * s3  # sin(2 q2 + q3)
+    s2q23 = 2.0 * s23 * c23  # sin(2 (q2 + q3))
+    m11 = P[_KA0] + A1 * c2 * c2 + A2 * c23 * c23 + P[_KA3] * c2 * c23
+    m22 = P[_KB0] + B1 * c3
+    m23 = 0.5 * B1 * c3 + P[_KE0]
+    m33 = P[_KF0]
+    g2 = P[_KG1] * c2 + P[_KG2] * c23
+    g3 = P[_KG2] * c23
+    b1 = (-A1 * s2q2 - B1 * s2q2q3 - P[_KH1] * s2q23) * qd1 * qd2 + (-B1 * c2 * s23 - A2 * s2q23) * qd1 * qd3
+    b2 = -P[_KJ1] * s3 * qd2 * qd3
+    b3 = 0.5 * B1 * s3 * qd2 * qd3
+    cc1 = fv * qd1 + fs * sg1
+    cc2 = 0.5 * (A1 * s2q2 + B1 * s2q2q3 + A2 * s2q23) * qd1 * qd1 - 0.5 * B1 * s3 * qd3 + fv * qd2 + fs * sg2
+    cc3 = (0.5 * B1 * c2 + A2 * c23) * s23 * qd2 * qd2 + fv * qd3 + fs * sg3
+    return m11, m22, m23, -m23, m33, b1 + cc1, b2 + cc2 + g2, b3 + cc3 + g3
+
+
+@njit(cache=True, inline="always")
+def model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P):
+    """``(m11, m22, m23, m32, m33, h1, h2, h3)`` of either model at one state."""
+    return model_terms_trig(
+        model, math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3), qd1, qd2, qd3, sg1, sg2, sg3, P
+    )
+
+
+@njit(cache=True, inline="always")
+def model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
+    """:func:`model_terms` from the sines and cosines of q2 and q3."""
+    if model == THESIS:
+        return thesis_terms(c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P)
+    m11, m22, m23, m33, h1, h2, h3 = rb_terms(c2, s2, c3, s3, qd1, qd2, qd3, P)
+    fv = P[_FV]
+    fs = P[_FS]
+    return (
+        m11,
+        m22,
+        m23,
+        m23,
+        m33,
+        h1 + fv * qd1 + fs * sg1,
+        h2 + fv * qd2 + fs * sg2,
+        h3 + fv * qd3 + fs * sg3,
+    )
+
+
+@njit(cache=True, inline="always")
+def solve_block(m11, m22, m23, m32, m33, r1, r2, r3):
+    """Solve M x = r for the block-structured inertia matrix."""
+    det = m22 * m33 - m23 * m32
+    return r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m32 * r2) / det
+
+
+@njit(cache=True, inline="always")
+def sgn(x):
+    if x > 0.0:
+        return 1.0
+    if x < 0.0:
+        return -1.0
+    return 0.0
+
+
+@njit(cache=True, inline="always")
+def clip(x, lim):
+    if x > lim:
+        return lim
+    if x < -lim:
+        return -lim
+    return x
+
+
+@njit(cache=True)
+def batch_terms(model, Q, QD, SG, P, M_out, h_out):
+    """Fill ``M_out`` (n, 3, 3) and ``h_out`` (n, 3) for n states (used by the Python API)."""
+    for i in range(Q.shape[0]):
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(
+            model, Q[i, 1], Q[i, 2], QD[i, 0], QD[i, 1], QD[i, 2], SG[i, 0], SG[i, 1], SG[i, 2], P
+        )
+        M_out[i, 0, 0] = m11
+        M_out[i, 0, 1] = 0.0
+        M_out[i, 0, 2] = 0.0
+        M_out[i, 1, 0] = 0.0
+        M_out[i, 1, 1] = m22
+        M_out[i, 1, 2] = m23
+        M_out[i, 2, 0] = 0.0
+        M_out[i, 2, 1] = m32
+        M_out[i, 2, 2] = m33
+        h_out[i, 0] = h1
+        h_out[i, 1] = h2
+        h_out[i, 2] = h3
+
+
+@njit(cache=True, inline="always")
+def plant_accel(model, P, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, t1, t2, t3):
+    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P)
+    return solve_block(m11, m22, m23, m32, m33, t1 - h1, t2 - h2, t3 - h3)
+
+
+@njit(cache=True, inline="always")
+def plant_accel_trig(model, P, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, t1, t2, t3):
+    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P)
+    return solve_block(m11, m22, m23, m32, m33, t1 - h1, t2 - h2, t3 - h3)
+
+
+@njit(cache=True)
+def step_held(model, P, x, tau, dist, dt, n_sub):
+    """Advance the plant ``n_sub`` RK4 steps of ``dt`` with torque held (sampled control).
+
+    ``x`` = (q1, q2, q3, qd1, qd2, qd3) is updated in place. ``tau`` is saturated at the
+    plant's limit; ``dist[k]`` (shape (n_sub, 3)) is the disturbance torque added during
+    sub-step k. The Coulomb sign is held over each step, as in :func:`closed_loop_batch`.
+    Returns the saturated torque as a tuple.
+    """
+    lim = P[_TAU]
+    t1 = clip(tau[0], lim)
+    t2 = clip(tau[1], lim)
+    t3 = clip(tau[2], lim)
+    q1, q2, q3, v1, v2, v3 = x[0], x[1], x[2], x[3], x[4], x[5]
+    h = dt
+    for ks in range(n_sub):
+        u1 = t1 + dist[ks, 0]
+        u2 = t2 + dist[ks, 1]
+        u3 = t3 + dist[ks, 2]
+        s1 = sgn(v1)
+        s2 = sgn(v2)
+        s3 = sgn(v3)
+        a1, a2, a3 = plant_accel(model, P, q2, q3, v1, v2, v3, s1, s2, s3, u1, u2, u3)
+        k1q1, k1q2, k1q3, k1v1, k1v2, k1v3 = v1, v2, v3, a1, a2, a3
+        b1, b2, b3 = plant_accel(
+            model,
+            P,
+            q2 + 0.5 * h * k1q2,
+            q3 + 0.5 * h * k1q3,
+            v1 + 0.5 * h * k1v1,
+            v2 + 0.5 * h * k1v2,
+            v3 + 0.5 * h * k1v3,
+            s1,
+            s2,
+            s3,
+            u1,
+            u2,
+            u3,
+        )
+        k2q1, k2q2, k2q3 = v1 + 0.5 * h * k1v1, v2 + 0.5 * h * k1v2, v3 + 0.5 * h * k1v3
+        c1, c2, c3 = plant_accel(
+            model,
+            P,
+            q2 + 0.5 * h * k2q2,
+            q3 + 0.5 * h * k2q3,
+            v1 + 0.5 * h * b1,
+            v2 + 0.5 * h * b2,
+            v3 + 0.5 * h * b3,
+            s1,
+            s2,
+            s3,
+            u1,
+            u2,
+            u3,
+        )
+        k3q1, k3q2, k3q3 = v1 + 0.5 * h * b1, v2 + 0.5 * h * b2, v3 + 0.5 * h * b3
+        d1, d2, d3 = plant_accel(
+            model,
+            P,
+            q2 + h * k3q2,
+            q3 + h * k3q3,
+            v1 + h * c1,
+            v2 + h * c2,
+            v3 + h * c3,
+            s1,
+            s2,
+            s3,
+            u1,
+            u2,
+            u3,
+        )
+        k4q1, k4q2, k4q3 = v1 + h * c1, v2 + h * c2, v3 + h * c3
+        q1 = q1 + h / 6.0 * (k1q1 + 2.0 * k2q1 + 2.0 * k3q1 + k4q1)
+        q2 = q2 + h / 6.0 * (k1q2 + 2.0 * k2q2 + 2.0 * k3q2 + k4q2)
+        q3 = q3 + h / 6.0 * (k1q3 + 2.0 * k2q3 + 2.0 * k3q3 + k4q3)
+        v1 = v1 + h / 6.0 * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+        v2 = v2 + h / 6.0 * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+        v3 = v3 + h / 6.0 * (a3 + 2.0 * b3 + 2.0 * c3 + d3)
+    x[0], x[1], x[2], x[3], x[4], x[5] = q1, q2, q3, v1, v2, v3
+    return t1, t2, t3
+
+
+@njit(cache=True, inline="always")
+def control_law(ctrl, nom_model, NP, x, c2, s2, c3, s3, r1, r2, r3, rd1, rd2, rd3, sg1, sg2, sg3):
+    """Synthetic control chi and commanded torque of one controller at state ``x``.
+
+    ``MODE_FL_LINEAR``: chi_i = kp_i e_i + ki_i z_i + kd_i (derr * rd_i - qd_i) with
+    e = r - q and z = int e (eq. 4.32 for derr = 1, the MPC law of eq. 4.22 for
+    kp = alpha, ki = 0, kd = beta, derr = 0), then feedback linearization with the
+    nominal model (eq. 4.2): tau = M_nom(q) chi + h_nom(q, qd).
+    """
+    if ctrl[CTRL_MODE] == MODE_OPEN_LOOP:
+        return 0.0, 0.0, 0.0, ctrl[CTRL_U0], ctrl[CTRL_U0 + 1], ctrl[CTRL_U0 + 2]
+    derr = ctrl[CTRL_DERR]
+    chi1 = ctrl[CTRL_KP] * (r1 - x[0]) + ctrl[CTRL_KI] * x[6] + ctrl[CTRL_KD] * (derr * rd1 - x[3])
+    chi2 = ctrl[CTRL_KP + 1] * (r2 - x[1]) + ctrl[CTRL_KI + 1] * x[7] + ctrl[CTRL_KD + 1] * (derr * rd2 - x[4])
+    chi3 = ctrl[CTRL_KP + 2] * (r3 - x[2]) + ctrl[CTRL_KI + 2] * x[8] + ctrl[CTRL_KD + 2] * (derr * rd3 - x[5])
+    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+        nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, NP
+    )
+    return (
+        chi1,
+        chi2,
+        chi3,
+        m11 * chi1 + h1,
+        m22 * chi2 + m23 * chi3 + h2,
+        m32 * chi2 + m33 * chi3 + h3,
+    )
+
+
+@njit(cache=True, inline="always")
+def _zdot(z, e, zmax):
+    # Integrator clamping (conditional integration): stop integrating outwards at +-zmax.
+    if (z >= zmax and e > 0.0) or (z <= -zmax and e < 0.0):
+        return 0.0
+    return e
+
+
+@njit(cache=True, inline="always")
+def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, dx):
+    r1, r2, r3 = ref[j, 0], ref[j, 1], ref[j, 2]
+    c2 = math.cos(x[1])
+    s2 = math.sin(x[1])
+    c3 = math.cos(x[2])
+    s3 = math.sin(x[2])
+    if use_held:
+        t1, t2, t3 = held[0], held[1], held[2]
+    else:
+        _, _, _, u1, u2, u3 = control_law(
+            ctrl, nom_model, NP, x, c2, s2, c3, s3, r1, r2, r3, ref[j, 3], ref[j, 4], ref[j, 5], sg[0], sg[1], sg[2]
+        )
+        lim = PP[_TAU]
+        t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
+    a1, a2, a3 = plant_accel_trig(
+        plant_model, PP, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], t1 + d[0], t2 + d[1], t3 + d[2]
+    )
+    zmax = ctrl[CTRL_ZMAX]
+    dx[0] = x[3]
+    dx[1] = x[4]
+    dx[2] = x[5]
+    dx[3] = a1
+    dx[4] = a2
+    dx[5] = a3
+    dx[6] = _zdot(x[6], r1 - x[0], zmax)
+    dx[7] = _zdot(x[7], r2 - x[1], zmax)
+    dx[8] = _zdot(x[8], r3 - x[2], zmax)
+
+
+@njit(cache=True)
+def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, record, rec, met):
+    x = np.empty(9)
+    xs = np.empty(9)
+    k1 = np.empty(9)
+    k2 = np.empty(9)
+    k3 = np.empty(9)
+    k4 = np.empty(9)
+    sg = np.empty(3)
+    held = np.empty(3)
+    for j in range(3):
+        x[j] = q0[j]
+        x[3 + j] = qd0[j]
+        x[6 + j] = 0.0
+    lim = PP[_TAU]
+    use_held = ctrl[CTRL_SAMPLED] != 0.0
+    for j in range(MET_SIZE):
+        met[j] = 0.0
+    for j in range(3):
+        met[MET_TMIN + j] = np.inf
+        met[MET_TMAX + j] = -np.inf
+        met[MET_PEAKDEV + j] = -np.inf
+    rf1, rf2, rf3 = ref[2 * n, 0], ref[2 * n, 1], ref[2 * n, 2]
+    st1, st2, st3 = rf1 - q0[0], rf2 - q0[1], rf3 - q0[2]
+    prev_ae = 0.0
+    prev_se = 0.0
+    prev_tae = 0.0
+    steps = n
+    for k in range(n + 1):
+        t = k * dt
+        j0 = 2 * k
+        r1, r2, r3 = ref[j0, 0], ref[j0, 1], ref[j0, 2]
+        for j in range(3):
+            sg[j] = sgn(x[3 + j])
+        d = dist[k]
+        chi1, chi2, chi3, c1, c2, c3 = control_law(
+            ctrl,
+            nom_model,
+            NP,
+            x,
+            math.cos(x[1]),
+            math.sin(x[1]),
+            math.cos(x[2]),
+            math.sin(x[2]),
+            r1,
+            r2,
+            r3,
+            ref[j0, 3],
+            ref[j0, 4],
+            ref[j0, 5],
+            sg[0],
+            sg[1],
+            sg[2],
+        )
+        t1, t2, t3 = clip(c1, lim), clip(c2, lim), clip(c3, lim)
+        held[0] = t1
+        held[1] = t2
+        held[2] = t3
+        if record:
+            for j in range(3):
+                rec[0, k, j] = x[j]
+                rec[1, k, j] = x[3 + j]
+                rec[2, k, j] = ref[j0, j]
+                rec[3, k, j] = d[j]
+            rec[4, k, 0] = chi1
+            rec[4, k, 1] = chi2
+            rec[4, k, 2] = chi3
+            rec[5, k, 0] = c1
+            rec[5, k, 1] = c2
+            rec[5, k, 2] = c3
+            rec[6, k, 0] = t1
+            rec[6, k, 1] = t2
+            rec[6, k, 2] = t3
+        # Running metrics (trapezoid rule as the thesis's EvalObj, eq. 4.31).
+        e1, e2, e3 = r1 - x[0], r2 - x[1], r3 - x[2]
+        ae = abs(e1) + abs(e2) + abs(e3)
+        se = e1 * e1 + e2 * e2 + e3 * e3
+        tae = t * ae
+        if k > 0:
+            met[MET_IAE] += 0.5 * dt * (prev_ae + ae)
+            met[MET_ISE] += 0.5 * dt * (prev_se + se)
+            met[MET_ITAE] += 0.5 * dt * (prev_tae + tae)
+        prev_ae, prev_se, prev_tae = ae, se, tae
+        if abs(c1) > lim or abs(c2) > lim or abs(c3) > lim:
+            met[MET_SAT] += 1.0
+        met[MET_TMIN] = min(met[MET_TMIN], t1)
+        met[MET_TMIN + 1] = min(met[MET_TMIN + 1], t2)
+        met[MET_TMIN + 2] = min(met[MET_TMIN + 2], t3)
+        met[MET_TMAX] = max(met[MET_TMAX], t1)
+        met[MET_TMAX + 1] = max(met[MET_TMAX + 1], t2)
+        met[MET_TMAX + 2] = max(met[MET_TMAX + 2], t3)
+        met[MET_PEAKDEV] = max(met[MET_PEAKDEV], (x[0] - q0[0]) * sgn(st1))
+        met[MET_PEAKDEV + 1] = max(met[MET_PEAKDEV + 1], (x[1] - q0[1]) * sgn(st2))
+        met[MET_PEAKDEV + 2] = max(met[MET_PEAKDEV + 2], (x[2] - q0[2]) * sgn(st3))
+        if abs(x[0] - rf1) > 0.02 * abs(st1):
+            met[MET_LASTOUT] = t
+        if abs(x[1] - rf2) > 0.02 * abs(st2):
+            met[MET_LASTOUT + 1] = t
+        if abs(x[2] - rf3) > 0.02 * abs(st3):
+            met[MET_LASTOUT + 2] = t
+        met[MET_EFINAL] = e1
+        met[MET_EFINAL + 1] = e2
+        met[MET_EFINAL + 2] = e3
+        if k == n:
+            break
+        # RK4 over (q, qd, z); sign of qd and the disturbance held over the step.
+        h = dt
+        # Stage 1 sees exactly the state and reference the controller was just evaluated
+        # at, so its (saturated) torque is reused rather than computed again.
+        _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, k1)
+        for j in range(9):
+            xs[j] = x[j] + 0.5 * h * k1[j]
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, k2)
+        for j in range(9):
+            xs[j] = x[j] + 0.5 * h * k2[j]
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, k3)
+        for j in range(9):
+            xs[j] = x[j] + h * k3[j]
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 2, sg, d, held, use_held, k4)
+        bad = False
+        for j in range(9):
+            x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+            if not math.isfinite(x[j]):
+                bad = True
+        for j in range(3, 6):
+            if abs(x[j]) > DIVERGENCE_RATE:
+                bad = True
+        if bad:
+            met[MET_DIVERGED] = 1.0
+            steps = k + 1
+            if record:
+                for kk in range(k + 1, n + 1):
+                    for a in range(7):
+                        for j in range(3):
+                            rec[a, kk, j] = np.nan
+            break
+    met[MET_STEPS] = steps
+
+
+@njit(cache=True, parallel=True)
+def closed_loop_batch(
+    plant_model, PP, nom_model, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, dt, n, record, rec, met
+):
+    """Run ``N`` independent closed-loop simulations of ``n`` RK4 steps of ``dt``.
+
+    Per simulation i: plant model id ``plant_model[i]`` and parameters ``PP[i]``; nominal
+    (controller) model ``nom_model[i]``, ``NP[i]``; controller vector ``ctrl[i]``
+    (``CTRL_*`` layout); reference table ``ref[ref_idx[i]]`` of shape (2n + 1, 6) holding
+    (r, rdot) at the half steps t = j dt / 2; disturbance table ``dist[dist_idx[i]]`` of
+    shape (n + 1, 3), held over each step; initial state ``q0[i]``, ``qd0[i]``.
+
+    The controller is evaluated inside the right-hand side (continuous time, as the
+    thesis's Simulink diagram) unless ``ctrl[i, CTRL_SAMPLED]`` is set, in which case
+    the torque computed at the start of a step is held over it. The commanded torque is
+    always saturated at the plant's limit. The sign in the Coulomb friction is taken
+    from qd at the start of each step and held over the RK4 stages, by plant and
+    nominal model alike: with the same model in both, feedback linearization cancels
+    the friction exactly and the closed loop is exactly linear.
+
+    ``rec[i]`` (7, n + 1, 3) receives q, qd, r, tau_d, chi, commanded torque and applied
+    torque at t_k = k dt when ``record``; ``met[i]`` (``MET_SIZE``) receives the running
+    metrics. Each simulation is independent of the others and of the thread it runs on,
+    so the result is the same bit for bit whatever the batch composition.
+    """
+    N = PP.shape[0]
+    for i in prange(N):
+        _run_one(
+            plant_model[i],
+            PP[i],
+            nom_model[i],
+            NP[i],
+            ctrl[i],
+            ref[ref_idx[i]],
+            dist[dist_idx[i]],
+            q0[i],
+            qd0[i],
+            dt,
+            n,
+            record,
+            rec[i],
+            met[i],
+        )

@@ -1,0 +1,387 @@
+"""Closed-loop simulation: one runner for a single run, one for a batch.
+
+Both call the same compiled kernel (:func:`arm3dof.model._kernels.closed_loop_batch`):
+fixed-step RK4 (1 ms default) over (q, qd, int e), the controller evaluated inside the
+right-hand side, the torque saturated at the plant's limit, the disturbance and the
+Coulomb sign held over each step. A run of the single runner is a batch of one, so the
+two agree bit for bit.
+
+Controllers that the kernel does not know (an RL policy, any Python callable) run through
+:func:`simulate` too, sampled at their ``control_period`` with the torque held in between
+(:func:`arm3dof.model._kernels.step_held`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from arm3dof.model import _kernels as K
+from arm3dof.model.disturbance import Disturbance, make_disturbance
+from arm3dof.model.dynamics import ArmModel, make_model
+from arm3dof.model.reference import Reference, make_reference
+
+__all__ = ["BatchResult", "SampledController", "SimulationResult", "check_dt", "simulate", "simulate_batch"]
+
+_RECORDED = ("q", "qd", "reference", "disturbance", "chi", "tau_command", "tau")
+
+
+@runtime_checkable
+class SampledController(Protocol):
+    """A controller evaluated every ``control_period`` seconds, torque held in between.
+
+    ``__call__(t, q, qd, r, rd)`` returns the commanded joint torque (3,) [N m]; ``reset()``
+    is called before each run.
+    """
+
+    control_period: float
+
+    def reset(self) -> None: ...
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray: ...
+
+
+def check_dt(dt: float, name: str = "dt") -> float:
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {dt!r}") from None
+    if not math.isfinite(dt) or dt <= 0:
+        raise ValueError(f"{name} must be a positive finite number of seconds, got {dt!r}")
+    return dt
+
+
+def _n_steps(seconds: float, dt: float) -> int:
+    try:
+        seconds = float(seconds)
+    except (TypeError, ValueError):
+        raise ValueError(f"seconds must be a number, got {seconds!r}") from None
+    if not math.isfinite(seconds) or seconds <= 0:
+        raise ValueError(f"seconds must be a positive finite number, got {seconds!r}")
+    n = int(round(seconds / dt))
+    if n < 1:
+        raise ValueError(f"seconds ({seconds}) must be at least one step of dt ({dt})")
+    return n
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} must have shape (3,), got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _rng(seed) -> np.random.Generator | None:
+    if seed is None or isinstance(seed, np.random.Generator):
+        return seed
+    return np.random.default_rng(seed)
+
+
+@dataclass
+class SimulationResult:
+    """One simulated run, sampled at t_k = k dt.
+
+    Arrays of shape (n + 1, 3): ``q`` [rad], ``qd`` [rad/s], ``reference`` [rad],
+    ``disturbance`` [N m], ``chi`` (synthetic control) [rad/s^2], ``tau_command`` and
+    ``tau`` (applied, after saturation) [N m]. ``diverged`` flags a runaway state, after
+    which the arrays hold NaN.
+    """
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    reference: np.ndarray
+    disturbance: np.ndarray
+    chi: np.ndarray
+    tau_command: np.ndarray
+    tau: np.ndarray
+    torque_limit: float
+    diverged: bool = False
+    info: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def error(self) -> np.ndarray:
+        """Tracking error e = r - q, shape (n + 1, 3)."""
+        return self.reference - self.q
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    def columns(self) -> dict[str, np.ndarray]:
+        cols = {"t": self.t}
+        for name in _RECORDED:
+            arr = getattr(self, name)
+            for j in range(3):
+                cols[f"{name}_{j + 1}"] = arr[:, j]
+        return cols
+
+    def to_npz(self, path: str | Path) -> None:
+        import io
+
+        from arm3dof._io import atomic_write_bytes
+
+        buf = io.BytesIO()
+        np.savez(buf, **self.columns())
+        atomic_write_bytes(path, buf.getvalue())
+
+    def to_csv(self, path: str | Path) -> None:
+        from arm3dof._io import atomic_write_text
+
+        cols = self.columns()
+        names = list(cols)
+        data = np.column_stack([cols[n] for n in names])
+        lines = [",".join(names)]
+        lines += [",".join(repr(float(v)) for v in row) for row in data]
+        atomic_write_text(path, "\n".join(lines) + "\n")
+
+    def to_pandas(self):
+        try:
+            import pandas as pd
+        except ImportError as exc:  # pragma: no cover - optional dependency
+            raise ImportError("to_pandas() needs pandas: pip install pandas") from exc
+        return pd.DataFrame(self.columns()).set_index("t")
+
+
+@dataclass
+class BatchResult:
+    """Running metrics of N simulations (no trajectories unless ``record=True``).
+
+    ``iae``, ``ise``, ``itae`` (N,): trapezoid integrals of sum_j |e_j|, sum_j e_j^2 and
+    t sum_j |e_j|; ``tau_min``, ``tau_max`` (N, 3) of the applied torque;
+    ``saturated_fraction`` (N,): share of samples with any commanded |tau| above the limit;
+    ``peak_excursion`` (N, 3): largest (q - q0) in the direction of the final reference;
+    ``last_outside_band`` (N, 3): last sample time with |q - r(T)| > 2 % of |r(T) - q0|;
+    ``final_error`` (N, 3); ``diverged`` (N,) bool; ``recordings``: list of
+    :class:`SimulationResult` when recorded.
+    """
+
+    t: np.ndarray
+    iae: np.ndarray
+    ise: np.ndarray
+    itae: np.ndarray
+    tau_min: np.ndarray
+    tau_max: np.ndarray
+    saturated_fraction: np.ndarray
+    peak_excursion: np.ndarray
+    last_outside_band: np.ndarray
+    final_error: np.ndarray
+    diverged: np.ndarray
+    recordings: list[SimulationResult] | None = None
+
+    @property
+    def tau_peak_abs(self) -> np.ndarray:
+        """max |tau| per joint over the run, (N, 3)."""
+        return np.maximum(np.abs(self.tau_min), np.abs(self.tau_max))
+
+
+def _as_list(value, n: int, name: str) -> list:
+    if isinstance(value, (list, tuple)):
+        if len(value) != n:
+            raise ValueError(f"{name} has {len(value)} entries, expected {n}")
+        return list(value)
+    return [value] * n
+
+
+def simulate_batch(
+    controllers: Sequence | Any,
+    *,
+    plant: str | ArmModel | Sequence = "thesis",
+    reference: str | Reference | None = None,
+    disturbance: str | Disturbance | None = None,
+    seconds: float = 5.0,
+    dt: float = 1e-3,
+    q0=(0.0, 0.0, 0.0),
+    qd0=(0.0, 0.0, 0.0),
+    seeds: Sequence[int | None] | int | None = None,
+    disturbance_tables: np.ndarray | None = None,
+    record: bool = False,
+) -> BatchResult:
+    """Run N closed-loop simulations together (one per controller/plant/seed).
+
+    Parameters
+    ----------
+    controllers
+        One controller or a sequence of N (``MPCController``, ``PIDController``,
+        ``OpenLoop``; each nominal ``model`` None means "the plant's model").
+    plant
+        Plant model name or :class:`ArmModel`, or a sequence of N of them.
+    reference, disturbance
+        Shared by all runs (see :func:`make_reference`, :func:`make_disturbance`).
+    seeds
+        Seeds of the noise disturbance: one per run, or one int shared by all (common
+        random numbers: one noise realisation, used by every run).
+    disturbance_tables
+        Precomputed disturbance torques, shape (n + 1, 3) shared or (N, n + 1, 3); overrides
+        ``disturbance``.
+    """
+    dt = check_dt(dt)
+    n = _n_steps(seconds, dt)
+    if not isinstance(controllers, (list, tuple)):
+        controllers = [controllers]
+    N = len(controllers)
+    if N == 0:
+        raise ValueError("controllers must not be empty")
+    plants = [make_model(p) for p in _as_list(plant, N, "plant")]
+    ref = make_reference(reference)
+    q0a = _vec3("q0", q0)
+    qd0a = _vec3("qd0", qd0)
+
+    plant_ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
+    PP = np.stack([p._P for p in plants])
+    nom_ids = np.empty(N, dtype=np.int64)
+    NP = np.empty_like(PP)
+    ctrl = np.empty((N, K.CTRL_SIZE))
+    for i, c in enumerate(controllers):
+        if not hasattr(c, "kernel_vector"):
+            raise TypeError(f"controller {c!r} cannot run in the batch kernel; use simulate()")
+        nominal = c.model if c.model is not None else plants[i]
+        nom_ids[i] = nominal.kernel_id
+        NP[i] = nominal._P
+        ctrl[i] = c.kernel_vector()
+
+    times = np.arange(n + 1) * dt
+    if disturbance_tables is not None:
+        tables = np.asarray(disturbance_tables, dtype=np.float64)
+        if tables.ndim == 2:
+            tables = tables[None]
+        if tables.shape[1:] != (n + 1, 3) or tables.shape[0] not in (1, N):
+            raise ValueError(f"disturbance_tables must have shape (n+1, 3) or (N, n+1, 3), got {tables.shape}")
+        if not np.all(np.isfinite(tables)):
+            raise ValueError("disturbance_tables must be finite")
+        dist_idx = np.zeros(N, dtype=np.int64) if tables.shape[0] == 1 else np.arange(N, dtype=np.int64)
+    else:
+        dist = make_disturbance(disturbance)
+        if dist.is_random:
+            if seeds is None:
+                raise ValueError(f"disturbance {dist.name!r} is random: pass seeds")
+            if isinstance(seeds, (list, tuple, np.ndarray)):
+                seed_list = _as_list(list(seeds), N, "seeds")
+                uniq = list(dict.fromkeys(seed_list))
+                tables = np.stack([dist.table(times, _rng(s)) for s in uniq])
+                dist_idx = np.array([uniq.index(s) for s in seed_list], dtype=np.int64)
+            else:
+                tables = dist.table(times, _rng(seeds))[None]
+                dist_idx = np.zeros(N, dtype=np.int64)
+        else:
+            tables = dist.table(times, None)[None]
+            dist_idx = np.zeros(N, dtype=np.int64)
+    tables = np.array(tables, order="C")
+
+    ref_table = ref.table(dt, n)[None]
+    ref_idx = np.zeros(N, dtype=np.int64)
+    Q0 = np.array(np.broadcast_to(q0a, (N, 3)))  # writable copies: one kernel signature
+    QD0 = np.array(np.broadcast_to(qd0a, (N, 3)))
+    rec = np.empty((N, 7, n + 1 if record else 0, 3))
+    met = np.empty((N, K.MET_SIZE))
+    K.closed_loop_batch(
+        plant_ids, PP, nom_ids, NP, ctrl, ref_table, ref_idx, tables, dist_idx, Q0, QD0, dt, n, record, rec, met
+    )
+
+    recordings = None
+    if record:
+        recordings = [
+            SimulationResult(
+                times.copy(),
+                *(rec[i, a].copy() for a in range(7)),
+                torque_limit=plants[i].params.torque_limit,
+                diverged=bool(met[i, K.MET_DIVERGED]),
+            )
+            for i in range(N)
+        ]
+    return BatchResult(
+        t=times,
+        iae=met[:, K.MET_IAE].copy(),
+        ise=met[:, K.MET_ISE].copy(),
+        itae=met[:, K.MET_ITAE].copy(),
+        tau_min=met[:, K.MET_TMIN : K.MET_TMIN + 3].copy(),
+        tau_max=met[:, K.MET_TMAX : K.MET_TMAX + 3].copy(),
+        saturated_fraction=met[:, K.MET_SAT] / (n + 1),
+        peak_excursion=met[:, K.MET_PEAKDEV : K.MET_PEAKDEV + 3].copy(),
+        last_outside_band=met[:, K.MET_LASTOUT : K.MET_LASTOUT + 3].copy(),
+        final_error=met[:, K.MET_EFINAL : K.MET_EFINAL + 3].copy(),
+        diverged=met[:, K.MET_DIVERGED] != 0,
+        recordings=recordings,
+    )
+
+
+def simulate(
+    controller,
+    *,
+    plant: str | ArmModel = "thesis",
+    reference: str | Reference | None = None,
+    disturbance: str | Disturbance | None = None,
+    seconds: float = 5.0,
+    dt: float = 1e-3,
+    q0=(0.0, 0.0, 0.0),
+    qd0=(0.0, 0.0, 0.0),
+    seed: int | np.random.Generator | None = None,
+) -> SimulationResult:
+    """Run one closed-loop simulation and record it (see :func:`simulate_batch`)."""
+    if hasattr(controller, "kernel_vector"):
+        seeds = None if seed is None else seed
+        return simulate_batch(
+            [controller],
+            plant=plant,
+            reference=reference,
+            disturbance=disturbance,
+            seconds=seconds,
+            dt=dt,
+            q0=q0,
+            qd0=qd0,
+            seeds=seeds,
+            record=True,
+        ).recordings[0]  # type: ignore[index]
+    if isinstance(controller, SampledController):
+        return _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0, qd0, seed)
+    raise TypeError(f"controller {controller!r} is neither a kernel controller nor a SampledController")
+
+
+def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0, qd0, seed) -> SimulationResult:
+    dt = check_dt(dt)
+    n = _n_steps(seconds, dt)
+    period = check_dt(controller.control_period, "control_period")
+    n_sub = int(round(period / dt))
+    if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
+        raise ValueError(f"control_period ({period}) must be a whole number of dt ({dt})")
+    model = make_model(plant)
+    P = model._P
+    ref = make_reference(reference)
+    dist = make_disturbance(disturbance)
+    times = np.arange(n + 1) * dt
+    if dist.is_random and seed is None:
+        raise ValueError(f"disturbance {dist.name!r} is random: pass seed")
+    dtab = np.ascontiguousarray(dist.table(times, _rng(seed)))
+    rtab = ref.table(dt, n)
+    x = np.concatenate([_vec3("q0", q0), _vec3("qd0", qd0)])
+    out = {name: np.full((n + 1, 3), np.nan) for name in _RECORDED}
+    controller.reset()
+    tau_cmd = np.zeros(3)
+    tau = np.zeros(3)
+    diverged = False
+    lim = model.params.torque_limit
+    for k in range(n + 1):
+        r, rd = rtab[2 * k, :3], rtab[2 * k, 3:]
+        if k % n_sub == 0:
+            tau_cmd = np.asarray(controller(k * dt, x[:3].copy(), x[3:].copy(), r.copy(), rd.copy()), dtype=np.float64)
+            if tau_cmd.shape != (3,) or not np.all(np.isfinite(tau_cmd)):
+                raise ValueError(f"controller returned an invalid torque {tau_cmd!r} at t = {k * dt}")
+            tau = np.clip(tau_cmd, -lim, lim)
+        out["q"][k], out["qd"][k], out["reference"][k] = x[:3], x[3:], r
+        out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
+        if k == n:
+            break
+        K.step_held(model.kernel_id, P, x, tau_cmd, dtab[k : k + 1], dt, 1)
+        if not np.all(np.isfinite(x)) or np.any(np.abs(x[3:]) > K.DIVERGENCE_RATE):
+            diverged = True
+            for name in _RECORDED:
+                out[name][k + 1 :] = np.nan
+            break
+    return SimulationResult(times, **out, torque_limit=float(lim), diverged=diverged)
