@@ -1,5 +1,19 @@
-"""Controllers: feedback linearization with the thesis's MPC law or with PID."""
+"""Controllers: feedback linearization with the thesis's MPC law or with PID.
 
+:mod:`arm3dof.control.laws` holds the laws, :mod:`arm3dof.control.base` the interface that
+they share with sampled controllers (RL policies) and a factory by name.
+"""
+
+from arm3dof.control.base import (
+    CONTROLLER_NAMES,
+    Controller,
+    KernelController,
+    SampledController,
+    check_controller,
+    describe_controller,
+    load_pid_gains,
+    make_controller,
+)
 from arm3dof.control.laws import (
     THESIS_PID_GAINS,
     XI_MIN,
@@ -12,12 +26,20 @@ from arm3dof.control.laws import (
 )
 
 __all__ = [
+    "CONTROLLER_NAMES",
     "THESIS_PID_GAINS",
     "XI_MIN",
+    "Controller",
+    "KernelController",
     "MPCController",
     "MPCParameters",
     "OpenLoop",
     "PIDController",
+    "SampledController",
+    "check_controller",
+    "describe_controller",
+    "load_pid_gains",
+    "make_controller",
     "mpc_parameters",
     "mpc_parameters_from_horizon",
 ]

@@ -1,0 +1,184 @@
+"""The controller interface shared by the classical controllers and RL policies.
+
+Two kinds of controller run through the same experiment code
+(:func:`arm3dof.simulate`, :func:`arm3dof.experiments.run_experiment`):
+
+* a :class:`KernelController` (``MPCController``, ``PIDController``, ``OpenLoop``): a
+  frozen description with a nominal ``model`` and a :meth:`kernel_vector`, evaluated by
+  the compiled closed-loop kernel inside the integrator's right-hand side (continuous
+  time, as the thesis's Simulink diagrams);
+* a :class:`~arm3dof.simulation.SampledController` (an RL policy, any Python law):
+  ``control_period``, ``reset()`` and ``__call__(t, q, qd, r, rd) -> tau``, sampled every
+  ``control_period`` with the torque held in between.
+
+:func:`make_controller` builds the classical ones from the command line's names, and
+:func:`describe_controller` gives a JSON-ready description of any of them.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, Protocol, TypeAlias, runtime_checkable
+
+import numpy as np
+
+from arm3dof.control.laws import THESIS_PID_GAINS, MPCController, OpenLoop, PIDController
+from arm3dof.model.dynamics import ArmModel, make_model
+from arm3dof.simulation import SampledController
+
+__all__ = [
+    "CONTROLLER_NAMES",
+    "Controller",
+    "KernelController",
+    "SampledController",
+    "check_controller",
+    "describe_controller",
+    "load_pid_gains",
+    "make_controller",
+]
+
+#: names accepted by :func:`make_controller` (and ``arm3dof simulate --controller``)
+CONTROLLER_NAMES = ("mpc", "pid", "none")
+
+
+@runtime_checkable
+class KernelController(Protocol):
+    """A controller the compiled kernel evaluates (feedback linearization or open loop).
+
+    ``model`` is the nominal model of the feedback linearization (None: the plant's own);
+    :meth:`kernel_vector` packs the law in the ``CTRL_*`` layout of
+    :mod:`arm3dof.model._kernels`.
+    """
+
+    model: ArmModel | None
+
+    def kernel_vector(self) -> np.ndarray: ...
+
+
+#: Anything :func:`arm3dof.simulate` runs.
+Controller: TypeAlias = KernelController | SampledController
+
+
+def check_controller(controller: object) -> Controller:
+    """Return ``controller`` if it can be simulated, else raise a TypeError naming it."""
+    if isinstance(controller, KernelController) or isinstance(controller, SampledController):
+        return controller  # type: ignore[return-value]
+    raise TypeError(
+        f"{controller!r} is not a controller: it needs kernel_vector() and model (classical) or "
+        "control_period, reset() and __call__(t, q, qd, r, rd) (sampled)"
+    )
+
+
+def _three(name: str, value) -> tuple[float, float, float]:
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = np.repeat(arr, 3)
+    if arr.shape != (3,):
+        raise ValueError(f"{name} takes three values (one per joint), got {np.asarray(value).tolist()!r}")
+    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+
+
+def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
+    """PID gains from a ``tune-pid`` result file: ``{"gains": {"kp": [3], "ki": [3], "kd": [3]}, ...}``.
+
+    A bare ``{"kp": ..., "ki": ..., "kd": ...}`` document is accepted too. Raises ValueError
+    naming the file when it cannot be read or lacks a gain.
+    """
+    path = Path(path)
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise ValueError(f"cannot read gains file {str(path)!r}: {exc.strerror or exc}") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"gains file {str(path)!r} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    gains = doc.get("gains", doc) if isinstance(doc, dict) else None
+    if not isinstance(gains, dict):
+        raise ValueError(f"gains file {str(path)!r} has no 'gains' object")
+    out = {}
+    for key in ("kp", "ki", "kd"):
+        if key not in gains:
+            raise ValueError(f"gains file {str(path)!r} lacks gains.{key}")
+        try:
+            out[key] = _three(f"gains.{key} in {str(path)!r}", gains[key])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                str(exc) if "three values" in str(exc) else f"gains.{key} in {str(path)!r}: {exc}"
+            ) from None
+    return out
+
+
+def make_controller(
+    kind: str = "mpc",
+    *,
+    omega0: float = 7.5,
+    xi: float = 0.74,
+    kp: Sequence[float] | None = None,
+    ki: Sequence[float] | None = None,
+    kd: Sequence[float] | None = None,
+    integrator_limit: float = math.inf,
+    torque: Sequence[float] | float = (0.0, 0.0, 0.0),
+    model: str | ArmModel | None = None,
+) -> KernelController:
+    """A classical controller by name.
+
+    Parameters
+    ----------
+    kind
+        ``"mpc"`` (feedback linearization + the MPC law at ``omega0``, ``xi``), ``"pid"``
+        (feedback linearization + PID, gains ``kp``, ``ki``, ``kd``, each defaulting to
+        thesis Table 5.1) or ``"none"`` (open loop, constant ``torque`` [N m]).
+    model
+        Nominal model of the feedback linearization (name or model); None: the plant's.
+    """
+    nominal = None if model is None else make_model(model)
+    if kind == "mpc":
+        return MPCController(omega0=omega0, xi=xi, model=nominal)
+    if kind == "pid":
+        return PIDController(
+            kp=THESIS_PID_GAINS["kp"] if kp is None else _three("kp", kp),
+            ki=THESIS_PID_GAINS["ki"] if ki is None else _three("ki", ki),
+            kd=THESIS_PID_GAINS["kd"] if kd is None else _three("kd", kd),
+            model=nominal,
+            integrator_limit=integrator_limit,
+        )
+    if kind == "none":
+        return OpenLoop(torque=_three("torque", torque))
+    raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLER_NAMES)}")
+
+
+def describe_controller(controller: object) -> dict[str, Any]:
+    """A JSON-ready description of a controller (its kind and parameters)."""
+    model = getattr(controller, "model", None)
+    nominal = None if model is None else getattr(model, "name", type(model).__name__)
+    if isinstance(controller, MPCController):
+        p = controller.parameters
+        return {
+            "kind": "mpc",
+            "model": nominal,
+            "omega0": p.omega0,
+            "xi": p.xi,
+            "c": p.c,
+            "p": p.p,
+            "w": p.w,
+            "alpha": p.alpha,
+            "beta": p.beta,
+        }
+    if isinstance(controller, PIDController):
+        return {
+            "kind": "pid",
+            "model": nominal,
+            "kp": list(controller.kp),
+            "ki": list(controller.ki),
+            "kd": list(controller.kd),
+            "integrator_limit": controller.integrator_limit,
+        }
+    if isinstance(controller, OpenLoop):
+        return {"kind": "none", "torque": list(controller.torque)}
+    out: dict[str, Any] = {"kind": type(controller).__name__}
+    period = getattr(controller, "control_period", None)
+    if period is not None:
+        out["control_period"] = float(period)
+    return out
