@@ -1,0 +1,279 @@
+"""``arm3dof simulate``: run one experiment and print or write its metrics.
+
+Examples::
+
+    arm3dof simulate                                   # MPC, omega0 = 7.5, xi = 0.74, step
+    arm3dof simulate --controller pid --json           # thesis Table 5.1 gains
+    arm3dof simulate --controller pid --gains runs/pid/result.json --disturbance both
+    arm3dof simulate --omega0 15 --reference sine --out runs/sine15
+    arm3dof simulate --model thesis --plant rigid_body # model mismatch
+    arm3dof simulate --controller none --torque 5 5 5  # thesis Fig. 5.2 (open loop)
+
+``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
+``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
+``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
+Bad values exit with code 2 and one line on stderr, before anything is simulated or
+written.
+"""
+
+from __future__ import annotations
+
+import io
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+from arm3dof._cli import (
+    ArgumentParser,
+    CommandError,
+    check_writable_dir,
+    finite_float,
+    non_negative_float,
+    positive_float,
+    run_command,
+)
+
+PROG = "arm3dof simulate"
+REFERENCES = ("step", "ramp", "sine", "custom")
+MODELS = ("thesis", "rigid_body")
+DISTURBANCES = ("none", "payload", "noise", "both")
+
+__all__ = ["build_parser", "main", "plot_result", "write_outputs"]
+
+
+def _int(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        import argparse
+
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def build_parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
+    c = p.add_argument_group("controller")
+    c.add_argument("--controller", choices=("mpc", "pid", "none"), default="mpc", help="control law (default mpc)")
+    c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
+    c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
+    for name, what in (("kp", "proportional"), ("ki", "integral"), ("kd", "derivative")):
+        c.add_argument(
+            f"--{name}",
+            type=non_negative_float,
+            nargs=3,
+            metavar=("J1", "J2", "J3"),
+            help=f"PID {what} gains (default: thesis Table 5.1)",
+        )
+    c.add_argument("--gains", metavar="FILE", help="PID gains from a tune-pid result.json")
+    c.add_argument("--integrator-limit", type=positive_float, help="PID: clamp |int e| at this value [rad s]")
+    c.add_argument(
+        "--torque", type=finite_float, nargs=3, metavar=("T1", "T2", "T3"), help="open loop: torque [N m] (default 0)"
+    )
+    c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
+    e = p.add_argument_group("experiment")
+    e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
+    e.add_argument("--reference", choices=REFERENCES, default="step", help="test signal (default step)")
+    e.add_argument("--target", type=finite_float, nargs=3, metavar=("Q1", "Q2", "Q3"), help="step target [rad]")
+    e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
+    e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
+    e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
+    e.add_argument("--seed", type=_int, default=0, help="seed of the noise disturbance (default 0)")
+    o = p.add_argument_group("output")
+    o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
+    o.add_argument("--out", metavar="DIR", help="write trajectory.csv, metrics.json and plots here")
+    return p
+
+
+def _controller(args):
+    from arm3dof.control import load_pid_gains, make_controller
+
+    def given(*names: str) -> list[str]:
+        return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
+
+    for kind, names in (("mpc", ("omega0", "xi")), ("pid", ("kp", "ki", "kd", "gains", "integrator_limit"))):
+        wrong = given(*names)
+        if args.controller != kind and wrong:
+            verb = "applies" if len(wrong) == 1 else "apply"
+            raise CommandError(f"{', '.join(wrong)} {verb} to --controller {kind} only, not {args.controller}")
+    if args.controller != "none" and given("torque"):
+        raise CommandError("--torque applies to --controller none only")
+    if args.controller == "mpc":
+        return make_controller(
+            "mpc",
+            omega0=7.5 if args.omega0 is None else args.omega0,
+            xi=0.74 if args.xi is None else args.xi,
+            model=args.model,
+        )
+    if args.controller == "pid":
+        gains: dict[str, Any] = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
+        if args.gains is not None:
+            if given("kp", "ki", "kd"):
+                raise CommandError(f"--gains cannot be combined with {', '.join(given('kp', 'ki', 'kd'))}")
+            gains = load_pid_gains(args.gains)
+        limit = math.inf if args.integrator_limit is None else args.integrator_limit
+        return make_controller("pid", **gains, integrator_limit=limit, model=args.model)
+    return make_controller("none", torque=(0.0, 0.0, 0.0) if args.torque is None else args.torque)
+
+
+def _experiment(args) -> tuple[str, Any]:
+    if args.target is not None and args.reference not in ("step", "custom"):
+        raise CommandError(f"--target applies to --reference step or custom, not {args.reference}")
+    if args.reference == "custom" and args.target is None:
+        raise CommandError("--reference custom needs --target Q1 Q2 Q3 [rad]")
+    return ("custom" if args.target is not None else args.reference), args.target
+
+
+def plot_result(result, title: str = "") -> dict[str, bytes]:
+    """PNG images of a run: ``joints.png`` (q and r) and ``torque.png`` (applied, commanded)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    images = {}
+    t = result.t
+    lim = result.torque_limit
+    panels = (
+        ("joints.png", "joint angle [rad]", (("q", "q", "-"), ("reference", "r", "--"))),
+        ("torque.png", "torque [N m]", (("tau", "applied", "-"), ("tau_command", "commanded", ":"))),
+    )
+    for name, ylabel, series in panels:
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+        for j, ax in enumerate(axes):
+            for attr, label, style in series:
+                ax.plot(t, getattr(result, attr)[:, j], style, lw=1.2, label=label)
+            if name == "torque.png":
+                for s in (-1, 1):
+                    ax.axhline(s * lim, color="0.6", lw=0.8, ls="--")
+            ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="best", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        if title:
+            axes[0].set_title(title, fontsize="small")
+        fig.tight_layout()
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
+        plt.close(fig)
+        images[name] = buf.getvalue()
+    return images
+
+
+def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
+    """Write ``trajectory.csv``, the plots and ``metrics.json`` (last) into ``out``, atomically each."""
+    from arm3dof._io import atomic_write_bytes, write_json
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    images = plot_result(result, title)
+    written = [out / "trajectory.csv"]
+    result.to_csv(written[0])
+    for name, data in images.items():
+        atomic_write_bytes(out / name, data)
+        written.append(out / name)
+    write_json(out / "metrics.json", document)
+    written.append(out / "metrics.json")
+    return written
+
+
+def _fmt(v: float, digits: int = 4) -> str:
+    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
+
+
+def _summary(doc: dict[str, Any]) -> str:
+    run = doc["run"]
+    ctrl = run["controller"]
+    if ctrl["kind"] == "mpc":
+        what = f"MPC omega0={ctrl['omega0']:g} xi={ctrl['xi']:g} (p={ctrl['p']:.5g}, w={ctrl['w']:.5g})"
+    elif ctrl["kind"] == "pid":
+        what = f"PID kp={ctrl['kp']} ki={ctrl['ki']} kd={ctrl['kd']}"
+    else:
+        what = f"open loop, torque {ctrl['torque']} N m"
+    lines = [
+        f"{what}; model {run['model']}, plant {run['plant']}",
+        f"{run['experiment']} for {run['seconds']:g} s, dt {run['dt']:g} s, disturbance {run['disturbance']}"
+        + (f", seed {run['seed']}" if run["seed"] is not None else ""),
+        "",
+        f"{'joint':<6}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}{'peak [rad]':>12}{'ss error':>12}"
+        f"{'tau(0)':>10}{'tau min':>10}{'tau max':>10}{'chi(0)':>10}",
+    ]
+    tq = doc["torque"]
+    for j, m in enumerate(doc["joints"]):
+        lines.append(
+            f"{j + 1:<6}{_fmt(m['rise_time']):>10}{_fmt(m['settling_time']):>12}{_fmt(m['overshoot']):>13}"
+            f"{_fmt(m['peak']):>12}{_fmt(m['steady_state_error'], 3):>12}{_fmt(tq['start'][j]):>10}"
+            f"{_fmt(tq['min'][j]):>10}{_fmt(tq['max'][j]):>10}{_fmt(doc['chi_start'][j]):>10}"
+        )
+    lines += [
+        "",
+        f"IAE {_fmt(doc['iae'])}  ISE {_fmt(doc['ise'])}  ITAE {_fmt(doc['itae'])}  "
+        f"saturated {100 * doc['saturated_fraction']:.2f} % of samples" + ("  DIVERGED" if doc["diverged"] else ""),
+    ]
+    return "\n".join(lines)
+
+
+def _run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    # Validate everything before simulating or writing anything.
+    controller = _controller(args)
+    experiment, target = _experiment(args)
+    out = None if args.out is None else check_writable_dir(args.out)
+    if out is not None:
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise CommandError(f"cannot create --out {str(out)!r}: {exc.strerror or exc}") from None
+    plant = args.model if args.plant is None else args.plant
+
+    from arm3dof._io import dumps_json
+    from arm3dof.control import describe_controller
+    from arm3dof.experiments import experiment_kwargs, run_experiment
+    from arm3dof.metrics import compute_metrics
+
+    kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
+    if kw["seconds"] < args.dt:
+        raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
+    result = run_experiment(
+        controller,
+        experiment,
+        plant=plant,
+        disturbance=args.disturbance,
+        seconds=kw["seconds"],
+        dt=args.dt,
+        seed=args.seed,
+        target=target,
+    )
+    doc = compute_metrics(result)
+    doc["run"] = {
+        "controller": describe_controller(controller),
+        "model": args.model,
+        "plant": plant,
+        "experiment": experiment,
+        "target": result.info["target"],
+        "disturbance": args.disturbance,
+        "seconds": kw["seconds"],
+        "dt": args.dt,
+        "seed": result.info["seed"],
+    }
+    if out is not None:
+        try:
+            write_outputs(result, doc, out, title=_summary(doc).splitlines()[0])
+        except OSError as exc:
+            raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
+    if args.json:
+        sys.stdout.write(dumps_json(doc))
+    else:
+        print(_summary(doc))
+        if out is not None:
+            print(f"\nwrote {out}/trajectory.csv, joints.png, torque.png, metrics.json")
+    return 1 if result.diverged else 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``arm3dof simulate``; returns the exit code (2 for bad input)."""
+    return run_command(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
