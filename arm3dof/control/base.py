@@ -26,6 +26,7 @@ from typing import Any, Protocol, TypeAlias, runtime_checkable
 import numpy as np
 
 from arm3dof.control.laws import THESIS_PID_GAINS, MPCController, OpenLoop, PIDController
+from arm3dof.model import _kernels as K
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.simulation import SampledController
 
@@ -34,6 +35,7 @@ __all__ = [
     "Controller",
     "KernelController",
     "SampledController",
+    "SampledLaw",
     "check_controller",
     "describe_controller",
     "load_pid_gains",
@@ -182,3 +184,64 @@ def describe_controller(controller: object) -> dict[str, Any]:
     if period is not None:
         out["control_period"] = float(period)
     return out
+
+
+class SampledLaw:
+    """A classical controller run digitally: evaluated every ``control_period``, torque held.
+
+    Turns a :class:`KernelController` into a :class:`~arm3dof.simulation.SampledController`,
+    so that the thesis's laws can be compared with an RL policy at the policy's own
+    sampling rate. The law is the kernel's (same ``kernel_vector``): chi = kp e + ki z +
+    kd (derr rd - qd), tau = M_nom(q) chi + h_nom(q, qd), with the integral z of e = r - q
+    advanced by the rectangle rule between samples and clamped as the kernel clamps it.
+
+    Parameters
+    ----------
+    controller
+        ``MPCController``, ``PIDController`` or ``OpenLoop``.
+    control_period
+        [s] sampling period, a whole number of the simulation's dt.
+    model
+        Nominal model for the feedback linearization when ``controller.model`` is None
+        (a sampled controller does not see the plant); default ``"thesis"``.
+    """
+
+    def __init__(self, controller: KernelController, control_period: float, model: str | ArmModel = "thesis"):
+        if not isinstance(controller, KernelController):
+            raise TypeError(f"controller must be a kernel controller (MPC, PID, open loop), got {controller!r}")
+        period = float(control_period)
+        if not math.isfinite(period) or period <= 0:
+            raise ValueError(f"control_period must be a positive number of seconds, got {control_period!r}")
+        self.controller = controller
+        self.control_period = period
+        self.model = make_model(controller.model if controller.model is not None else model)
+        v = np.asarray(controller.kernel_vector(), dtype=np.float64)
+        self._open_loop = v[K.CTRL_MODE] == K.MODE_OPEN_LOOP
+        self._u0 = v[K.CTRL_U0 : K.CTRL_U0 + 3].copy()
+        self._kp = v[K.CTRL_KP : K.CTRL_KP + 3].copy()
+        self._ki = v[K.CTRL_KI : K.CTRL_KI + 3].copy()
+        self._kd = v[K.CTRL_KD : K.CTRL_KD + 3].copy()
+        self._derr = float(v[K.CTRL_DERR])
+        self._zmax = float(v[K.CTRL_ZMAX])
+        self.reset()
+
+    def reset(self) -> None:
+        self._z = np.zeros(3)
+        self._last_e: np.ndarray | None = None
+        self.chi = np.zeros(3)  #: the latest synthetic control [rad/s^2]
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        if self._open_loop:
+            return self._u0.copy()
+        e = np.asarray(r, dtype=np.float64) - np.asarray(q, dtype=np.float64)
+        if self._last_e is not None:
+            dz = self._last_e * self.control_period
+            blocked = ((self._z >= self._zmax) & (self._last_e > 0)) | ((self._z <= -self._zmax) & (self._last_e < 0))
+            self._z = self._z + np.where(blocked, 0.0, dz)
+        self._last_e = e
+        self.chi = self._kp * e + self._ki * self._z + self._kd * (self._derr * np.asarray(rd) - np.asarray(qd))
+        # Same Coulomb sign convention as the kernel: sign(qd) at the sample.
+        return self.model.inverse_dynamics(q, qd, self.chi)
+
+    def __repr__(self) -> str:
+        return f"SampledLaw({self.controller!r}, control_period={self.control_period!r})"

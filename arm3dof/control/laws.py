@@ -69,7 +69,8 @@ def mpc_parameters(omega0: float, xi: float = 0.74) -> MPCParameters:
         raise ValueError(f"omega0 must be a positive finite number, got {omega0!r}")
     if not math.isfinite(xi) or xi < XI_MIN:
         raise ValueError(f"xi must be >= 1/sqrt(2) = {XI_MIN:.6f} for a real horizon (eq. 4.29), got {xi!r}")
-    c = 2.0 * xi - math.sqrt(4.0 * xi * xi - 2.0)
+    # max(): at xi = 1/sqrt(2) the radicand rounds to about -4e-16.
+    c = 2.0 * xi - math.sqrt(max(4.0 * xi * xi - 2.0, 0.0))
     p = c / omega0
     w = (2.0 * p - p**3 * omega0**2) / (4.0 * omega0**2)
     return _from_pw(p, w, omega0=omega0, xi=xi)
@@ -128,9 +129,11 @@ class MPCController(_FLController):
     @classmethod
     def from_horizon(cls, p: float, w: float, model: ArmModel | None = None) -> MPCController:
         par = mpc_parameters_from_horizon(p, w)
-        if par.xi < XI_MIN:
+        # Every w >= 0 gives xi >= 1/sqrt(2) (xi = (2 + u) / (2 sqrt(2 (1 + u))), u = 4w/p^3),
+        # with equality at w = 0, so only round-off can push xi below the limit here.
+        if par.xi < XI_MIN * (1.0 - 1e-9):
             raise ValueError(f"(p, w) = ({p}, {w}) give xi = {par.xi:.4f} < 1/sqrt(2)")
-        return cls(omega0=par.omega0, xi=par.xi, model=model)
+        return cls(omega0=par.omega0, xi=max(par.xi, XI_MIN), model=model)
 
     @property
     def alpha(self) -> float:
@@ -151,7 +154,10 @@ class MPCController(_FLController):
 
 
 def _gains(name: str, value) -> tuple[float, float, float]:
-    arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape not in ((), (3,)):
+        raise ValueError(f"{name} takes one value or three (one per joint), got {arr.tolist()!r}")
+    arr = np.broadcast_to(arr, (3,))
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {np.asarray(value).tolist()}")
     if np.any(arr < 0):
