@@ -1,0 +1,436 @@
+"""``arm3dof report``: regenerate ``reports/`` from one command, or check it.
+
+Sections (``--only NAME``, repeatable):
+
+* ``tune-pid``   the default ``tune-pid`` run (thesis PIDGA reproduction) -> ``tune-pid/``
+* ``tune-mpc``   the default ``arm3dof tune-mpc`` run (omega0 search) -> ``tune-mpc/``
+* ``thesis``     every thesis table, thesis / ours / difference -> ``thesis/``
+* ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine, disturbance -> ``comparison/``
+* ``robustness`` model mismatch and a >= 1000-plant Monte Carlo per controller -> ``robustness/``
+* ``index``      ``README.md`` with the headline table
+
+``--check`` regenerates into a temporary folder and compares every number of every JSON and
+Markdown file with the committed ones (relative tolerance 1e-9; ``timing``, ``versions``
+and ``commit`` entries are provenance, not results, and are skipped); exit 1 on a difference.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import math
+import re
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+from arm3dof._cli import ArgumentParser, CommandError, check_writable_dir, run_command
+from arm3dof._io import atomic_write_text, write_json
+from arm3dof.reports.common import fmt, git_commit, md_table, versions
+
+SECTIONS = ("tune-pid", "tune-mpc", "thesis", "comparison", "rl", "robustness", "index")
+DEFAULT_OUT = Path(__file__).resolve().parents[2] / "reports"
+SKIP_KEYS = {"timing", "versions", "commit", "elapsed", "wall_s", "seconds_wall", "duration"}
+REL_TOL = 1e-9
+
+
+# --------------------------------------------------------------------------- sections
+
+
+def _quiet_main(fn, argv: list[str]) -> int:
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        rc = fn(argv)
+    if rc:
+        raise RuntimeError(f"{fn.__module__} {' '.join(argv)} failed with exit code {rc}:\n{buf.getvalue()}")
+    return rc
+
+
+def section_tune_pid(out: Path, ctx: dict) -> dict:
+    from arm3dof.tuning import pid
+
+    _quiet_main(pid.main, ["--out", str(out), "--quiet"])
+    return json.loads((out / "result.json").read_text())
+
+
+def section_tune_mpc(out: Path, ctx: dict) -> dict:
+    from arm3dof.tuning import mpc
+
+    _quiet_main(mpc.main, ["--out", str(out)])
+    return json.loads((out / "result.json").read_text())
+
+
+def _ga_result(ctx: dict) -> dict:
+    if "tune-pid" not in ctx:
+        path = ctx["committed"] / "tune-pid" / "result.json"
+        if not path.exists():
+            raise CommandError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+        ctx["tune-pid"] = json.loads(path.read_text())
+    return ctx["tune-pid"]
+
+
+def _mpc_result(ctx: dict) -> dict | None:
+    if "tune-mpc" not in ctx:
+        path = ctx["committed"] / "tune-mpc" / "result.json"
+        ctx["tune-mpc"] = json.loads(path.read_text()) if path.exists() else None
+    return ctx["tune-mpc"]
+
+
+def section_thesis(out: Path, ctx: dict) -> dict:
+    from arm3dof.reports.reproduction import build_thesis
+
+    ga = _ga_result(ctx)
+    mpc = _mpc_result(ctx)
+    return build_thesis(out, ga_gains=ga["gains"], ga_fitness=ga["fitness"], sweep=mpc["sweep"] if mpc else None)
+
+
+def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
+    from arm3dof.control import MPCController, PIDController
+
+    ga = _ga_result(ctx)["gains"]
+    ctrls: dict[str, Any] = {
+        "MPC (omega0 = 7.5)": MPCController(7.5, 0.74),
+        "PIDGA (thesis gains)": PIDController(),
+        "PIDGA (our GA gains)": PIDController(kp=ga["kp"], ki=ga["ki"], kd=ga["kd"]),
+    }
+    if with_rl:
+        rl = _rl_controller(ctx)
+        if rl is not None:
+            ctrls["RL (shipped policy)"] = rl
+    return ctrls
+
+
+def _rl_controller(ctx: dict):
+    policy_dir = ctx["committed"] / "rl" / "policy"
+    try:
+        from arm3dof.agents.policy import load_policy
+    except ImportError:
+        return None
+    if not policy_dir.exists():
+        return None
+    return load_policy(policy_dir)
+
+
+EXPERIMENTS = (
+    ("step", "step", "none"),
+    ("ramp", "ramp", "none"),
+    ("sine", "sine", "none"),
+    ("disturbance", "step", "both"),
+)
+COMPARE_KEYS = (
+    ("rise_time", "max rise [s]"),
+    ("settling_time", "max settling [s]"),
+    ("overshoot", "max overshoot [%]"),
+    ("iae", "IAE [rad s]"),
+    ("peak_torque", "peak |tau| [N m]"),
+    ("rms_torque", "mean RMS tau [N m]"),
+    ("saturated_fraction", "saturated"),
+)
+
+
+def _summary(m: dict) -> dict[str, float]:
+    def jmax(key):
+        vals = [j[key] for j in m["joints"]]
+        return float("nan") if any(v is None or (isinstance(v, float) and math.isnan(v)) for v in vals) else max(vals)
+
+    return {
+        "rise_time": jmax("rise_time"),
+        "settling_time": jmax("settling_time"),
+        "overshoot": jmax("overshoot"),
+        "iae": m["iae"],
+        "peak_torque": max(abs(v) for v in m["torque"]["peak"]),
+        "rms_torque": sum(m["torque"]["rms"]) / 3.0,
+        "saturated_fraction": m["saturated_fraction"],
+    }
+
+
+def section_comparison(out: Path, ctx: dict) -> dict:
+    from arm3dof.experiments import run_experiment
+    from arm3dof.metrics import compute_metrics
+
+    out.mkdir(parents=True, exist_ok=True)
+    ctrls = _controllers(ctx)
+    results: dict[str, Any] = {}
+    parts = [
+        "# Comparison: MPC, PIDGA and RL on the same experiments\n\n",
+        "Thesis plant and nominal model, 1 ms RK4; step 5 s, ramp and sine 10 s, disturbance = step + 8 N m pulse "
+        "(5-5.5 s) + vibration noise (seed 100), 10 s. Per-joint figures are the worst joint; step metrics of the "
+        "ramp and sine runs are not defined (NaN).\n\n",
+    ]
+    for exp_name, exp, dist in EXPERIMENTS:
+        results[exp_name] = {}
+        rows = []
+        for name, c in ctrls.items():
+            m = compute_metrics(run_experiment(c, exp, disturbance=dist, seed=100))
+            s = _summary(m)
+            results[exp_name][name] = {"summary": s, "metrics": m}
+            rows.append([name] + [fmt(s[k]) for k, _ in COMPARE_KEYS])
+        parts.append(f"## {exp_name}\n\n" + md_table(["controller"] + [lab for _, lab in COMPARE_KEYS], rows) + "\n")
+    # "MPC outperforms PIDGA", metric by metric (lower is better for all of them)
+    verdict_rows = []
+    verdict = {}
+    for exp_name, _, _ in EXPERIMENTS:
+        a = results[exp_name]["MPC (omega0 = 7.5)"]["summary"]
+        for ref_name in ("PIDGA (thesis gains)", "PIDGA (our GA gains)"):
+            b = results[exp_name][ref_name]["summary"]
+            for k, lab in COMPARE_KEYS:
+                if not (math.isfinite(a[k]) and math.isfinite(b[k])):
+                    continue
+                holds = a[k] < b[k] if a[k] != b[k] else None
+                verdict[f"{exp_name}/{ref_name}/{k}"] = holds
+                verdict_rows.append(
+                    [
+                        exp_name,
+                        ref_name,
+                        lab,
+                        fmt(a[k]),
+                        fmt(b[k]),
+                        "yes" if holds else ("tie" if holds is None else "no"),
+                    ]
+                )
+    results["mpc_outperforms_pidga"] = verdict
+    n_yes = sum(1 for v in verdict.values() if v)
+    parts.append(
+        '## Does "MPC outperforms PIDGA" hold? (lower is better for every metric)\n\n'
+        f"MPC is better on {n_yes} of {len(verdict)} comparisons.\n\n"
+        + md_table(["experiment", "against", "metric", "MPC", "PIDGA", "MPC better?"], verdict_rows)
+    )
+    atomic_write_text(out / "README.md", "".join(parts))
+    write_json(out / "results.json", results)
+    return results
+
+
+def section_rl(out: Path, ctx: dict) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    rl = _rl_controller(ctx)
+    from arm3dof.experiments import run_experiment
+    from arm3dof.metrics import compute_metrics
+
+    if rl is None:
+        text = "# RL baseline\n\nNo shipped policy was found under `reports/rl/policy/`.\n"
+        atomic_write_text(out / "README.md", text)
+        write_json(out / "results.json", {"available": False})
+        return {"available": False}
+    results = {"available": True}
+    rows = []
+    for exp_name, exp, dist in EXPERIMENTS:
+        m = compute_metrics(run_experiment(rl, exp, disturbance=dist, seed=100))
+        results[exp_name] = m
+        s = _summary(m)
+        rows.append(
+            [exp_name]
+            + [fmt(s[k]) for k, _ in COMPARE_KEYS]
+            + [fmt(max(abs(j["steady_state_error"]) for j in m["joints"]))]
+        )
+    text = (
+        "# RL baseline: evaluation of the shipped policy\n\n"
+        "The shipped policy (`reports/rl/policy/`, trained by the command in `reports/rl/README.md`) run "
+        "deterministically through the same experiment code as the classical controllers.\n\n"
+        + md_table(["experiment"] + [lab for _, lab in COMPARE_KEYS] + ["max |e(T)| [rad]"], rows)
+        + "\nTraining curve and settings: [../rl/README.md](../rl/README.md).\n"
+    )
+    atomic_write_text(out / "README.md", text)
+    write_json(out / "results.json", results)
+    return results
+
+
+def section_robustness(out: Path, ctx: dict) -> dict:
+    from arm3dof.reports.robustness import build_robustness
+
+    return build_robustness(out, _controllers(ctx, with_rl=False), n_plants=ctx.get("n_plants", 1000))
+
+
+def section_index(out: Path, ctx: dict) -> dict:
+    root = out.parent if out.name == "_index" else out
+    comp = ctx.get("comparison")
+    if comp is None:
+        path = ctx["committed"] / "comparison" / "results.json"
+        comp = json.loads(path.read_text()) if path.exists() else None
+    ga = _ga_result(ctx)
+    mpc = _mpc_result(ctx)
+    lines = [
+        "# arm3dof reports\n\n",
+        "Everything here is generated by `arm3dof report` (about a minute on 2 cores; `arm3dof report --check` "
+        "regenerates into a temporary folder and compares every number with these files).\n\n",
+        "| report | what it shows |\n|---|---|\n",
+        "| [thesis/](thesis/README.md) | every table of the thesis: thesis / ours / difference, with reasons |\n",
+        "| [tune-pid/](tune-pid/report.md) | the default `tune-pid` run (PIDGA reproduction) |\n",
+        "| [tune-mpc/](tune-mpc/report.md) | the omega0 search under the torque constraint, Table 4.1 |\n",
+        "| [comparison/](comparison/README.md) | MPC vs PIDGA vs RL on step, ramp, sine, disturbance |\n",
+        "| [rl/](rl/README.md), [rl-evaluation/](rl-evaluation/README.md) | the shipped RL policy, its curve and metrics |\n",
+        "| [robustness/](robustness/README.md) | model mismatch and a 1000-plant Monte Carlo per controller |\n\n",
+        "## Headline\n\n",
+        f"- PIDGA: `tune-pid` defaults find IAE {fmt(ga['fitness'])} (thesis printed 0.5607) with Kp "
+        f"{', '.join(fmt(v) for v in ga['gains']['kp'])}, Ki {', '.join(fmt(v) for v in ga['gains']['ki'])}, "
+        f"Kd {', '.join(fmt(v) for v in ga['gains']['kd'])}.\n",
+    ]
+    if mpc:
+        lines.append(
+            f"- MPC: the largest omega0 under the 40 N m limit is {fmt(mpc['omega0'])} rad/s (thesis chose 7.5 by hand).\n"
+        )
+    if comp:
+        lines.append(
+            "\n| step | " + " | ".join(lab for _, lab in COMPARE_KEYS) + " |\n|---|" + "---|" * len(COMPARE_KEYS) + "\n"
+        )
+        for name, r in comp["step"].items():
+            lines.append(f"| {name} | " + " | ".join(fmt(r["summary"][k]) for k, _ in COMPARE_KEYS) + " |\n")
+    atomic_write_text(root / "README.md", "".join(lines))
+    return {}
+
+
+RUNNERS = {
+    "tune-pid": section_tune_pid,
+    "tune-mpc": section_tune_mpc,
+    "thesis": section_thesis,
+    "comparison": section_comparison,
+    "rl": section_rl,
+    "robustness": section_robustness,
+    "index": section_index,
+}
+SECTION_DIRS = {"rl": "rl-evaluation"}
+
+
+def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, quiet: bool = False) -> dict[str, float]:
+    """Regenerate ``only`` sections into ``out``; return the seconds each took."""
+    ctx: dict[str, Any] = {"committed": committed, "n_plants": n_plants}
+    timing: dict[str, float] = {}
+    for name in SECTIONS:
+        if name not in only:
+            continue
+        t0 = time.perf_counter()
+        target = out if name == "index" else out / SECTION_DIRS.get(name, name)
+        ctx[name] = RUNNERS[name](target, ctx)
+        timing[name] = time.perf_counter() - t0
+        if not quiet:
+            print(f"report: {name} done in {timing[name]:.1f} s", file=sys.stderr)
+    return timing
+
+
+# --------------------------------------------------------------------------- check
+
+_NUM = re.compile(r"[-+]?(?:\d+\.\d*|\.\d+|\d+)(?:[eE][-+]?\d+)?")
+
+
+def _compare_json(a: Any, b: Any, path: str, diffs: list[str]) -> None:
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in sorted(set(a) | set(b)):
+            if k in SKIP_KEYS:
+                continue
+            if k not in a or k not in b:
+                diffs.append(f"{path}.{k}: present in only one of the two")
+                continue
+            _compare_json(a[k], b[k], f"{path}.{k}", diffs)
+    elif isinstance(a, list) and isinstance(b, list):
+        if len(a) != len(b):
+            diffs.append(f"{path}: length {len(a)} != {len(b)}")
+            return
+        for i, (x, y) in enumerate(zip(a, b)):
+            _compare_json(x, y, f"{path}[{i}]", diffs)
+    elif isinstance(a, (int, float)) and isinstance(b, (int, float)) and not isinstance(a, bool):
+        if not math.isclose(a, b, rel_tol=REL_TOL, abs_tol=1e-12):
+            diffs.append(f"{path}: {b!r} (committed) != {a!r} (regenerated)")
+    elif a != b:
+        diffs.append(f"{path}: {b!r} (committed) != {a!r} (regenerated)")
+
+
+def _compare_md(new: str, old: str, path: str, diffs: list[str]) -> None:
+    new_lines, old_lines = new.splitlines(), old.splitlines()
+    if len(new_lines) != len(old_lines):
+        diffs.append(f"{path}: {len(old_lines)} lines committed, {len(new_lines)} regenerated")
+    for i, (a, b) in enumerate(zip(new_lines, old_lines)):
+        if a != b and _NUM.sub("#", a) == _NUM.sub("#", b):
+            for x, y in zip(_NUM.findall(a), _NUM.findall(b)):
+                if not math.isclose(float(x), float(y), rel_tol=REL_TOL, abs_tol=1e-12):
+                    diffs.append(f"{path}:{i + 1}: {y} (committed) != {x} (regenerated)")
+        elif a != b:
+            diffs.append(f"{path}:{i + 1}: text differs: {b!r} -> {a!r}")
+
+
+def compare_trees(new_root: Path, old_root: Path, only: list[str]) -> list[str]:
+    diffs: list[str] = []
+    for name in only:
+        if name == "index":
+            files = [Path("README.md")]
+        else:
+            sub = Path(SECTION_DIRS.get(name, name))
+            files = sorted(p.relative_to(new_root) for p in (new_root / sub).rglob("*") if p.suffix in (".json", ".md"))
+        for rel in files:
+            new_p, old_p = new_root / rel, old_root / rel
+            if not old_p.exists():
+                diffs.append(f"{rel}: not committed")
+                continue
+            if rel.suffix == ".json":
+                _compare_json(json.loads(new_p.read_text()), json.loads(old_p.read_text()), str(rel), diffs)
+            else:
+                _compare_md(new_p.read_text(), old_p.read_text(), str(rel), diffs)
+    return diffs
+
+
+# --------------------------------------------------------------------------- command
+
+
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog="arm3dof report", description=__doc__.split("\n\n")[0])
+    p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
+    p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
+    p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
+    p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    def run() -> int:
+        args = _parser().parse_args(argv)
+        if args.n_plants < 1:
+            raise CommandError(f"--n-plants must be >= 1, got {args.n_plants}")
+        only = list(dict.fromkeys(args.only or SECTIONS))
+        out = Path(args.out)
+        if args.retrain:
+            from arm3dof.agents import train
+
+            cmd = json.loads((out / "rl" / "config.json").read_text())["command"]
+            rc = train.main(cmd)
+            if rc:
+                return rc
+        if args.check:
+            if not out.exists():
+                raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
+            with tempfile.TemporaryDirectory(prefix="arm3dof-report-") as tmp:
+                build(Path(tmp), only, committed=out, n_plants=args.n_plants, quiet=args.quiet)
+                diffs = compare_trees(Path(tmp), out, only)
+            for d in diffs:
+                print(d)
+            print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
+            return 1 if diffs else 0
+        check_writable_dir(out)
+        out.mkdir(parents=True, exist_ok=True)
+        # Build beside the destination, then move each finished section into place, so an
+        # interrupted run leaves the committed reports as they were.
+        with tempfile.TemporaryDirectory(prefix=".report-", dir=out) as tmp:
+            tmp_root = Path(tmp)
+            timing = build(tmp_root, only, committed=out, n_plants=args.n_plants, quiet=args.quiet)
+            for name in only:
+                if name == "index":
+                    (tmp_root / "README.md").replace(out / "README.md")
+                    continue
+                sub = SECTION_DIRS.get(name, name)
+                dest = out / sub
+                if dest.exists():
+                    shutil.rmtree(dest)
+                (tmp_root / sub).replace(dest)
+        write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": timing})
+        if not args.quiet:
+            print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
+        return 0
+
+    return run_command("arm3dof report", run)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

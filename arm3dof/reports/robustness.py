@@ -1,0 +1,231 @@
+"""Robustness beyond the thesis: model error and disturbance, which it claims but never tests.
+
+(a) Controllers whose feedback linearization uses the thesis model, run on the physically
+    consistent rigid-body plant (step and disturbance case).
+(b) Monte Carlo: ``n_plants`` thesis-model plants per controller with link masses and the
+    payload pulse amplitude each scaled by U(0.7, 1.3), viscous and Coulomb friction by
+    U(0.5, 1.5), payload pulse + vibration noise on (one noise realisation per plant), all
+    drawn from one seed; every controller sees the same plants and noise (common random
+    numbers). The nominal model of every controller stays the thesis's default.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm3dof._io import atomic_write_text, write_json
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
+from arm3dof.model import ArmParams, ThesisModel
+from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
+from arm3dof.model.reference import THESIS_TARGET
+from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure, summary_stats
+from arm3dof.simulation import simulate_batch
+
+#: The specification a plant must meet (disturbance case, 10 s)
+SPEC = {"final_error_max": 0.05, "overshoot_max": 100.0}
+SPEC_TEXT = (
+    "|e(10 s)| <= 0.05 rad on every joint (the RL baseline's acceptance bound), overshoot <= 100 % on every joint "
+    "(the nominal disturbance case reaches 68 % from the pulse), no commanded torque beyond 40 N m, no divergence"
+)
+
+
+# Feedback linearization cancels the nominal viscous friction Fv qd. On a plant with less
+# friction the surplus (Fv_nom - Fv) qd acts as negative damping; on joint 3 (inertia
+# m33 = m3 a3^2 / 3, nearly decoupled) the loop qdd = chi + (Fv_nom - Fv)/m33 qd loses its
+# damping when (Fv_nom - Fv)/m33 > beta, i.e. below this viscous factor for MPC at 7.5 rad/s.
+_M33 = ArmParams().m3 * ArmParams().a3 ** 2 / 3
+VISCOUS_CRITICAL = 1.0 - 2.0 * 0.74 * 7.5 * _M33 / ArmParams().viscous
+
+
+def draw_plants(n: int, seed: int) -> tuple[list[ThesisModel], np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    base = ArmParams()
+    mass = rng.uniform(0.7, 1.3, size=(n, 3))
+    payload = rng.uniform(0.7, 1.3, size=n)
+    friction = rng.uniform(0.5, 1.5, size=(n, 2))
+    plants = [
+        ThesisModel(
+            base.replace(
+                m1=base.m1 * mass[i, 0],
+                m2=base.m2 * mass[i, 1],
+                m3=base.m3 * mass[i, 2],
+                viscous=base.viscous * friction[i, 0],
+                coulomb=base.coulomb * friction[i, 1],
+            )
+        )
+        for i in range(n)
+    ]
+    seconds, dt = 10.0, 1e-3
+    t = np.arange(round(seconds / dt) + 1) * dt
+    noise = BandLimitedWhiteNoise()
+    n_samples = int(np.floor(t[-1] / noise.sample_time + 1e-9)) + 1
+    pulse = PayloadPulse()(t)  # (n_t, 3) of 8 N m
+    tables = np.empty((n, t.size, 3))
+    for i in range(n):
+        tables[i] = payload[i] * pulse + noise.at(t, noise.samples(n_samples, rng))
+    draws = np.column_stack([mass, payload, friction])
+    return plants, tables, draws
+
+
+def monte_carlo(controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict[str, dict]:
+    plants, tables, draws = draw_plants(n_plants, seed)
+    nominal = ThesisModel()
+    step = np.abs(np.asarray(THESIS_TARGET))
+    out: dict[str, dict] = {}
+    for name, ctrl in controllers.items():
+        ctrl = ctrl if ctrl.model is not None else _with_nominal(ctrl, nominal)
+        b = simulate_batch([ctrl] * n_plants, plant=plants, seconds=10.0, disturbance_tables=tables)
+        overshoot = np.maximum(0.0, (b.peak_excursion - step) / step * 100.0)
+        settling = b.last_outside_band + 1e-3
+        peak = b.tau_peak_abs.max(axis=1)
+        ok = (
+            np.all(np.abs(b.final_error) <= SPEC["final_error_max"], axis=1)
+            & np.all(overshoot <= SPEC["overshoot_max"], axis=1)
+            & (b.saturated_fraction == 0)
+            & ~b.diverged
+        )
+        out[name] = {
+            "iae": b.iae,
+            "overshoot": overshoot.max(axis=1),
+            "settling_time": settling.max(axis=1),
+            "peak_torque": peak,
+            "saturated_fraction": b.saturated_fraction,
+            "diverged": b.diverged,
+            "meets_spec": ok,
+            "viscous_factor": draws[:, 4],
+        }
+    return out
+
+
+def _with_nominal(ctrl, nominal):
+    import dataclasses
+
+    return dataclasses.replace(ctrl, model=nominal)
+
+
+def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Any] = {"config": {"n_plants": n_plants, "seed": seed, "spec": SPEC, "spec_text": SPEC_TEXT}}
+    # (a) model mismatch: thesis-model controllers on the rigid-body plant
+    mismatch_rows = []
+    mismatch = {}
+    nominal = ThesisModel()
+    for name, ctrl in controllers.items():
+        c = _with_nominal(ctrl, nominal)
+        for case, dist in (("step", "none"), ("disturbance", "both")):
+            for plant in ("thesis", "rigid_body"):
+                m = compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100))
+                mismatch[f"{name}/{case}/{plant}"] = m
+                mismatch_rows.append(
+                    [
+                        name,
+                        case,
+                        plant,
+                        fmt(m["iae"]),
+                        fmt(max(j["overshoot"] for j in m["joints"])),
+                        fmt(max(j["settling_time"] for j in m["joints"])),
+                        fmt(max(abs(j["steady_state_error"]) for j in m["joints"])),
+                        fmt(max(abs(v) for v in m["torque"]["peak"])),
+                    ]
+                )
+    results["model_mismatch"] = mismatch
+    mc = monte_carlo(controllers, n_plants, seed)
+    rows = []
+    summary = {}
+    for name, r in mc.items():
+        s = {k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
+        s["share_meeting_spec"] = float(np.mean(r["meets_spec"]))
+        s["share_saturating"] = float(np.mean(r["saturated_fraction"] > 0))
+        s["diverged"] = int(np.sum(r["diverged"]))
+        low = r["viscous_factor"] < VISCOUS_CRITICAL
+        s["share_meeting_spec_viscous_below_critical"] = (
+            float(np.mean(r["meets_spec"][low])) if low.any() else float("nan")
+        )
+        s["share_meeting_spec_viscous_above_critical"] = (
+            float(np.mean(r["meets_spec"][~low])) if (~low).any() else float("nan")
+        )
+        summary[name] = s
+        for k in ("iae", "overshoot", "settling_time", "peak_torque"):
+            rows.append([name, k, fmt(s[k]["p5"]), fmt(s[k]["median"]), fmt(s[k]["p95"]), fmt(s[k]["max"])])
+    results["monte_carlo"] = summary
+    share_rows = [
+        [
+            n,
+            f"{100 * s['share_meeting_spec']:.1f} %",
+            f"{100 * s['share_meeting_spec_viscous_above_critical']:.1f} %",
+            f"{100 * s['share_meeting_spec_viscous_below_critical']:.1f} %",
+            f"{100 * s['share_saturating']:.1f} %",
+            str(s["diverged"]),
+        ]
+        for n, s in summary.items()
+    ]
+
+    plt = plt_agg()
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.4))
+    for ax, key, label in zip(
+        axes,
+        ("iae", "overshoot", "settling_time", "peak_torque"),
+        ("IAE [rad s]", "max overshoot [%]", "max settling time [s]", "peak |tau| [N m]"),
+    ):
+        for name, r in mc.items():
+            v = r[key][np.isfinite(r[key])]
+            ax.hist(v, bins=40, histtype="step", label=name)
+        ax.set_xlabel(label)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"Monte Carlo over {n_plants} perturbed plants (disturbance on)")
+    fig.tight_layout()
+    save_figure(fig, out / "monte_carlo.png")
+
+    text = (
+        "# Robustness (beyond the thesis)\n\n"
+        "The thesis claims robustness but never tests it. Every controller linearizes with the thesis model at its "
+        "default parameters.\n\n"
+        "## (a) Model mismatch: thesis-model controllers on the rigid-body plant\n\n"
+        "Step from rest to (pi/2, -pi/6, -pi/4); 'disturbance' adds the 8 N m pulse (5-5.5 s) and noise (seed 100), 10 s.\n\n"
+        + md_table(
+            [
+                "controller",
+                "case",
+                "plant",
+                "IAE",
+                "max overshoot [%]",
+                "max settling [s]",
+                "max |e(T)| [rad]",
+                "peak |tau| [N m]",
+            ],
+            mismatch_rows,
+        )
+        + f"\n## (b) Monte Carlo: {n_plants} plants per controller, seed {seed}\n\n"
+        "Link masses and payload pulse amplitude x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + "
+        "noise on, 10 s; the same plants and noise for every controller. Overshoot and settling time are the kernel's "
+        "sample-based estimates (largest excursion past the target; last sample outside the 2 % band, plus one step).\n\n"
+        + md_table(["controller", "metric", "p5", "median", "p95", "max"], rows)
+        + f"\nSpecification: {SPEC_TEXT}.\n\n"
+        + md_table(
+            [
+                "controller",
+                "plants meeting the spec",
+                f"... viscous factor >= {VISCOUS_CRITICAL:.3f}",
+                f"... viscous factor < {VISCOUS_CRITICAL:.3f}",
+                "plants saturating",
+                "diverged",
+            ],
+            share_rows,
+        )
+        + "\n**Finding.** Feedback linearization cancels the *nominal* viscous friction 2.66 qd. On a plant with less "
+        "friction the surplus acts as negative damping; on joint 3 (inertia m33 = m3 a3^2/3 = "
+        f"{_M33:.4f} kg m^2) the MPC loop qdd = chi + (Fv_nom - Fv)/m33 qd loses all damping once "
+        f"(Fv_nom - Fv)/m33 > beta = 11.1 /s, i.e. for a viscous factor below {VISCOUS_CRITICAL:.3f}: those plants "
+        "oscillate into saturation and wander off target. Over-estimating friction is far more dangerous "
+        "than under-estimating it. Neither controller has integral action worth the name (MPC none, "
+        "PIDGA Ki <= 0.3), so mass errors leave steady-state gravity errors; the spec's 0.05 rad allows for that.\n"
+        + "\n![Monte Carlo distributions](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
+    )
+    atomic_write_text(out / "README.md", text)
+    write_json(out / "results.json", results)
+    return results
