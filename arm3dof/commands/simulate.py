@@ -216,24 +216,24 @@ def _summary(doc: dict[str, Any]) -> str:
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     # Validate everything before simulating or writing anything.
+    from arm3dof._io import dumps_json
+    from arm3dof.control import describe_controller
+    from arm3dof.experiments import experiment_kwargs, run_experiment
+    from arm3dof.metrics import compute_metrics
+
     controller = _controller(args)
     experiment, target = _experiment(args)
+    plant = args.model if args.plant is None else args.plant
+    kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
+    if round(kw["seconds"] / args.dt) < 1:
+        raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
     out = None if args.out is None else check_writable_dir(args.out)
     if out is not None:
         try:
             out.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
             raise CommandError(f"cannot create --out {str(out)!r}: {exc.strerror or exc}") from None
-    plant = args.model if args.plant is None else args.plant
 
-    from arm3dof._io import dumps_json
-    from arm3dof.control import describe_controller
-    from arm3dof.experiments import experiment_kwargs, run_experiment
-    from arm3dof.metrics import compute_metrics
-
-    kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
-    if kw["seconds"] < args.dt:
-        raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
     result = run_experiment(
         controller,
         experiment,
