@@ -195,7 +195,7 @@ def run_experiment(
     --------
     >>> from arm3dof.control import MPCController
     >>> res = run_experiment(MPCController(omega0=7.5, xi=0.74), "step")
-    >>> res.t[-1], [round(v, 4) for v in res.tau[0]]
+    >>> float(res.t[-1]), [round(float(v), 4) for v in res.tau[0]]
     (5.0, [22.3378, -8.4406, 2.1466])
     """
     kw = experiment_kwargs(experiment, disturbance=disturbance, seconds=seconds, target=target)
