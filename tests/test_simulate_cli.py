@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -113,6 +114,19 @@ def test_text_summary(capsys):
     assert "MPC omega0=7.5" in text and "IAE" in text and "22.34" in text
 
 
+def test_help_returns_0(capsys):
+    assert simulate.main(["--help"]) == 0
+    assert "--omega0" in capsys.readouterr().out
+
+
+def test_diverged_run_exits_1(capsys):
+    doc_rc = simulate.main(
+        ["--json", "--controller", "none", "--torque", "40", "40", "40", "--seconds", "60", "--dt", "0.01"]
+    )
+    doc = json.loads(capsys.readouterr().out)
+    assert doc_rc == 1 and doc["diverged"] is True and doc["iae"] is None
+
+
 def test_dispatch_through_arm3dof_cli(capsys):
     assert cli.main(["simulate", "--json", "--seconds", "0.5"]) == 0
     assert json.loads(capsys.readouterr().out)["run"]["seconds"] == 0.5
@@ -153,8 +167,6 @@ def test_bad_values_exit_2_with_one_line(argv, match, tmp_path, capsys):
     assert err.out == ""
     lines = err.err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("arm3dof simulate")
-    import re
-
     assert re.search(match, lines[0]), lines[0]
     assert not out.exists()  # nothing written
 
@@ -170,16 +182,10 @@ def test_bad_gains_files(tmp_path, capsys):
         path.write_text(text)
         assert simulate.main(["--controller", "pid", "--gains", str(path)]) == 2
         err = capsys.readouterr().err.strip()
-        assert len(err.splitlines()) == 1 and re_search(match, err), err
+        assert len(err.splitlines()) == 1 and re.search(match, err), err
     path.write_text(json.dumps({"gains": {"kp": [1, 2, 3], "ki": [0, 0, 0], "kd": [1, 1, 1]}}))
     assert simulate.main(["--controller", "pid", "--gains", str(path), "--kp", "1", "1", "1"]) == 2
     assert "--gains cannot be combined with --kp" in capsys.readouterr().err
-
-
-def re_search(pattern: str, text: str) -> bool:
-    import re
-
-    return re.search(pattern, text) is not None
 
 
 def test_out_not_a_directory(tmp_path, capsys):

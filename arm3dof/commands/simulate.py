@@ -13,7 +13,7 @@ Examples::
 ``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
 ``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
-written.
+written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
 """
 
 from __future__ import annotations
@@ -272,7 +272,10 @@ def _run(argv: list[str] | None) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``arm3dof simulate``; returns the exit code (2 for bad input)."""
-    return run_command(PROG, lambda: _run(argv))
+    try:
+        return run_command(PROG, lambda: _run(argv))
+    except SystemExit as exc:  # --help
+        return exc.code if isinstance(exc.code, int) else 0
 
 
 if __name__ == "__main__":  # pragma: no cover
