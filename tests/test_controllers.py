@@ -254,3 +254,21 @@ def test_sampled_law_matches_kernel_controller():
         SampledLaw(MPCController(), 0.0)
     with pytest.raises(TypeError, match="kernel controller"):
         SampledLaw(object(), 1e-3)  # type: ignore[arg-type]
+
+
+def test_parameter_mismatch_in_the_nominal_model():
+    """Link 3 twice as heavy as the controller assumes: the MPC law (no integral action) keeps
+    a gravity-induced offset; PID with enough integral gain integrates it away (the thesis's
+    Table 5.1 Ki, at most 0.3, would take minutes)."""
+    from arm3dof.model import ArmParams
+
+    plant = ThesisModel(ArmParams().replace(m3=1.0))
+    exact = run_experiment(MPCController(), "step")
+    off = run_experiment(MPCController(model=ThesisModel()), "step", plant=plant)
+    np.testing.assert_allclose(off.tau[0], exact.tau[0], rtol=1e-14)  # tau(0) from the nominal model
+    assert np.max(np.abs(off.q - exact.q)) > 1e-2
+    assert abs(off.error[-1, 0]) < 1e-5  # joint 1 carries no gravity
+    assert np.min(np.abs(off.error[-1, 1:])) > 0.05
+    pid = PIDController(kp=60.0, ki=50.0, kd=10.0, model=ThesisModel())
+    pid = run_experiment(pid, "step", plant=plant, seconds=10.0)
+    assert np.max(np.abs(pid.error[-1])) < np.min(np.abs(off.error[-1, 1:])) / 5

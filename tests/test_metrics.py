@@ -263,3 +263,12 @@ def test_payload_disturbance_unsettles_and_recovers():
     for jm in m["joints"]:
         assert 5.0 < jm["settling_time"] < 10.0
         assert abs(jm["steady_state_error"]) < 1e-3
+
+
+def test_result_exports(tmp_path):
+    res = run_experiment(MPCController(), "step", seconds=0.1)
+    df = res.to_pandas()
+    assert df.shape == (101, 21) and df.index.name == "t"
+    res.to_npz(tmp_path / "run.npz")
+    with np.load(tmp_path / "run.npz") as data:
+        np.testing.assert_array_equal(data["tau_1"], res.tau[:, 0])
