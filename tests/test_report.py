@@ -1,0 +1,56 @@
+"""`arm3dof report`: committed numbers still reproduced, determinism, the checker itself."""
+
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from arm3dof.reports import build
+
+REPORTS = Path(__file__).resolve().parents[1] / "reports"
+needs_reports = pytest.mark.skipif(not (REPORTS / "thesis" / "results.json").exists(), reason="reports/ not generated")
+
+
+@needs_reports
+def test_committed_thesis_report_is_reproduced(capsys):
+    rc = build.main(["--only", "thesis", "--check", "--quiet"])
+    out = capsys.readouterr().out
+    assert rc == 0, out
+    assert "0 difference(s)" in out
+
+
+@needs_reports
+def test_two_regenerations_are_byte_identical(tmp_path):
+    a, b = tmp_path / "a", tmp_path / "b"
+    build.build(a, ["thesis"], committed=REPORTS, quiet=True)
+    build.build(b, ["thesis"], committed=REPORTS, quiet=True)
+    for p in sorted((a / "thesis").glob("*")):
+        if p.suffix in (".md", ".json"):
+            assert p.read_bytes() == (b / "thesis" / p.name).read_bytes(), p.name
+
+
+@needs_reports
+def test_checker_catches_a_changed_number(tmp_path):
+    shutil.copytree(REPORTS / "thesis", tmp_path / "thesis")
+    path = tmp_path / "thesis" / "results.json"
+    doc = json.loads(path.read_text())
+    doc["mpc_parameters"]["alpha"] *= 1.001
+    path.write_text(json.dumps(doc))
+    diffs = build.compare_trees(REPORTS, tmp_path, ["thesis"])
+    assert any("mpc_parameters.alpha" in d for d in diffs)
+    md = tmp_path / "thesis" / "README.md"
+    md.write_text(md.read_text().replace("22.3378", "22.3379", 1))
+    diffs = build.compare_trees(REPORTS, tmp_path, ["thesis"])
+    assert any("22.3379" in d for d in diffs)
+
+
+def test_bad_section_exits_2(capsys):
+    assert build.main(["--only", "everything"]) == 2
+    err = capsys.readouterr().err
+    assert "invalid choice" in err and len(err.strip().splitlines()) == 1
+
+
+def test_bad_n_plants_exits_2(capsys):
+    assert build.main(["--n-plants", "0", "--check"]) == 2
+    assert "--n-plants" in capsys.readouterr().err
