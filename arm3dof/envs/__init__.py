@@ -1,9 +1,53 @@
-"""Gymnasium environments (registered by string entry point; importing this is cheap)."""
+"""Gymnasium environments (registered by string entry point; importing this is cheap).
+
+* ``Arm3DOF-v0``: :class:`arm3dof.envs.arm.Arm3DOFEnv` (its docstring documents the
+  spaces, the reward and every argument), ``max_episode_steps=500`` (5 s of 10 ms steps).
+* Native vector environment: :class:`arm3dof.envs.vector.Arm3DOFVectorEnv`, through
+  ``gym.make_vec("Arm3DOF-v0", num_envs, vectorization_mode="vector_entry_point")``.
+* :class:`arm3dof.envs.wrappers.FeedbackLinearizationWrapper`: actions as the synthetic
+  control chi (feedback linearization with a nominal model).
+* :class:`arm3dof.envs.wrappers.PolicyController`: a policy of the environment as a
+  sampled controller of :func:`arm3dof.simulate` (same transitions as the environment).
+
+The classes are imported on first use (``from arm3dof.envs import Arm3DOFEnv``), so that
+``import arm3dof`` does not load numba kernels it may never need.
+"""
 
 from __future__ import annotations
+
+from typing import Any
+
+ENV_ID = "Arm3DOF-v0"
+MAX_EPISODE_STEPS = 500  # the default episode: 5 s of 10 ms control steps
+
+_LAZY = {
+    "Arm3DOFEnv": "arm3dof.envs.arm",
+    "RewardWeights": "arm3dof.envs.arm",
+    "Arm3DOFVectorEnv": "arm3dof.envs.vector",
+    "FeedbackLinearizationWrapper": "arm3dof.envs.wrappers",
+    "PolicyController": "arm3dof.envs.wrappers",
+}
+
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", *_LAZY, "register_envs"]
 
 
 def register_envs() -> None:
     """Register ``Arm3DOF-v0`` (idempotent). Called on ``import arm3dof``."""
-    # Filled in by the environment issue.
-    return None
+    from gymnasium.envs.registration import register, registry
+
+    if ENV_ID in registry:
+        return
+    register(
+        id=ENV_ID,
+        entry_point="arm3dof.envs.arm:Arm3DOFEnv",
+        vector_entry_point="arm3dof.envs.vector:Arm3DOFVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+    )
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

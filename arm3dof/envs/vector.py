@@ -1,0 +1,176 @@
+"""The native vector environment of ``Arm3DOF-v0``: every sub-environment in one compiled call."""
+
+from __future__ import annotations
+
+import copy
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode
+from gymnasium.vector.utils import batch_space
+
+from arm3dof.envs import _kernels as E
+from arm3dof.envs.arm import Arm3DOFEnv
+
+__all__ = ["Arm3DOFVectorEnv"]
+
+_F32 = np.dtype(np.float32)
+_F64 = np.dtype(np.float64)
+# Info keys of a step, with their columns in the kernel's output.
+_STEP_KEYS = (
+    ("reward_tracking", E.O_TRACKING),
+    ("reward_tracking_abs", E.O_TRACKING_ABS),
+    ("reward_velocity", E.O_VELOCITY),
+    ("reward_effort", E.O_EFFORT),
+    ("reward_termination", E.O_TERMINATION),
+)
+
+
+class Arm3DOFVectorEnv(gym.vector.VectorEnv):
+    """``num_envs`` copies of :class:`~arm3dof.envs.arm.Arm3DOFEnv` stepped by one parallel kernel.
+
+    ``gym.make_vec("Arm3DOF-v0", num_envs=64, vectorization_mode="vector_entry_point",
+    **kwargs)`` builds it; ``kwargs`` are those of :class:`Arm3DOFEnv` (``render_mode``
+    ``"rgb_array"`` only), and ``max_episode_steps`` (which ``make_vec`` passes from the
+    registration, 500) truncates episodes as ``TimeLimit`` does for a single environment.
+    ``parallel=True`` spreads the sub-environments over numba's threads: faster on idle
+    cores, but on an oversubscribed machine numba's OpenMP layer can be many times slower
+    than one thread (``OMP_WAIT_POLICY=passive`` avoids that), hence the serial default.
+
+    Sub-environment i behaves exactly as a single environment made with the same
+    arguments and reset with seed ``seed + i`` (an ``int`` seed) or ``seed[i]`` (a list)
+    and stepped with the same actions: same observations, rewards, terminations,
+    truncations and info values, bit for bit. Each sub-environment keeps its own random
+    generator, and episodes restart in Gymnasium's default ``AutoresetMode.NEXT_STEP``:
+    the step after an episode ends resets that sub-environment (its action is ignored,
+    its reward is 0) and returns the first observation of the new episode.
+
+    ``infos`` follow Gymnasium's vector convention: each key of the single environment's
+    info maps to an array over the sub-environments and ``"_key"`` to a boolean mask of
+    the sub-environments that have it (step keys are absent for those that were reset).
+    ``reset(options={"reset_mask": mask, ...})`` resets only the masked ones; other
+    options go to every reset sub-environment.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(
+        self, num_envs: int = 1, *, max_episode_steps: int | None = None, parallel: bool = False, **kwargs: Any
+    ) -> None:
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if kwargs.get("render_mode") not in (None, "rgb_array"):
+            raise ValueError(f"the vector environment renders only 'rgb_array', got {kwargs['render_mode']!r}")
+        first = Arm3DOFEnv(**kwargs)
+        self.envs = [first] + [copy.deepcopy(first) for _ in range(int(num_envs) - 1)]
+        self.num_envs = int(num_envs)
+        self.render_mode = first.render_mode
+        self.metadata = {**self.metadata, "render_fps": first.metadata["render_fps"]}
+        self.single_observation_space = first.observation_space
+        self.single_action_space = first.action_space
+        self.observation_space = batch_space(first.observation_space, self.num_envs)
+        self.action_space = batch_space(first.action_space, self.num_envs)
+        steps = first.max_episode_steps
+        if max_episode_steps is not None:
+            if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)):
+                raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+            if max_episode_steps < 1:
+                raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
+            steps = min(steps, int(max_episode_steps))
+        self.max_episode_steps = steps
+        self._cfg = first._cfg.copy()
+        self._cfg[E.C_TRUNC] = steps
+        # One array per kind of state, the sub-environments working on views of it, so
+        # that their own reset code fills the batch in place.
+        self._st = np.stack([env._st for env in self.envs])
+        self._ref = np.stack([env._ref for env in self.envs])
+        self._dist = np.stack([env._dist for env in self.envs])
+        for i, env in enumerate(self.envs):
+            env._st, env._ref, env._dist = self._st[i], self._ref[i], self._dist[i]
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        if not isinstance(parallel, bool):
+            raise ValueError(f"parallel must be True or False, got {parallel!r}")
+        self.parallel = parallel
+        self._kernel = E.vec_step_parallel if parallel else E.vec_step
+
+    def reset(
+        self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(f"expected {n} seeds, got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=np.bool_)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},), got {mask!r}")
+        obs = np.empty((n, E.OBS_SIZE), dtype=np.float32)
+        times = np.zeros(n)
+        ee = np.zeros((n, 3))
+        for i in range(n):
+            env = self.envs[i]
+            if mask[i]:
+                obs[i], info = env.reset(seed=seeds[i], options=options)
+                ee[i] = info["ee_position"]
+                self._autoreset[i] = False
+            else:
+                obs[i] = env._observe()
+        infos = {"time": times, "_time": mask.copy(), "ee_position": ee, "_ee_position": mask.copy()}
+        return obs, infos
+
+    def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        n = self.num_envs
+        a = actions if type(actions) is np.ndarray else np.asarray(actions, dtype=np.float64)
+        if a.shape != (n, 3):
+            raise ValueError(f"actions must have shape ({n}, 3), got shape {a.shape}")
+        if a.dtype is not _F64 and a.dtype is not _F32:
+            a = a.astype(np.float64)
+        restart = self._autoreset
+        stepped = ~restart
+        obs = np.empty((n, E.OBS_SIZE), dtype=np.float32)
+        out = np.empty((n, E.OUT_SIZE))
+        codes = np.empty(n, dtype=np.int64)
+        if self._kernel(self._cfg, self._st, a, self._ref, self._dist, stepped, obs, out, codes) < 0:
+            raise ValueError(f"actions must be finite, got {actions!r} (the state is unchanged)")
+        for i in np.flatnonzero(restart):
+            obs[i], info = self.envs[i].reset()
+            out[i] = 0.0
+            out[i, E.O_EE : E.O_EE + 3] = info["ee_position"]
+        terminated = (codes & E.TERMINATED) != 0
+        truncated = (codes & E.TRUNCATED) != 0
+        self._autoreset = terminated | truncated
+        infos: dict[str, Any] = {}
+        for key, col in _STEP_KEYS:
+            infos[key] = out[:, col]
+            infos["_" + key] = stepped.copy()
+        infos["tau"] = out[:, E.O_TAU : E.O_TAU + 3]
+        infos["_tau"] = stepped.copy()
+        infos["disturbance"] = out[:, E.O_DIST : E.O_DIST + 3]
+        infos["_disturbance"] = stepped.copy()
+        infos["ee_position"] = out[:, E.O_EE : E.O_EE + 3]
+        infos["_ee_position"] = np.ones(n, dtype=np.bool_)
+        infos["time"] = out[:, E.O_TIME]
+        infos["_time"] = np.ones(n, dtype=np.bool_)
+        infos["runaway"] = terminated.copy()
+        infos["_runaway"] = stepped
+        return obs, out[:, E.O_REWARD].copy(), terminated, truncated, infos
+
+    def render(self) -> tuple[np.ndarray | None, ...] | None:
+        if self.render_mode is None:
+            gym.logger.warn("You are calling render method without specifying any render mode.")
+            return None
+        return tuple(env.render() for env in self.envs)
+
+    def close_extras(self, **kwargs: Any) -> None:
+        for env in self.envs:
+            env.close()
