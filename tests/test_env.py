@@ -14,7 +14,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env as gym_check_env
 
 import arm3dof
-from arm3dof.envs import Arm3DOFEnv, Arm3DOFVectorEnv, FeedbackLinearizationWrapper, PolicyController, RewardWeights
+from arm3dof.envs import Arm3DOFEnv, Arm3DOFVectorEnv, FeedbackLinearizationWrapper, RewardWeights, SampledPolicy
 
 ENV_ID = "Arm3DOF-v0"
 TERMS = ("reward_tracking", "reward_tracking_abs", "reward_velocity", "reward_effort", "reward_termination")
@@ -402,7 +402,7 @@ def _pd_policy(obs):
 
 
 @pytest.mark.parametrize("wrap", [False, True])
-def test_policy_controller_in_simulate_reproduces_the_rollout(wrap):
+def test_sampled_policy_in_simulate_reproduces_the_rollout(wrap):
     kwargs = {"model": "thesis", "disturbance": "both", "episode_seconds": 1.0, "max_episode_steps": 100}
     env = gym.make(ENV_ID, **kwargs)
     if wrap:
@@ -412,9 +412,7 @@ def test_policy_controller_in_simulate_reproduces_the_rollout(wrap):
     for _ in range(100):
         obs, *_ = env.step(_pd_policy(obs))
         qs.append(env.unwrapped.q)
-    result = arm3dof.simulate(
-        PolicyController(_pd_policy, env), plant="thesis", disturbance="both", seconds=1.0, seed=5
-    )
+    result = arm3dof.simulate(SampledPolicy(_pd_policy, env), plant="thesis", disturbance="both", seconds=1.0, seed=5)
     assert np.array_equal(np.array(qs), result.q[10::10])
 
 

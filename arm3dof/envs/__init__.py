@@ -6,7 +6,7 @@
   ``gym.make_vec("Arm3DOF-v0", num_envs, vectorization_mode="vector_entry_point")``.
 * :class:`arm3dof.envs.wrappers.FeedbackLinearizationWrapper`: actions as the synthetic
   control chi (feedback linearization with a nominal model).
-* :class:`arm3dof.envs.wrappers.PolicyController`: a policy of the environment as a
+* :class:`arm3dof.envs.wrappers.SampledPolicy`: a policy of the environment as a
   sampled controller of :func:`arm3dof.simulate` (same transitions as the environment).
 
 The classes are imported on first use (``from arm3dof.envs import Arm3DOFEnv``), so that
@@ -25,7 +25,7 @@ _LAZY = {
     "RewardWeights": "arm3dof.envs.arm",
     "Arm3DOFVectorEnv": "arm3dof.envs.vector",
     "FeedbackLinearizationWrapper": "arm3dof.envs.wrappers",
-    "PolicyController": "arm3dof.envs.wrappers",
+    "SampledPolicy": "arm3dof.envs.wrappers",
 }
 
 __all__ = ["ENV_ID", "MAX_EPISODE_STEPS", *_LAZY, "register_envs"]

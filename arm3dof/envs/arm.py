@@ -225,7 +225,7 @@ class Arm3DOFEnv(gym.Env):
 
     See also `arm3dof.envs.FeedbackLinearizationWrapper` (chi actions on any stack of
     wrappers), `arm3dof.envs.Arm3DOFVectorEnv` (the batched native vector env) and
-    `arm3dof.envs.PolicyController` (a policy run through `arm3dof.simulate`, using the
+    `arm3dof.envs.SampledPolicy` (a policy run through `arm3dof.simulate`, using the
     methods `observation(q, qd, r, rd)` and `command_torque(action, q, qd)`).
 
     ## Version History
@@ -396,7 +396,7 @@ class Arm3DOFEnv(gym.Env):
         """The observation ``step`` returns at joint state (q, qd) with reference (r, rd).
 
         For running a policy outside the environment (e.g. through :func:`arm3dof.simulate`
-        with :class:`arm3dof.envs.PolicyController`): float32, clipped to the bounds.
+        with :class:`arm3dof.envs.SampledPolicy`): float32, clipped to the bounds.
         """
         x = np.concatenate([np.asarray(v, dtype=np.float64).reshape(3) for v in (q, qd, r, rd)])
         x = np.nan_to_num(x, nan=0.0)

@@ -10,7 +10,7 @@ import numpy as np
 from arm3dof.envs.arm import CHI_LIMIT, Arm3DOFEnv, _positive
 from arm3dof.model.dynamics import ArmModel, make_model
 
-__all__ = ["FeedbackLinearizationWrapper", "PolicyController"]
+__all__ = ["FeedbackLinearizationWrapper", "SampledPolicy"]
 
 
 class FeedbackLinearizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
@@ -84,7 +84,7 @@ class FeedbackLinearizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs)
             base._cfg = saved
 
 
-class PolicyController:
+class SampledPolicy:
     """A policy of ``Arm3DOF-v0`` as an :class:`arm3dof.simulation.SampledController`.
 
     So that a trained agent runs through :func:`arm3dof.simulate` (and so through the same
@@ -109,7 +109,7 @@ class PolicyController:
             raise TypeError(f"policy must be callable (obs -> action), got {policy!r}")
         base = env.unwrapped
         if not isinstance(base, Arm3DOFEnv):
-            raise TypeError(f"PolicyController needs an Arm3DOFEnv underneath, got {type(base).__name__}")
+            raise TypeError(f"SampledPolicy needs an Arm3DOFEnv underneath, got {type(base).__name__}")
         self.policy = policy
         self.env = base
         self.control_period = base.control_period
