@@ -1,0 +1,322 @@
+"""``tune-pid``'s report: ``report.md`` and its PNG figures, built in memory.
+
+Every file is returned as bytes so that the command can write the whole set at once
+(see :func:`arm3dof.tuning.pid.write_outputs`).
+"""
+
+from __future__ import annotations
+
+import io
+from typing import Any
+
+import numpy as np
+
+from arm3dof.control import THESIS_PID_GAINS, PIDController
+from arm3dof.reports import thesis_values as TV
+from arm3dof.reports.common import fmt, md_table
+from arm3dof.simulation import SimulationResult, simulate
+from arm3dof.tuning._pid_ga import TunePIDConfig, TunePIDResult
+
+__all__ = ["FIGURES", "STEP_WINDOW", "build_report", "response_runs"]
+
+#: [s] time shown in the response figures of a step (the transient is over by then)
+STEP_WINDOW = 2.0
+
+#: figure file -> what it shows
+FIGURES = {
+    "fitness.png": "best and mean cost per generation",
+    "joints.png": "joint angles, tuned vs Table 5.1 gains",
+    "torques.png": "applied torques, tuned vs Table 5.1 gains",
+    "chi.png": "synthetic control chi, tuned vs Table 5.1 gains",
+}
+
+
+def response_runs(config: TunePIDConfig, gains: dict[str, Any]) -> dict[str, SimulationResult]:
+    """Recorded runs of the tuned and the Table 5.1 gains on the tuning experiment."""
+    from arm3dof.model.disturbance import make_disturbance
+
+    dist = make_disturbance(config.disturbance)
+    kw = {
+        "plant": config.model,
+        "reference": config.reference,
+        "disturbance": dist,
+        "seconds": config.horizon,
+        "dt": config.dt,
+        "seed": config.noise_seed if dist.is_random else None,
+    }
+    return {
+        "tuned": simulate(PIDController(**gains), **kw),
+        "thesis": simulate(PIDController(**THESIS_PID_GAINS), **kw),
+    }
+
+
+def _png(fig) -> bytes:
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    images: dict[str, bytes] = {}
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    gens = np.arange(len(result.history_best))
+    ax.semilogy(gens, result.history_best, "-", lw=1.5, label="best")
+    ax.semilogy(gens, result.history_mean, ":", lw=1.2, label="mean")
+    if result.config.objective == "iae":
+        ax.axhline(TV.PIDGA_FITNESS, color="0.5", ls="--", lw=0.8, label="thesis 0.5607")
+    ax.set_xlabel("generation")
+    ax.set_ylabel(f"cost ({result.config.objective.upper()})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(f"pygad, population {result.config.population}, seed {result.config.seed}", fontsize="small")
+    fig.tight_layout()
+    images["fitness.png"] = _png(fig)
+
+    panels = (
+        ("joints.png", "q", "joint angle [rad]", True),
+        ("torques.png", "tau", "applied torque [N m]", False),
+        ("chi.png", "chi", "chi [rad/s^2]", False),
+    )
+    tuned, thesis = runs["tuned"], runs["thesis"]
+    t_end = min(float(tuned.t[-1]), STEP_WINDOW) if result.config.reference == "step" else float(tuned.t[-1])
+    for name, attr, ylabel, with_ref in panels:
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+        for j, ax in enumerate(axes):
+            ax.plot(tuned.t, getattr(tuned, attr)[:, j], "-", lw=1.3, label="tuned (tune-pid)")
+            ax.plot(thesis.t, getattr(thesis, attr)[:, j], "--", lw=1.1, label="thesis Table 5.1 gains")
+            if with_ref:
+                ax.plot(tuned.t, tuned.reference[:, j], ":", color="0.4", lw=1.0, label="reference")
+            if attr == "tau":
+                for s in (-1, 1):
+                    ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--")
+            ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
+            ax.grid(True, alpha=0.3)
+        axes[0].legend(loc="best", fontsize="small")
+        axes[-1].set_xlabel("t [s]")
+        axes[-1].set_xlim(0.0, t_end)
+        fig.tight_layout()
+        images[name] = _png(fig)
+    return images
+
+
+def _gains_table(result: TunePIDResult) -> str:
+    header = ["gains", *(f"{g}{j}" for g in ("Kp", "Ki", "Kd") for j in (1, 2, 3))]
+    rows = [
+        ["tuned (tune-pid)", *(result.gains[g][j] for g in ("kp", "ki", "kd") for j in range(3))],
+        ["thesis Table 5.1", *(TV.PIDGA_GAINS[g][j] for g in ("kp", "ki", "kd") for j in range(3))],
+    ]
+    return md_table(header, rows)
+
+
+def _metrics_table(m_tuned: dict, m_thesis: dict) -> str:
+    pid = TV.STEP_METRICS["pid"]
+    tq = TV.TORQUES["pid"]
+    rows: list[list[Any]] = []
+    for key, label, unit in (
+        ("rise_time", "rise time", "s"),
+        ("settling_time", "settling time (2 %)", "s"),
+        ("overshoot", "overshoot", "%"),
+    ):
+        for j in range(3):
+            rows.append(
+                [f"{label} [{unit}]", str(j + 1), m_tuned["joints"][j][key], m_thesis["joints"][j][key], pid[key][j]]
+            )
+    for key, label in (
+        ("start", "torque at t = 0"),
+        ("amplitude", "torque amplitude (max - min)"),
+        ("peak", "torque peak"),
+    ):
+        for j in range(3):
+            rows.append(
+                [f"{label} [N m]", str(j + 1), m_tuned["torque"][key][j], m_thesis["torque"][key][j], tq[key][j]]
+            )
+    for j in range(3):
+        rows.append(
+            ["chi(0) [rad/s^2]", str(j + 1), m_tuned["chi_start"][j], m_thesis["chi_start"][j], TV.CHI_START["pid"][j]]
+        )
+    for j in range(3):
+        rows.append(
+            [
+                "final error [rad]",
+                str(j + 1),
+                m_tuned["final_error"][j],
+                m_thesis["final_error"][j],
+                TV.FINAL_ERROR["pid"][j],
+            ]
+        )
+    rows.append(["IAE", "all", m_tuned["iae"], m_thesis["iae"], TV.PIDGA_FITNESS])
+    rows.append(
+        ["saturated samples [%]", "all", 100 * m_tuned["saturated_fraction"], 100 * m_thesis["saturated_fraction"], "-"]
+    )
+    header = ["metric", "joint", "tuned gains (ours)", "Table 5.1 gains (ours)", "thesis (Tables 5.1, 5.3-5.9)"]
+    return md_table(header, rows)
+
+
+def _gap_section(gap: dict[str, Any]) -> str:
+    h = gap["horizon"]
+    bd = gap["backward_difference"]
+    match = gap["backward_difference_match"]
+    opt = gap["bound_optimum"]
+    need = gap["kp_needed"]
+    lines = [
+        "## Why the thesis's 0.5607 is not reached",
+        "",
+        "All numbers on the thesis experiment (thesis model, step from rest to (pi/2, -pi/6, -pi/4) rad), "
+        "computed when this report was written (`arm3dof.tuning._pid_gap.thesis_gap`).",
+        "",
+        f"- **The Table 5.1 gains on the printed equations give IAE {fmt(h['5'])}** over 5 s with RK4 at 1 ms, "
+        f"{100 * (h['5'] / gap['printed'] - 1):.1f} % above the printed 0.5607. The run does not saturate "
+        f"({100 * gap['saturated_fraction']:.1f} % of samples), so feedback linearization is exact and the closed loop is "
+        f"linear: a tight DOP853 integration of that linear loop gives {gap['linear_reference']:.9f} "
+        f"(kernel: {h['5']:.9f}).",
+        f"- **Solver**: RK4 at dt = 10, 1, 0.1 ms gives {fmt(gap['dt']['0.01'], 7)}, {fmt(gap['dt']['0.001'], 7)}, "
+        f"{fmt(gap['dt']['0.0001'], 7)}: converged. A Simulink-default variable-step ode45 (Dormand-Prince, rtol 1e-3, "
+        f"max step T/50), with the IAE taken over its own {gap['ode45']['5']['steps']} / {gap['ode45']['10']['steps']} "
+        f"steps as `EvalObj` does, gives {fmt(gap['ode45']['5']['iae'])} (5 s) and {fmt(gap['ode45']['10']['iae'])} (10 s, "
+        "Simulink's default stop time): *higher*, not lower.",
+        "- **Logging step**: the trapezoid rule over samples every 1, 10, 50, 100, 200 ms gives "
+        + ", ".join(fmt(v) for v in gap["logging"].values())
+        + ": coarser logging also raises the value.",
+        "- **Horizon**: with Ki > 0 the loop has a slow real pole near -Ki/Kp that unwinds the integral, so the IAE "
+        "grows with the horizon: "
+        + ", ".join(f"{k} s: {fmt(v)}" for k, v in h.items())
+        + f". Only a horizon of {gap['horizon_for_printed']:.3f} s would give 0.5607, shorter than the thesis's own "
+        "settling times (0.66-0.71 s, Tables 5.3-5.5), so its runs were longer than that.",
+        f"- **Bounds**: each joint is the linear loop e''' + Kd e'' + Kp e' + Ki e = 0 with the same IAE per radian of "
+        f"step, so the best IAE inside the bounds is at Kp = 60, Ki = 0, Kd = {opt['kd']:.4f} on every joint: "
+        f"**{opt['iae']:.5f}**. With Ki = 0 and the damping ratio fixed the response is a time-scaled copy "
+        f"(IAE ~ 1/sqrt(Kp)), so 0.5607 would need Kp = {need['kp']:.2f} (Kd = {need['kd']:.3f}; simulated: "
+        f"{fmt(need['iae'])}), outside the thesis's bound of 60.",
+        "- **A mechanism that does lower it**: a derivative taken as a backward difference over the solver step h "
+        "(as Simulink's Derivative block does; here explicit Euler at step h) removes damping early in the response: "
+        "h = 1, 5, 10, 20 ms give " + ", ".join(fmt(v) for v in bd.values()) + f"; h = {1e3 * match['h']:.1f} ms gives "
+        f"{fmt(match['iae'])}. It leaves chi(0) and tau(0) unchanged (which we reproduce exactly) and raises the torque "
+        f"peaks to {', '.join(fmt(v) for v in match['torque_peak'])} N m (ours: "
+        f"{', '.join(fmt(v) for v in gap['ours_torque_peak'])}; thesis: {', '.join(fmt(v) for v in TV.TORQUES['pid']['peak'])}). "
+        "The thesis's peaks lie between the two, so some such discretisation of the derivative is a plausible cause, "
+        "but the thesis gives neither its solver nor its derivative block, so this stays a hypothesis.",
+        "",
+        "Conclusion: on the printed equations no gains inside the printed bounds reach 0.5607 (the bounded optimum is "
+        f"{opt['iae']:.5f}); the Table 5.1 gains are {100 * (h['5'] / opt['iae'] - 1):.2f} % above that optimum"
+        + (
+            f", the gains tuned here {100 * (gap['tuned']['5'] / opt['iae'] - 1):.2f} % (IAE {gap['tuned']['5']:.5f} "
+            "over 5 s)."
+            if "tuned" in gap
+            else "."
+        ),
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def _constraints_text(config: TunePIDConfig, result: TunePIDResult) -> str:
+    if not config.has_constraints:
+        return "none (as the thesis: the plant saturates at the torque limit)"
+    parts = []
+    if config.torque_limit is not None:
+        parts.append(f"|tau| <= {config.torque_limit:g} N m")
+    if config.max_overshoot is not None:
+        parts.append(f"overshoot <= {config.max_overshoot:g} %")
+    if config.max_settling is not None:
+        parts.append(f"settling time <= {config.max_settling:g} s")
+    how = (
+        f"penalised (weight {config.penalty_weight:g} C0)"
+        if config.constraint == "penalize"
+        else "rejected (10 C0 + violation)"
+    )
+    state = "feasible" if result.violation == 0 else f"violated (normalised violation {result.violation:.4g})"
+    return f"{', '.join(parts)}, {how}; best candidate {state}"
+
+
+def build_report(
+    result: TunePIDResult,
+    *,
+    versions: dict[str, str],
+    timing: dict[str, float],
+    gap: dict[str, Any] | None,
+) -> dict[str, bytes]:
+    """``report.md`` and the figures of :data:`FIGURES`, as bytes by file name."""
+    from arm3dof.metrics import compute_metrics
+    from arm3dof.model.disturbance import make_disturbance
+
+    cfg = result.config
+    runs = response_runs(cfg, result.gains)
+    m_tuned = compute_metrics(runs["tuned"])
+    m_thesis = compute_metrics(runs["thesis"])
+    files = _figures(result, runs)
+    random_noise = make_disturbance(cfg.disturbance).is_random
+    thesis_experiment = cfg.model == "thesis" and cfg.reference == "step" and cfg.disturbance == "none"
+    lines = [
+        "# tune-pid: genetic-algorithm PID tuning (the thesis's PIDGA)",
+        "",
+        "Feedback linearization + PID (eq. 4.32), nine gains tuned by a genetic algorithm (pygad "
+        f"{versions.get('pygad', '?')}) as the thesis's Appendix B does with MATLAB `ga`.",
+        "",
+        "| setting | value |",
+        "|---|---|",
+        f"| population, generations | {cfg.population}, {cfg.generations} |",
+        f"| bounds | Kp [{cfg.kp_bounds[0]:g}, {cfg.kp_bounds[1]:g}], Ki [{cfg.ki_bounds[0]:g}, {cfg.ki_bounds[1]:g}], "
+        f"Kd [{cfg.kd_bounds[0]:g}, {cfg.kd_bounds[1]:g}] |",
+        f"| experiment | model {cfg.model}, reference {cfg.reference}, disturbance {cfg.disturbance}"
+        + (f" (one noise realisation, seed {cfg.noise_seed}, shared by every run)" if random_noise else "")
+        + " |",
+        f"| simulation | fixed-step RK4, dt {cfg.dt:g} s, horizon {cfg.horizon:g} s |",
+        f"| objective | {cfg.objective.upper()} (trapezoid rule, summed over joints, eq. 4.31); pygad maximises -cost |",
+        f"| constraints | {_constraints_text(cfg, result)} |",
+        f"| GA | tournament (k = 3), SBX (eta 30), polynomial mutation (eta 20, p = 1/9), elite {cfg.elitism}, "
+        f"{cfg.parents_mating} parents, seed {cfg.seed} |",
+        f"| work | {result.simulations} closed-loop simulations in {timing['ga_seconds']:.2f} s "
+        f"({timing['simulations_per_second']:.0f} per s on {timing['workers']} threads; kernel loaded beforehand in "
+        f"{timing['kernel_load_seconds']:.2f} s) |",
+        "",
+        "## Gains",
+        "",
+        _gains_table(result),
+        f"Best cost: **{result.fitness:.5f}**"
+        + (
+            f" (the Table 5.1 gains on the same experiment: {m_thesis['iae']:.5f}; thesis printed {TV.PIDGA_FITNESS})."
+            if cfg.objective == "iae" and not cfg.has_constraints
+            else "."
+        ),
+        "",
+        "## Fitness per generation",
+        "",
+        "![fitness per generation](fitness.png)",
+        "",
+        "## Responses",
+        "",
+        "Tuned gains (solid) and the thesis's Table 5.1 gains (dashed) on the same experiment"
+        + (f" (the first {STEP_WINDOW:g} s of the step response)." if cfg.reference == "step" else "."),
+        "",
+        "![joint angles](joints.png)",
+        "",
+        "![torques](torques.png)",
+        "",
+        "![chi](chi.png)",
+        "",
+        "## Metrics",
+        "",
+        "Step metrics as MATLAB `stepinfo` (`arm3dof.metrics.compute_metrics`: 10-90 % rise, 2 % settling, "
+        "overshoot in % of the step); torques are the applied ones. The thesis column is the printed value"
+        + ("" if thesis_experiment else " (for the thesis's step experiment, not the one tuned here)")
+        + ".",
+        "",
+        _metrics_table(m_tuned, m_thesis),
+        "The printed overshoots and settling times are lower than the equations give for the same gains, while the "
+        "rise times agree. The MPC's printed 0.275 % overshoot, against the 3.1 % that its exact second-order closed "
+        "loop must have, suggests the same cause: responses sampled at a coarse (variable) solver step, between "
+        "which `stepinfo` misses the peak.",
+        "",
+    ]
+    if gap is not None:
+        lines.append(_gap_section(gap))
+    files["report.md"] = ("\n".join(lines)).encode("utf-8")
+    return files

@@ -1,0 +1,128 @@
+"""tune-pid speed: the default GA on the numba batch runner against the same GA in plain Python.
+
+    python benchmarks/bench_tune_pid.py [--repeats 3] [--python-generations 2] [--skip-command]
+
+Prints, measured in this process (the machine may be shared, so run it on a quiet one):
+
+* the kernel load from numba's on-disk cache (done once per process, before the GA);
+* the default GA (population 40, 50 generations, 5 s at 1 ms: 40 + 50 x 38 closed-loop
+  simulations, the elite's fitness reused) driven by :func:`arm3dof.simulate_batch`, one
+  batch per generation, best of ``--repeats`` runs, split into simulation and pygad time;
+* the whole command ``tune-pid --quiet`` (report included) as a subprocess, wall time;
+* the same GA (same seed, operators, model and horizon) driven by the plain-Python
+  simulation of ``benchmarks/_pure_python.py`` (pure Python loop, ``math`` only, checked
+  against the kernel in ``tests/test_benchmarks_baseline.py``) for a few generations,
+  extrapolated to the default run's number of simulations, and the ratio.
+"""
+
+from __future__ import annotations
+
+import argparse
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import _pure_python
+
+from arm3dof import PIDController, simulate_batch
+from arm3dof.tuning._pid_ga import PIDObjective, TunePIDConfig, tune_pid
+
+
+class TimedObjective(PIDObjective):
+    """The batch cost, timing the simulations."""
+
+    seconds = 0.0
+
+    def __call__(self, genes):
+        t0 = time.perf_counter()
+        try:
+            return super().__call__(genes)
+        finally:
+            self.seconds += time.perf_counter() - t0
+
+
+class PlainPythonObjective(PIDObjective):
+    """The same cost with each candidate simulated by the plain-Python loop, one at a time."""
+
+    seconds = 0.0
+
+    def __call__(self, genes):
+        t0 = time.perf_counter()
+        genes = np.asarray(genes, dtype=np.float64).reshape(-1, 9)
+        cost = np.array(
+            [
+                _pure_python.iae_pid(g[0:3], g[3:6], g[6:9], seconds=self.config.horizon, dt=self.config.dt)
+                for g in genes
+            ]
+        )
+        self.simulations += len(genes)
+        self.seconds += time.perf_counter() - t0
+        return cost
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--repeats", type=int, default=3, help="runs of the numba GA (best is reported)")
+    ap.add_argument("--python-generations", type=int, default=2, help="generations of the plain-Python GA")
+    ap.add_argument("--skip-command", action="store_true", help="do not time the whole command")
+    args = ap.parse_args(argv)
+
+    t0 = time.perf_counter()
+    simulate_batch([PIDController()], seconds=1e-3)
+    print(f"kernel load (numba cache) in this process: {time.perf_counter() - t0:.2f} s")
+
+    config = TunePIDConfig()
+    runs = []
+    for _ in range(max(1, args.repeats)):
+        obj = TimedObjective(config)
+        res = tune_pid(config, objective=obj)
+        runs.append((res.ga_seconds, obj.seconds, res))
+    ga_s, sim_s, res = min(runs, key=lambda r: r[0])
+    print(
+        f"numba GA, default run: {res.simulations} simulations in {ga_s:.2f} s "
+        f"(runs: {', '.join(f'{r[0]:.2f}' for r in runs)} s); simulation {sim_s:.2f} s, pygad + Python "
+        f"{ga_s - sim_s:.2f} s ({1e3 * (ga_s - sim_s) / config.generations:.1f} ms per generation); "
+        f"IAE {res.fitness:.5f}"
+    )
+    print(f"  target <= 2 s: {'met' if ga_s <= 2.0 else 'NOT met'} on this machine now")
+
+    if not args.skip_command:
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, "-m", "arm3dof.tuning.pid", "--quiet", "--out", str(Path(tmp) / "run")]
+            walls = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                subprocess.run(cmd, check=True, capture_output=True)
+                walls.append(time.perf_counter() - t0)
+        print(
+            f"whole command `tune-pid --quiet` (new process, report included): {min(walls):.2f} s "
+            f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); target <= 8 s: "
+            f"{'met' if min(walls) <= 8.0 else 'NOT met'}"
+        )
+
+    g = max(1, args.python_generations)
+    py_config = TunePIDConfig(generations=g)
+    py_obj = PlainPythonObjective(py_config)
+    py_res = tune_pid(py_config, objective=py_obj)
+    per_sim = py_obj.seconds / py_obj.simulations
+    pygad_per_gen = (py_res.ga_seconds - py_obj.seconds) / g
+    extrapolated = per_sim * res.simulations + pygad_per_gen * config.generations
+    check = np.max(np.abs(np.asarray(py_res.history_best) - np.asarray(res.history_best[: g + 1])))
+    print(
+        f"plain-Python GA: {g} generations, {py_obj.simulations} simulations in {py_res.ga_seconds:.1f} s "
+        f"({1e3 * per_sim:.0f} ms per simulation); its best cost per generation matches the numba GA's "
+        f"to {check:.1e}"
+    )
+    print(f"  extrapolated to the default run's {res.simulations} simulations: {extrapolated:.0f} s")
+    print(f"ratio plain Python / numba batch: {extrapolated / ga_s:.0f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
