@@ -283,7 +283,9 @@ def build_report(
         f"Best cost: **{result.fitness:.5f}**"
         + (
             f" (the Table 5.1 gains on the same experiment: {m_thesis['iae']:.5f}; thesis printed {TV.PIDGA_FITNESS})."
-            if cfg.objective == "iae" and not cfg.has_constraints
+            if cfg.objective == "iae" and not cfg.has_constraints and thesis_experiment
+            else f" (the Table 5.1 gains on the same experiment: {m_thesis[cfg.objective]:.5f})."
+            if not cfg.has_constraints
             else "."
         ),
         "",
