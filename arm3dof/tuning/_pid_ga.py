@@ -25,15 +25,21 @@ minimised. The cost of a candidate is
 
 Randomness and caching
 ----------------------
-pygad's ``random_seed`` drives every GA draw, the fitness is a deterministic function of the
-genes, and the batch kernel gives the same result for a simulation whatever batch it is in:
+pygad's ``random_seed`` (initial population, selection) and a numpy Generator seeded with the
+same seed (crossover, mutation) make every GA draw; the fitness is a deterministic function
+of the genes, and the batch kernel gives the same result for a simulation whatever batch it is in:
 the same seed gives the same gains and history bit for bit. A random (noise) disturbance
 uses *common random numbers*: a single noise realisation, drawn from ``noise_seed``, is
 shared by every simulation of the run (``simulate_batch(seeds=<one int>)``). The fitness is
-then still a deterministic function of the genes, so each fitness that pygad keeps and
-reuses instead of simulating again (the elite of ``keep_elitism``; ``save_solutions`` is
-left off, and ``keep_parents`` has no effect while ``keep_elitism > 0``) was computed on
-the very same noise draw as every fresh one.
+then still a deterministic function of the genes, so every fitness that pygad stores and
+reuses instead of simulating again was computed on the very same noise draw as a fresh one
+would be. pygad reuses a stored fitness for a candidate equal to one of the previous
+generation's elite (``keep_elitism``, here ceil(0.05 N)) or parents (``keep_parents``, left
+at pygad's default, whose cache lookup stays active even though elitism decides who
+survives); ``save_solutions`` and ``save_best_solutions`` are off, so nothing older than one
+generation is ever looked up. (A fresh realisation per generation would need those caches
+off too, ``keep_elitism=0`` and ``keep_parents=0``: otherwise the elite would carry a
+fitness measured on the previous generation's draw.)
 """
 
 from __future__ import annotations
@@ -251,6 +257,8 @@ class TunePIDConfig:
                 "num_parents_mating": self.parents_mating,
                 "fitness_batch_size": self.population,
                 "save_solutions": False,
+                "save_best_solutions": False,
+                "keep_parents": "pygad default (-1)",
                 "fitness": "-cost (pygad maximises)",
             },
             cost={
@@ -531,6 +539,7 @@ def tune_pid(
         gene_space=[{"low": float(lo), "high": float(hi)} for lo, hi in zip(config.lower, config.upper)],
         keep_elitism=config.elitism,
         save_solutions=False,
+        save_best_solutions=False,
         random_seed=config.seed,
         suppress_warnings=True,
         on_fitness=on_fitness,
