@@ -84,8 +84,11 @@ def _linear_reference(kp, ki, kd, seconds: float = 5.0, dt: float = 1e-3) -> flo
     return _trapezoid(np.abs(_TARGET[:, None] - sol.y[:3]).sum(axis=0), sol.t)
 
 
-def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: bool = False):
-    """Explicit Euler at step h with chi's derivative term Kd (e_k - e_{k-1}) / h."""
+def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: bool = False, lagged: bool = True):
+    """Explicit Euler at step h with chi's derivative term Kd (e_k - e_{k-1}) / h.
+
+    With ``lagged=False`` the derivative term is the exact -Kd qd_k (Euler alone).
+    """
     kp, ki, kd = (np.asarray(v, dtype=np.float64) for v in (kp, ki, kd))
     n = int(round(seconds / h))
     q = np.zeros(3)
@@ -98,7 +101,7 @@ def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: boo
     for k in range(n + 1):
         e = _TARGET - q
         ae[k] = np.abs(e).sum()
-        chi = kp * e + ki * z + kd * (e - e_prev) / h
+        chi = kp * e + ki * z + (kd * (e - e_prev) / h if lagged else -kd * qd)
         e_prev = e
         if model is not None:
             taus.append(model.inertia(q) @ chi + model.bias(q, qd))
@@ -149,6 +152,7 @@ def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
     kd_needed = best["kd"] * math.sqrt(kp_needed / 60.0)
     out["kp_needed"] = {"kp": kp_needed, "kd": kd_needed, "iae": _iae((kp_needed,) * 3, (0.0,) * 3, (kd_needed,) * 3)}
 
+    out["euler_only"] = {f"{h:g}": _backward_difference(kp, ki, kd, h, lagged=False) for h in (0.01, 0.02)}
     out["backward_difference"] = {f"{h:g}": _backward_difference(kp, ki, kd, h) for h in (0.001, 0.005, 0.01, 0.02)}
     h_match = float(brentq(lambda h: _backward_difference(kp, ki, kd, h) - PRINTED_FITNESS, 0.002, 0.03, xtol=1e-5))
     iae_match, taus = _backward_difference(kp, ki, kd, h_match, torque=True)
