@@ -229,8 +229,10 @@ class _Progress:
         self.bar = None
         self.enabled = not quiet
         if self.enabled and _terminal():
-            from tqdm import tqdm
-
+            try:  # tqdm comes with the "rl" extra; without it, plain lines
+                from tqdm import tqdm
+            except ImportError:  # pragma: no cover - tqdm is installed in the dev environment
+                return
             self.bar = tqdm(total=total, desc=PROG, unit="gen", file=sys.stderr, leave=False, dynamic_ncols=True)
 
     def __call__(self, generation: int, best: float, mean: float, elapsed: float) -> None:
