@@ -352,11 +352,30 @@ def _zdot(z, e, zmax):
 
 @njit(cache=True, inline="always")
 def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, dx):
+    _deriv_trig(
+        plant_model,
+        PP,
+        nom_model,
+        NP,
+        ctrl,
+        x,
+        ref,
+        j,
+        sg,
+        d,
+        held,
+        use_held,
+        dx,
+        math.cos(x[1]),
+        math.sin(x[1]),
+        math.cos(x[2]),
+        math.sin(x[2]),
+    )
+
+
+@njit(cache=True, inline="always")
+def _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, dx, c2, s2, c3, s3):
     r1, r2, r3 = ref[j, 0], ref[j, 1], ref[j, 2]
-    c2 = math.cos(x[1])
-    s2 = math.sin(x[1])
-    c3 = math.cos(x[2])
-    s3 = math.sin(x[2])
     if use_held:
         t1, t2, t3 = held[0], held[1], held[2]
     else:
@@ -396,18 +415,25 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         x[6 + j] = 0.0
     lim = PP[_TAU]
     use_held = ctrl[CTRL_SAMPLED] != 0.0
-    for j in range(MET_SIZE):
-        met[j] = 0.0
-    for j in range(3):
-        met[MET_TMIN + j] = np.inf
-        met[MET_TMAX + j] = -np.inf
-        met[MET_PEAKDEV + j] = -np.inf
+    # Running metrics live in locals (registers) and are stored into met once at the end.
+    iae = 0.0
+    ise = 0.0
+    itae = 0.0
+    nsat = 0.0
+    tmin1 = tmin2 = tmin3 = np.inf
+    tmax1 = tmax2 = tmax3 = -np.inf
+    pk1 = pk2 = pk3 = -np.inf
+    lo1 = lo2 = lo3 = 0.0
+    e1 = e2 = e3 = 0.0
     rf1, rf2, rf3 = ref[2 * n, 0], ref[2 * n, 1], ref[2 * n, 2]
     st1, st2, st3 = rf1 - q0[0], rf2 - q0[1], rf3 - q0[2]
+    sd1, sd2, sd3 = sgn(st1), sgn(st2), sgn(st3)
+    band1, band2, band3 = 0.02 * abs(st1), 0.02 * abs(st2), 0.02 * abs(st3)
     prev_ae = 0.0
     prev_se = 0.0
     prev_tae = 0.0
     steps = n
+    diverged = 0.0
     for k in range(n + 1):
         t = k * dt
         j0 = 2 * k
@@ -415,15 +441,19 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         for j in range(3):
             sg[j] = sgn(x[3 + j])
         d = dist[k]
+        cq2 = math.cos(x[1])
+        sq2 = math.sin(x[1])
+        cq3 = math.cos(x[2])
+        sq3 = math.sin(x[2])
         chi1, chi2, chi3, c1, c2, c3 = control_law(
             ctrl,
             nom_model,
             NP,
             x,
-            math.cos(x[1]),
-            math.sin(x[1]),
-            math.cos(x[2]),
-            math.sin(x[2]),
+            cq2,
+            sq2,
+            cq3,
+            sq3,
             r1,
             r2,
             r3,
@@ -454,42 +484,40 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             rec[6, k, 1] = t2
             rec[6, k, 2] = t3
         # Running metrics (trapezoid rule as the thesis's EvalObj, eq. 4.31).
-        e1, e2, e3 = r1 - x[0], r2 - x[1], r3 - x[2]
+        q1, q2, q3 = x[0], x[1], x[2]
+        e1, e2, e3 = r1 - q1, r2 - q2, r3 - q3
         ae = abs(e1) + abs(e2) + abs(e3)
         se = e1 * e1 + e2 * e2 + e3 * e3
         tae = t * ae
         if k > 0:
-            met[MET_IAE] += 0.5 * dt * (prev_ae + ae)
-            met[MET_ISE] += 0.5 * dt * (prev_se + se)
-            met[MET_ITAE] += 0.5 * dt * (prev_tae + tae)
+            iae += 0.5 * dt * (prev_ae + ae)
+            ise += 0.5 * dt * (prev_se + se)
+            itae += 0.5 * dt * (prev_tae + tae)
         prev_ae, prev_se, prev_tae = ae, se, tae
         if abs(c1) > lim or abs(c2) > lim or abs(c3) > lim:
-            met[MET_SAT] += 1.0
-        met[MET_TMIN] = min(met[MET_TMIN], t1)
-        met[MET_TMIN + 1] = min(met[MET_TMIN + 1], t2)
-        met[MET_TMIN + 2] = min(met[MET_TMIN + 2], t3)
-        met[MET_TMAX] = max(met[MET_TMAX], t1)
-        met[MET_TMAX + 1] = max(met[MET_TMAX + 1], t2)
-        met[MET_TMAX + 2] = max(met[MET_TMAX + 2], t3)
-        met[MET_PEAKDEV] = max(met[MET_PEAKDEV], (x[0] - q0[0]) * sgn(st1))
-        met[MET_PEAKDEV + 1] = max(met[MET_PEAKDEV + 1], (x[1] - q0[1]) * sgn(st2))
-        met[MET_PEAKDEV + 2] = max(met[MET_PEAKDEV + 2], (x[2] - q0[2]) * sgn(st3))
-        if abs(x[0] - rf1) > 0.02 * abs(st1):
-            met[MET_LASTOUT] = t
-        if abs(x[1] - rf2) > 0.02 * abs(st2):
-            met[MET_LASTOUT + 1] = t
-        if abs(x[2] - rf3) > 0.02 * abs(st3):
-            met[MET_LASTOUT + 2] = t
-        met[MET_EFINAL] = e1
-        met[MET_EFINAL + 1] = e2
-        met[MET_EFINAL + 2] = e3
+            nsat += 1.0
+        tmin1 = min(tmin1, t1)
+        tmin2 = min(tmin2, t2)
+        tmin3 = min(tmin3, t3)
+        tmax1 = max(tmax1, t1)
+        tmax2 = max(tmax2, t2)
+        tmax3 = max(tmax3, t3)
+        pk1 = max(pk1, (q1 - q0[0]) * sd1)
+        pk2 = max(pk2, (q2 - q0[1]) * sd2)
+        pk3 = max(pk3, (q3 - q0[2]) * sd3)
+        if abs(q1 - rf1) > band1:
+            lo1 = t
+        if abs(q2 - rf2) > band2:
+            lo2 = t
+        if abs(q3 - rf3) > band3:
+            lo3 = t
         if k == n:
             break
         # RK4 over (q, qd, z); sign of qd and the disturbance held over the step.
         h = dt
         # Stage 1 sees exactly the state and reference the controller was just evaluated
         # at, so its (saturated) torque is reused rather than computed again.
-        _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, k1)
+        _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, k1, cq2, sq2, cq3, sq3)
         for j in range(9):
             xs[j] = x[j] + 0.5 * h * k1[j]
         _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, k2)
@@ -508,7 +536,7 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             if abs(x[j]) > DIVERGENCE_RATE:
                 bad = True
         if bad:
-            met[MET_DIVERGED] = 1.0
+            diverged = 1.0
             steps = k + 1
             if record:
                 for kk in range(k + 1, n + 1):
@@ -516,6 +544,28 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
                         for j in range(3):
                             rec[a, kk, j] = np.nan
             break
+    for j in range(MET_SIZE):
+        met[j] = 0.0
+    met[MET_IAE] = iae
+    met[MET_ISE] = ise
+    met[MET_ITAE] = itae
+    met[MET_SAT] = nsat
+    met[MET_DIVERGED] = diverged
+    met[MET_TMIN] = tmin1
+    met[MET_TMIN + 1] = tmin2
+    met[MET_TMIN + 2] = tmin3
+    met[MET_TMAX] = tmax1
+    met[MET_TMAX + 1] = tmax2
+    met[MET_TMAX + 2] = tmax3
+    met[MET_PEAKDEV] = pk1
+    met[MET_PEAKDEV + 1] = pk2
+    met[MET_PEAKDEV + 2] = pk3
+    met[MET_LASTOUT] = lo1
+    met[MET_LASTOUT + 1] = lo2
+    met[MET_LASTOUT + 2] = lo3
+    met[MET_EFINAL] = e1
+    met[MET_EFINAL + 1] = e2
+    met[MET_EFINAL + 2] = e3
     met[MET_STEPS] = steps
 
 
