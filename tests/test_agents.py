@@ -1,0 +1,296 @@
+"""RL baseline: train-rl / evaluate commands, hyperparameter files, the policy adapter."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import gymnasium as gym
+
+import arm3dof  # noqa: F401
+from arm3dof.agents import TrackingObservation, load_hyperparams, load_policy, tracking_features
+from arm3dof.agents import evaluate as evaluate_cmd
+from arm3dof.agents import train as train_cmd
+from arm3dof.agents.config import (
+    ALGOS,
+    HYPERPARAMS_DIR,
+    build_algo_kwargs,
+    parse_normalize,
+    parse_policy_kwargs,
+    parse_schedule,
+)
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import JOINT_KEYS, TORQUE_KEYS, compute_metrics
+
+REPO = Path(__file__).resolve().parents[1]
+SHIPPED = REPO / "reports" / "rl"
+
+TINY = {
+    "ppo": """
+Arm3DOF-v0:
+  n_timesteps: 256
+  policy: 'MlpPolicy'
+  n_envs: 2
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  n_steps: 64
+  batch_size: 64
+  n_epochs: 2
+  learning_rate: lin_3e-4
+  policy_kwargs: "dict(net_arch=[16], activation_fn=nn.Tanh)"
+""",
+    "sac": """
+Arm3DOF-v0:
+  n_timesteps: 200
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_starts: 100
+  batch_size: 32
+  train_freq: [1, "step"]
+  policy_kwargs: "dict(net_arch=[16])"
+""",
+    "td3": """
+Arm3DOF-v0:
+  n_timesteps: 200
+  policy: 'MlpPolicy'
+  learning_starts: 100
+  batch_size: 32
+  noise_type: 'normal'
+  noise_std: 0.2
+  policy_kwargs: "dict(net_arch=[16])"
+""",
+}
+
+
+def _tiny_config(tmp_path: Path, algo: str = "ppo") -> Path:
+    path = tmp_path / f"{algo}.yml"
+    path.write_text(TINY[algo])
+    return path
+
+
+def _train(tmp_path: Path, name: str, *extra: str, algo: str = "ppo") -> Path:
+    out = tmp_path / name
+    argv = ["--algo", algo, "--config", str(_tiny_config(tmp_path, algo)), "--out", str(out), "--quiet"]
+    argv += ["--eval-episodes", "1", "--eval-freq", "128", *extra]
+    assert train_cmd.main(argv) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def tiny_policy(tmp_path_factory) -> Path:
+    return _train(tmp_path_factory.mktemp("rl"), "ppo", "--seed", "3")
+
+
+# --------------------------------------------------------------------------- config files
+
+
+def test_shipped_hyperparameter_files_build_for_their_algorithm():
+    for algo in ALGOS:
+        section = load_hyperparams(HYPERPARAMS_DIR / f"{algo}.yml")
+        assert section["policy"] == "MlpPolicy"
+        kwargs = build_algo_kwargs(algo, section)
+        assert "n_timesteps" not in kwargs and "normalize" not in kwargs
+
+
+def test_rl_zoo_string_values_are_parsed_without_eval():
+    kw = parse_policy_kwargs("dict(net_arch=dict(pi=[64], vf=[32]), log_std_init=-1, activation_fn=nn.ReLU)")
+    assert kw == {"net_arch": {"pi": [64], "vf": [32]}, "log_std_init": -1, "activation_fn": "nn.ReLU"}
+    assert parse_normalize("{'norm_obs': True, 'norm_reward': False}") == {"norm_obs": True, "norm_reward": False}
+    assert parse_normalize(True) == {"norm_obs": True, "norm_reward": False}
+    assert parse_normalize(False) is None
+    schedule = parse_schedule("lin_1e-3")
+    assert schedule(1.0) == pytest.approx(1e-3) and schedule(0.25) == pytest.approx(2.5e-4)
+    with pytest.raises(ValueError, match="only dict"):
+        parse_policy_kwargs("__import__('os').system('true')")
+    with pytest.raises(ValueError, match="unknown activation"):
+        parse_policy_kwargs("dict(activation_fn=nn.Linear)")
+    with pytest.raises(ValueError, match="positive"):
+        parse_schedule("lin_-1")
+
+
+def test_unknown_hyperparameter_and_missing_section_are_rejected(tmp_path):
+    with pytest.raises(ValueError, match="unknown hyperparameter 'learnig_rate' for PPO"):
+        build_algo_kwargs("ppo", {"policy": "MlpPolicy", "learnig_rate": 1e-3})
+    path = tmp_path / "other.yml"
+    path.write_text("Pendulum-v1:\n  policy: MlpPolicy\n")
+    with pytest.raises(ValueError, match="has no section 'Arm3DOF-v0'"):
+        load_hyperparams(path)
+    path.write_text("Arm3DOF-v0:\n  frame_stack: 4\n")
+    with pytest.raises(ValueError, match="frame_stack"):
+        load_hyperparams(path)
+
+
+# --------------------------------------------------------------------------- bad input
+
+
+@pytest.mark.parametrize(
+    ("argv", "message"),
+    [
+        (["--algo", "dqn"], "invalid choice: 'dqn'"),
+        (["--timesteps", "0"], "must be a positive integer"),
+        (["--timesteps", "-100"], "must be a positive integer"),
+        (["--timesteps", "ten"], "not an integer"),
+        (["--reward", "tracking"], "expected NAME=VALUE"),
+        (["--reward", "bogus=1"], "unknown reward weight"),
+        (["--chi-limit", "50"], "applies to --action fl only"),
+        (["--control-period", "0.0015"], "whole number"),
+        (["--episode-seconds", "5.005"], "whole number"),
+        (["--config", "/nonexistent/ppo.yml"], "does not exist"),
+    ],
+)
+def test_train_bad_input_exits_2_with_one_line(argv, message, tmp_path, capsys):
+    out = tmp_path / "out"
+    # A tiny budget first, so that input the command wrongly accepted costs seconds, not minutes.
+    tiny = ["--config", str(_tiny_config(tmp_path)), "--eval-episodes", "0"]
+    assert train_cmd.main([*tiny, *argv, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and message in err and err.startswith("arm3dof train-rl")
+    assert not out.exists()
+
+
+def test_evaluate_bad_input_exits_2_with_one_line(tmp_path, tiny_policy, capsys):
+    cases = [
+        (["--policy", str(tmp_path / "missing")], "does not exist"),
+        (["--policy", str(tmp_path)], "has no config.json"),
+        (["--policy", str(tiny_policy), "--experiment", "spin"], "invalid choice: 'spin'"),
+        (["--policy", str(tiny_policy), "--dt", "0.003"], "must divide the policy's control period"),
+    ]
+    broken = tmp_path / "broken"
+    broken.mkdir()
+    (broken / "config.json").write_text((tiny_policy / "config.json").read_text())
+    cases.append((["--policy", str(broken)], "has no model.zip"))
+    for argv, message in cases:
+        assert evaluate_cmd.main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, (argv, err)
+
+
+# --------------------------------------------------------------------------- train + evaluate
+
+
+def test_tiny_train_writes_every_output(tiny_policy):
+    names = {p.name for p in tiny_policy.iterdir()}
+    expected = {"model.zip", "vecnormalize.pkl", "config.json", "training_curve.csv", "evaluations.csv"}
+    assert expected | {"training_curve.png", "training.json"} <= names
+    config = json.loads((tiny_policy / "config.json").read_text())
+    assert config["algo"] == "ppo" and config["seed"] == 3 and config["timesteps"] == 256
+    assert config["env_kwargs"]["reward_weights"] == train_cmd.DEFAULT_REWARD
+    assert config["hyperparams"]["n_steps"] == 64 and config["normalize"]["norm_obs"] is True
+    assert config["command"].startswith("arm3dof train-rl --algo ppo")
+    summary = json.loads((tiny_policy / "training.json").read_text())
+    assert summary["timesteps"] == 256 and len(summary["parameters_sha256"]) == 64
+    header = (tiny_policy / "evaluations.csv").read_text().splitlines()[0].split(",")
+    assert header[:2] == ["timesteps", "step_iae"]
+    assert (tiny_policy / "training_curve.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_evaluate_prints_simulate_metrics_for_each_experiment(tiny_policy, capsys, tmp_path):
+    out = tmp_path / "eval"
+    argv = ["--policy", str(tiny_policy), "--experiment", "step", "sine", "--json", "--out", str(out)]
+    assert evaluate_cmd.main(argv) in (0, 1)
+    doc = json.loads(capsys.readouterr().out)
+    assert list(doc) == ["sine", "step"]  # sorted keys
+    for m in doc.values():
+        assert set(JOINT_KEYS) <= set(m["joints"][0]) and len(m["joints"]) == 3
+        assert set(TORQUE_KEYS) <= set(m["torque"])
+        assert {"iae", "chi_start", "saturated_fraction", "run"} <= set(m)
+        assert m["run"]["controller"]["kind"] == "rl"
+    assert doc["step"]["run"]["seconds"] == 5.0 and doc["sine"]["run"]["seconds"] == 10.0
+    assert json.loads((out / "metrics.json").read_text()) == doc
+    assert (out / "step_joints.png").is_file()
+
+    # The adapter runs through the same experiment code as the classical controllers.
+    result = run_experiment(load_policy(tiny_policy), "step")
+    assert compute_metrics(result)["iae"] == doc["step"]["iae"]
+
+
+def test_same_seed_gives_identical_parameters(tmp_path, tiny_policy):
+    again = _train(tmp_path, "again", "--seed", "3")
+    other = _train(tmp_path, "other", "--seed", "4")
+
+    def sha(d: Path) -> tuple[str, str]:
+        s = json.loads((d / "training.json").read_text())
+        return s["parameters_sha256"], s["normalization_sha256"]
+
+    assert sha(again) == sha(tiny_policy)
+    assert sha(other)[0] != sha(tiny_policy)[0]
+    assert (again / "training_curve.csv").read_text() == (tiny_policy / "training_curve.csv").read_text()
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3"])
+def test_off_policy_algorithms_train_and_load(algo, tmp_path):
+    out = _train(tmp_path, algo, "--eval-episodes", "0", algo=algo)
+    policy = load_policy(out)
+    tau = policy(0.0, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0]), np.zeros(3))
+    assert tau.shape == (3,) and np.all(np.abs(tau) <= 40.0)
+    assert (out / "vecnormalize.pkl").is_file() == (algo == "sac")
+
+
+@pytest.mark.parametrize("action", ["torque", "fl"])
+def test_policy_through_simulate_matches_the_environment(action, tmp_path, tiny_policy):
+    """The adapter rebuilds the agent's input and torque exactly: same trajectory as gym."""
+    directory = tiny_policy if action == "torque" else _train(tmp_path, "fl", "--action", "fl", "--eval-episodes", "0")
+    policy = load_policy(directory)
+    config = json.loads((directory / "config.json").read_text())
+    for reference in ("step", "sine"):
+        kw = {**config["env_kwargs"], "reference": reference}
+        env = TrackingObservation(gym.make("Arm3DOF-v0", **kw))
+        obs, _ = env.reset(seed=0)
+        q = []
+        for _ in range(500):
+            action_, _ = policy.model.predict(policy.normalizer.normalize_obs(obs), deterministic=True)
+            obs, _, terminated, truncated, _ = env.step(action_)
+            q.append(env.unwrapped.q)
+            if terminated or truncated:
+                break
+        result = run_experiment(policy, reference, plant=kw["model"], seconds=5.0)
+        np.testing.assert_array_equal(np.array(q), result.q[10::10][: len(q)])
+
+
+def test_tracking_features_are_a_bijection_for_steps():
+    obs = np.array([0.1, -0.2, 0.3, 1.0, -2.0, 0.5, 1.5, -0.5, -0.7, 0.0, 0.0, 0.0], np.float32)
+    f = tracking_features(obs)
+    assert f.dtype == np.float32
+    np.testing.assert_allclose(f, [1.4, -0.3, -1.0, -1.0, 2.0, -0.5, 0.1, -0.2, 0.3], rtol=1e-6)
+    env = TrackingObservation(gym.make("Arm3DOF-v0"))
+    first, _ = env.reset(seed=0)
+    assert env.observation_space.contains(first)
+
+
+# --------------------------------------------------------------------------- shipped baseline
+
+
+def _shipped_dirs() -> list[Path]:
+    return sorted(p.parent for p in SHIPPED.glob("*/model.zip"))
+
+
+def test_a_baseline_is_shipped_small():
+    dirs = _shipped_dirs()
+    assert dirs, "no trained policy under reports/rl/"
+    total = sum(f.stat().st_size for f in SHIPPED.rglob("*") if f.is_file())
+    assert total <= 5 * 2**20
+
+
+@pytest.mark.parametrize("directory", _shipped_dirs(), ids=lambda p: p.name)
+def test_shipped_policy_reproduces_its_committed_metrics(directory, capsys):
+    committed = json.loads((directory / "metrics.json").read_text())
+    assert evaluate_cmd.main(["--policy", str(directory), "--experiment", *committed, "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc.keys() == committed.keys()
+    for name in doc:
+        assert doc[name]["run"] == committed[name]["run"]
+        for key in ("iae", "final_error", "saturated_fraction"):
+            assert doc[name][key] == pytest.approx(committed[name][key], rel=1e-9, abs=1e-12), (name, key)
+        for key in TORQUE_KEYS:
+            assert doc[name]["torque"][key] == pytest.approx(committed[name]["torque"][key], rel=1e-9), (name, key)
+    step = doc["step"]
+    # The issue's target: the thesis step, deterministic, final error <= 0.05 rad per joint,
+    # applied torque within the 40 N m limit.
+    assert all(abs(e) <= 0.05 for e in step["final_error"])
+    assert all(abs(t) <= step["torque_limit"] for k in ("min", "max") for t in step["torque"][k])
+    assert not step["diverged"] and math.isfinite(step["iae"])
