@@ -44,7 +44,7 @@ __all__ = [
 #: environment the hyperparameter files are written for
 ENV_ID = "Arm3DOF-v0"
 #: algorithms ``train-rl --algo`` accepts
-ALGOS = ("sac", "ppo", "td3")
+ALGOS = ("ppo", "sac", "td3")
 #: the default: see reports/rl/README.md for the comparison that chose it
 DEFAULT_ALGO = "ppo"
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
