@@ -98,21 +98,25 @@ def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
         "PIDGA (our GA gains)": PIDController(kp=ga["kp"], ki=ga["ki"], kd=ga["kd"]),
     }
     if with_rl:
-        rl = _rl_controller(ctx)
-        if rl is not None:
-            ctrls["RL (shipped policy)"] = rl
+        ctrls.update(_rl_controllers(ctx))
     return ctrls
 
 
-def _rl_controller(ctx: dict):
-    policy_dir = ctx["committed"] / "rl" / "policy"
-    try:
-        from arm3dof.agents.policy import load_policy
-    except ImportError:
-        return None
-    if not policy_dir.exists():
-        return None
-    return load_policy(policy_dir)
+#: shipped policies (``reports/rl/<dir>``, written by ``arm3dof train-rl``) and their labels
+RL_POLICIES = {"ppo_torque": "RL PPO, raw torque", "ppo_fl_chi300": "RL PPO via FL (chi <= 300)"}
+
+
+def _rl_controllers(ctx: dict) -> dict[str, Any]:
+    from arm3dof.agents.policy import load_policy
+
+    out = {}
+    for sub, label in RL_POLICIES.items():
+        path = ctx["committed"] / "rl" / sub
+        if not (path / "model.zip").exists():  # a custom --out: use the repository's shipped policies
+            path = DEFAULT_OUT / "rl" / sub
+        if (path / "model.zip").exists():
+            out[label] = load_policy(path)
+    return out
 
 
 EXPERIMENTS = (
@@ -193,6 +197,12 @@ def section_comparison(out: Path, ctx: dict) -> dict:
                     ]
                 )
     results["mpc_outperforms_pidga"] = verdict
+    parts.append(
+        "Why MPC loses the ramp and sine: its law chi = alpha e - beta qd (eq. 4.22) damps the joint rate itself, "
+        "not the rate error, so it lags a ramp of slope v by beta v / alpha (0.031 rad on joint 1 here) and a sine "
+        "by |(-w^2 + j beta w)/(alpha - w^2 + j beta w)| of its amplitude; PID's derivative acts on the error and "
+        "tracks both. On the step the thesis's claim holds for overshoot and torque, not for rise time or IAE.\n\n"
+    )
     n_yes = sum(1 for v in verdict.values() if v)
     parts.append(
         '## Does "MPC outperforms PIDGA" hold? (lower is better for every metric)\n\n'
@@ -205,35 +215,35 @@ def section_comparison(out: Path, ctx: dict) -> dict:
 
 
 def section_rl(out: Path, ctx: dict) -> dict:
-    out.mkdir(parents=True, exist_ok=True)
-    rl = _rl_controller(ctx)
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
-    if rl is None:
-        text = "# RL baseline\n\nNo shipped policy was found under `reports/rl/policy/`.\n"
-        atomic_write_text(out / "README.md", text)
-        write_json(out / "results.json", {"available": False})
-        return {"available": False}
-    results = {"available": True}
-    rows = []
-    for exp_name, exp, dist in EXPERIMENTS:
-        m = compute_metrics(run_experiment(rl, exp, disturbance=dist, seed=100))
-        results[exp_name] = m
-        s = _summary(m)
-        rows.append(
-            [exp_name]
-            + [fmt(s[k]) for k, _ in COMPARE_KEYS]
-            + [fmt(max(abs(j["steady_state_error"]) for j in m["joints"]))]
+    out.mkdir(parents=True, exist_ok=True)
+    policies = _rl_controllers(ctx)
+    results: dict[str, Any] = {"available": sorted(policies)}
+    parts = [
+        "# RL baseline: evaluation of the shipped policies\n\n",
+        "The shipped PPO policies (`reports/rl/<dir>/`, trained by the commands in "
+        "[../rl/README.md](../rl/README.md), with their training curves and wall times) run deterministically "
+        "through the same experiment code as the classical controllers (sampled every 10 ms, torque held).\n\n",
+    ]
+    if not policies:
+        parts.append("No shipped policy was found under `reports/rl/`.\n")
+    for label, policy in policies.items():
+        rows = []
+        results[label] = {}
+        for exp_name, exp, dist in EXPERIMENTS:
+            m = compute_metrics(run_experiment(policy, exp, disturbance=dist, seed=100))
+            results[label][exp_name] = m
+            s_ = _summary(m)
+            final = max(abs(j["steady_state_error"]) for j in m["joints"])
+            rows.append([exp_name] + [fmt(s_[k]) for k, _ in COMPARE_KEYS] + [fmt(final)])
+        parts.append(
+            f"## {label}\n\n"
+            + md_table(["experiment"] + [lab for _, lab in COMPARE_KEYS] + ["max |e(T)| [rad]"], rows)
+            + "\n"
         )
-    text = (
-        "# RL baseline: evaluation of the shipped policy\n\n"
-        "The shipped policy (`reports/rl/policy/`, trained by the command in `reports/rl/README.md`) run "
-        "deterministically through the same experiment code as the classical controllers.\n\n"
-        + md_table(["experiment"] + [lab for _, lab in COMPARE_KEYS] + ["max |e(T)| [rad]"], rows)
-        + "\nTraining curve and settings: [../rl/README.md](../rl/README.md).\n"
-    )
-    atomic_write_text(out / "README.md", text)
+    atomic_write_text(out / "README.md", "".join(parts))
     write_json(out / "results.json", results)
     return results
 
@@ -241,6 +251,8 @@ def section_rl(out: Path, ctx: dict) -> dict:
 def section_robustness(out: Path, ctx: dict) -> dict:
     from arm3dof.reports.robustness import build_robustness
 
+    # The RL policies run sampled in Python (~0.3 s per 10 s run), too slow for 1000 plants inside
+    # the report's time budget; the Monte Carlo covers the classical controllers.
     return build_robustness(out, _controllers(ctx, with_rl=False), n_plants=ctx.get("n_plants", 1000))
 
 
@@ -392,12 +404,15 @@ def main(argv: list[str] | None = None) -> int:
         only = list(dict.fromkeys(args.only or SECTIONS))
         out = Path(args.out)
         if args.retrain:
+            import shlex
+
             from arm3dof.agents import train
 
-            cmd = json.loads((out / "rl" / "config.json").read_text())["command"]
-            rc = train.main(cmd)
-            if rc:
-                return rc
+            for sub in RL_POLICIES:
+                cmd = shlex.split(json.loads((out / "rl" / sub / "config.json").read_text())["command"])
+                rc = train.main(cmd[2:])  # drop "arm3dof train-rl"
+                if rc:
+                    return rc
         if args.check:
             if not out.exists():
                 raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
