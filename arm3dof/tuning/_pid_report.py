@@ -274,9 +274,10 @@ def build_report(
         f"| constraints | {_constraints_text(cfg, result)} |",
         f"| GA | tournament (k = 3), SBX (eta 30), polynomial mutation (eta 20, p = 1/9), elite {cfg.elitism}, "
         f"{cfg.parents_mating} parents, seed {cfg.seed} |",
-        f"| work | {result.simulations} closed-loop simulations in {timing['ga_seconds']:.2f} s "
-        f"({timing['simulations_per_second']:.0f} per s on {timing['workers']} threads; kernel loaded beforehand in "
-        f"{timing['kernel_load_seconds']:.2f} s) |",
+        # Wall-clock times stay out of the Markdown (they live in result.json "timing") so that two
+        # runs with the same seed give byte-identical reports.
+        f"| work | {result.simulations} closed-loop simulations on {timing['workers']} threads "
+        "(wall times in `result.json`, key `timing`) |",
         "",
         "## Gains",
         "",
