@@ -229,7 +229,10 @@ def simulate_batch(
     N = len(controllers)
     if N == 0:
         raise ValueError("controllers must not be empty")
-    plants = [make_model(p) for p in _as_list(plant, N, "plant")]
+    if isinstance(plant, (list, tuple)):
+        plants = [make_model(p) for p in _as_list(plant, N, "plant")]
+    else:
+        plants = [make_model(plant)] * N  # one model object (and parameter vector) for all runs
     ref = make_reference(reference)
     q0a = _vec3("q0", q0)
     qd0a = _vec3("qd0", qd0)

@@ -351,7 +351,7 @@ def _zdot(z, e, zmax):
 
 
 @njit(cache=True, inline="always")
-def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, dx):
+def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, same, dx):
     _deriv_trig(
         plant_model,
         PP,
@@ -365,6 +365,7 @@ def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_hel
         d,
         held,
         use_held,
+        same,
         dx,
         math.cos(x[1]),
         math.sin(x[1]),
@@ -374,19 +375,52 @@ def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_hel
 
 
 @njit(cache=True, inline="always")
-def _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, dx, c2, s2, c3, s3):
+def _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, same, dx, c2, s2, c3, s3):
+    """State derivative of (q, qd, z) at one RK4 stage.
+
+    ``same`` (plant and nominal model identical: same id, same parameter vector): the
+    plant's M and h are the very numbers the feedback linearization just computed, so
+    they are reused instead of evaluated again (bit-identical, half the work).
+    """
     r1, r2, r3 = ref[j, 0], ref[j, 1], ref[j, 2]
+    lim = PP[_TAU]
     if use_held:
         t1, t2, t3 = held[0], held[1], held[2]
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], PP
+        )
+    elif same:
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], NP
+        )
+        if ctrl[CTRL_MODE] == MODE_OPEN_LOOP:
+            u1, u2, u3 = ctrl[CTRL_U0], ctrl[CTRL_U0 + 1], ctrl[CTRL_U0 + 2]
+        else:
+            derr = ctrl[CTRL_DERR]
+            chi1 = ctrl[CTRL_KP] * (r1 - x[0]) + ctrl[CTRL_KI] * x[6] + ctrl[CTRL_KD] * (derr * ref[j, 3] - x[3])
+            chi2 = (
+                ctrl[CTRL_KP + 1] * (r2 - x[1])
+                + ctrl[CTRL_KI + 1] * x[7]
+                + ctrl[CTRL_KD + 1] * (derr * ref[j, 4] - x[4])
+            )
+            chi3 = (
+                ctrl[CTRL_KP + 2] * (r3 - x[2])
+                + ctrl[CTRL_KI + 2] * x[8]
+                + ctrl[CTRL_KD + 2] * (derr * ref[j, 5] - x[5])
+            )
+            u1 = m11 * chi1 + h1
+            u2 = m22 * chi2 + m23 * chi3 + h2
+            u3 = m32 * chi2 + m33 * chi3 + h3
+        t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
     else:
         _, _, _, u1, u2, u3 = control_law(
             ctrl, nom_model, NP, x, c2, s2, c3, s3, r1, r2, r3, ref[j, 3], ref[j, 4], ref[j, 5], sg[0], sg[1], sg[2]
         )
-        lim = PP[_TAU]
         t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
-    a1, a2, a3 = plant_accel_trig(
-        plant_model, PP, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], t1 + d[0], t2 + d[1], t3 + d[2]
-    )
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], PP
+        )
+    a1, a2, a3 = solve_block(m11, m22, m23, m32, m33, t1 + d[0] - h1, t2 + d[1] - h2, t3 + d[2] - h3)
     zmax = ctrl[CTRL_ZMAX]
     dx[0] = x[3]
     dx[1] = x[4]
@@ -415,6 +449,10 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         x[6 + j] = 0.0
     lim = PP[_TAU]
     use_held = ctrl[CTRL_SAMPLED] != 0.0
+    same = plant_model == nom_model
+    for j in range(PP.shape[0]):
+        if PP[j] != NP[j]:
+            same = False
     # Running metrics live in locals (registers) and are stored into met once at the end.
     iae = 0.0
     ise = 0.0
@@ -517,16 +555,16 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         h = dt
         # Stage 1 sees exactly the state and reference the controller was just evaluated
         # at, so its (saturated) torque is reused rather than computed again.
-        _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, k1, cq2, sq2, cq3, sq3)
+        _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, same, k1, cq2, sq2, cq3, sq3)
         for j in range(9):
             xs[j] = x[j] + 0.5 * h * k1[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, k2)
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, same, k2)
         for j in range(9):
             xs[j] = x[j] + 0.5 * h * k2[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, k3)
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, same, k3)
         for j in range(9):
             xs[j] = x[j] + h * k3[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 2, sg, d, held, use_held, k4)
+        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 2, sg, d, held, use_held, same, k4)
         bad = False
         for j in range(9):
             x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
