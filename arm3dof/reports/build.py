@@ -158,7 +158,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
 
     out.mkdir(parents=True, exist_ok=True)
     ctrls = _controllers(ctx)
-    results: dict[str, Any] = {}
+    results: dict[str, Any] = {"config": {"experiments": [list(e) for e in EXPERIMENTS], "noise_seed": 100, "dt": 1e-3}}
     parts = [
         "# Comparison: MPC, PIDGA and RL on the same experiments\n\n",
         "Thesis plant and nominal model, 1 ms RK4; step 5 s, ramp and sine 10 s, disturbance = step + 8 N m pulse "
@@ -306,6 +306,17 @@ RUNNERS = {
 SECTION_DIRS = {"rl": "rl-evaluation"}
 
 
+def _stamp(target: Path, name: str) -> None:
+    """Record the project's commit and package versions in the section's JSON (skipped by --check)."""
+    for fname in ("results.json", "result.json"):
+        path = target / fname
+        if name != "index" and path.exists():
+            doc = json.loads(path.read_text())
+            doc["commit"] = git_commit()
+            doc.setdefault("versions", versions())
+            write_json(path, doc)
+
+
 def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, quiet: bool = False) -> dict[str, float]:
     """Regenerate ``only`` sections into ``out``; return the seconds each took."""
     ctx: dict[str, Any] = {"committed": committed, "n_plants": n_plants}
@@ -316,6 +327,7 @@ def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, qui
         t0 = time.perf_counter()
         target = out if name == "index" else out / SECTION_DIRS.get(name, name)
         ctx[name] = RUNNERS[name](target, ctx)
+        _stamp(target, name)
         timing[name] = time.perf_counter() - t0
         if not quiet:
             print(f"report: {name} done in {timing[name]:.1f} s", file=sys.stderr)

@@ -186,7 +186,18 @@ def build_thesis(
     ctx = {"xi": xi, "pulse_deflection": ", ".join(f"{v:.3f}" for v in deflection)}
     par = mpc_parameters(7.5, xi)
     sections: list[str] = []
-    results: dict[str, Any] = {"mpc_parameters": {k: getattr(par, k) for k in ("c", "p", "w", "alpha", "beta")}}
+    results: dict[str, Any] = {
+        "config": {
+            "model": "thesis",
+            "dt": 1e-3,
+            "step_seconds": 5.0,
+            "disturbed_seconds": 10.0,
+            "noise_seed": NOISE_SEED,
+            "mpc": {"omega0": 7.5, "xi": xi},
+            "pid_gains": "thesis Table 5.1",
+        },
+        "mpc_parameters": {k: getattr(par, k) for k in ("c", "p", "w", "alpha", "beta")},
+    }
 
     # Parameters and DH
     p = ArmParams()
