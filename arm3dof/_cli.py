@@ -43,6 +43,8 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     except (ValueError, TypeError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except SystemExit as exc:  # argparse's --help / --version
+        return exc.code if isinstance(exc.code, int) else 0
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; no result written", file=sys.stderr)
         return 130

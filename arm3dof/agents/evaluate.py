@@ -200,10 +200,7 @@ def _write(out: Path, doc: dict[str, Any], results: dict[str, Any]) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``arm3dof evaluate``; returns the exit code (2 for bad input)."""
-    try:
-        return run_command(PROG, lambda: _run(argv))
-    except SystemExit as exc:  # --help
-        return exc.code if isinstance(exc.code, int) else 0
+    return run_command(PROG, lambda: _run(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -272,10 +272,7 @@ def _run(argv: list[str] | None) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``arm3dof simulate``; returns the exit code (2 for bad input)."""
-    try:
-        return run_command(PROG, lambda: _run(argv))
-    except SystemExit as exc:  # --help
-        return exc.code if isinstance(exc.code, int) else 0
+    return run_command(PROG, lambda: _run(argv))
 
 
 if __name__ == "__main__":  # pragma: no cover

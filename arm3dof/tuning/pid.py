@@ -389,10 +389,7 @@ def _run(argv: list[str] | None, t0: float) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
     t0 = time.perf_counter()
-    try:
-        return run_command(PROG, lambda: _run(argv, t0))
-    except SystemExit as exc:  # --help
-        return exc.code if isinstance(exc.code, int) else 0
+    return run_command(PROG, lambda: _run(argv, t0))
 
 
 if __name__ == "__main__":  # pragma: no cover
