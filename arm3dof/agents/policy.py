@@ -140,7 +140,8 @@ class PolicyController:
                 np.nan_to_num(np.clip(qd, -va, va), nan=0.0),
                 r,
                 rd,
-            ]
+            ],
+            axis=-1,  # single samples (3,) or batches (N, 3) alike
         ).astype(np.float32)
         obs = tracking_features(raw) if self.observation == "tracking" else raw
         if self.normalizer is not None:

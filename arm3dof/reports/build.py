@@ -251,9 +251,7 @@ def section_rl(out: Path, ctx: dict) -> dict:
 def section_robustness(out: Path, ctx: dict) -> dict:
     from arm3dof.reports.robustness import build_robustness
 
-    # The RL policies run sampled in Python (~0.3 s per 10 s run), too slow for 1000 plants inside
-    # the report's time budget; the Monte Carlo covers the classical controllers.
-    return build_robustness(out, _controllers(ctx, with_rl=False), n_plants=ctx.get("n_plants", 1000))
+    return build_robustness(out, _controllers(ctx), n_plants=ctx.get("n_plants", 1000))
 
 
 def section_index(out: Path, ctx: dict) -> dict:

@@ -77,6 +77,10 @@ def monte_carlo(controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2
     step = np.abs(np.asarray(THESIS_TARGET))
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
+        if not hasattr(ctrl, "kernel_vector"):  # an RL policy: sampled, lockstep over the plants
+            out[name] = monte_carlo_sampled(ctrl, plants, tables)
+            out[name]["viscous_factor"] = draws[:, 4]
+            continue
         ctrl = ctrl if ctrl.model is not None else _with_nominal(ctrl, nominal)
         b = simulate_batch([ctrl] * n_plants, plant=plants, seconds=10.0, disturbance_tables=tables)
         overshoot = np.maximum(0.0, (b.peak_excursion - step) / step * 100.0)
@@ -115,7 +119,7 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
     mismatch = {}
     nominal = ThesisModel()
     for name, ctrl in controllers.items():
-        c = _with_nominal(ctrl, nominal)
+        c = _with_nominal(ctrl, nominal) if hasattr(ctrl, "kernel_vector") else ctrl
         for case, dist in (("step", "none"), ("disturbance", "both")):
             for plant in ("thesis", "rigid_body"):
                 m = compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100))
@@ -183,8 +187,10 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
 
     text = (
         "# Robustness (beyond the thesis)\n\n"
-        "The thesis claims robustness but never tests it. Every controller linearizes with the thesis model at its "
-        "default parameters.\n\n"
+        "The thesis claims robustness but never tests it. Every classical controller linearizes with the thesis model "
+        "at its default parameters; the RL policies were trained on the thesis model (the FL one linearizes with it). "
+        "The RL policies are evaluated on all plants at once, one batched forward pass per 10 ms (float32 batch "
+        "arithmetic differs from single-sample evaluation in the 7th digit).\n\n"
         "## (a) Model mismatch: thesis-model controllers on the rigid-body plant\n\n"
         "Step from rest to (pi/2, -pi/6, -pi/4); 'disturbance' adds the 8 N m pulse (5-5.5 s) and noise (seed 100), 10 s.\n\n"
         + md_table(
@@ -223,9 +229,114 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
         f"(Fv_nom - Fv)/m33 > beta = 11.1 /s, i.e. for a viscous factor below {VISCOUS_CRITICAL:.3f}: those plants "
         "oscillate into saturation and wander off target. Over-estimating friction is far more dangerous "
         "than under-estimating it. Neither controller has integral action worth the name (MPC none, "
-        "PIDGA Ki <= 0.3), so mass errors leave steady-state gravity errors; the spec's 0.05 rad allows for that.\n"
+        "PIDGA Ki <= 0.3), so mass errors leave steady-state gravity errors; the spec's 0.05 rad allows for that. "
+        "A raw-torque RL policy cancels nothing and is not exposed to this; a policy acting through feedback "
+        "linearization inherits it, and with chi up to 300 rad/s^2 it also commands beyond the limit by design, "
+        "which the spec's no-saturation clause counts against it.\n"
         + "\n![Monte Carlo distributions](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
     )
     atomic_write_text(out / "README.md", text)
     write_json(out / "results.json", results)
     return results
+
+
+# --------------------------------------------------------------------------- sampled (RL) controllers
+
+
+def _advance_kernel():
+    """Compile lazily: the classical Monte Carlo does not need it."""
+    from numba import njit
+
+    from arm3dof.model._kernels import DIVERGENCE_RATE, step_held
+
+    @njit(cache=True)
+    def advance(ids, PP, X, TAU, tables, k0, n_sub, dt, target, q0, acc):
+        # acc[i]: iae, prev_ae, sat, diverged, peak excursion (3), last outside band (3), |tau| peak (3)
+        for i in range(X.shape[0]):
+            if acc[i, 3] != 0.0:
+                continue
+            lim = PP[i, 10]
+            for j in range(3):
+                if abs(TAU[i, j]) > lim:
+                    acc[i, 2] = 1.0
+                acc[i, 10 + j] = max(acc[i, 10 + j], min(abs(TAU[i, j]), lim))
+            for s in range(n_sub):
+                k = k0 + s
+                step_held(ids[i], PP[i], X[i], TAU[i], tables[i, k : k + 1], dt, 1)
+                ae = 0.0
+                for j in range(3):
+                    e = target[j] - X[i, j]
+                    ae += abs(e)
+                    st = target[j] - q0[j]
+                    sd = 1.0 if st > 0 else -1.0
+                    acc[i, 4 + j] = max(acc[i, 4 + j], (X[i, j] - q0[j]) * sd)
+                    if abs(e) > 0.02 * abs(st):
+                        acc[i, 7 + j] = (k + 1) * dt
+                acc[i, 0] += 0.5 * dt * (acc[i, 1] + ae)
+                acc[i, 1] = ae
+                bad = False
+                for j in range(6):
+                    if not np.isfinite(X[i, j]):
+                        bad = True
+                for j in range(3, 6):
+                    if abs(X[i, j]) > DIVERGENCE_RATE:
+                        bad = True
+                if bad:
+                    acc[i, 3] = 1.0
+                    break
+
+    return advance
+
+
+def monte_carlo_sampled(policy, plants, tables: np.ndarray, seconds: float = 10.0, dt: float = 1e-3) -> dict:
+    """The Monte Carlo for a sampled policy (RL): all plants advanced in lockstep, the policy
+    evaluated on the whole batch of observations once per control period, torque held."""
+    from arm3dof.model import ThesisModel as _TM
+
+    n_sub = round(policy.control_period / dt)
+    n_ctrl = round(seconds / policy.control_period)
+    N = len(plants)
+    ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
+    PP = np.stack([p._P for p in plants])
+    X = np.zeros((N, 6))
+    target = np.asarray(THESIS_TARGET, dtype=np.float64)
+    q0 = np.zeros(3)
+    acc = np.zeros((N, 13))
+    acc[:, 1] = np.abs(target).sum()
+    acc[:, 4:7] = 0.0
+    advance = _advance_kernel()
+    nominal = policy.nominal_model if policy.action == "chi" else _TM()
+    r = np.broadcast_to(target, (N, 3))
+    rd = np.zeros((N, 3))
+    tables = np.ascontiguousarray(tables)
+    for c in range(n_ctrl):
+        q, qd = X[:, :3], X[:, 3:]
+        obs = policy.observe(q, qd, r, rd)
+        actions, _ = policy.model.predict(obs, deterministic=True)
+        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(N, 3), -1.0, 1.0)
+        if policy.action == "torque":
+            tau = a * policy.torque_limit
+        else:
+            qs = np.nan_to_num(q)
+            qds = np.nan_to_num(qd)
+            tau = np.einsum("nij,nj->ni", nominal.inertia(qs), a * policy.chi_limit) + nominal.bias(qs, qds)
+        advance(ids, PP, X, np.ascontiguousarray(tau), tables, c * n_sub, n_sub, dt, target, q0, acc)
+    step = np.abs(target)
+    overshoot = np.maximum(0.0, (acc[:, 4:7] - step) / step * 100.0)
+    final_error = target - X[:, :3]
+    diverged = acc[:, 3] != 0
+    ok = (
+        np.all(np.abs(final_error) <= SPEC["final_error_max"], axis=1)
+        & np.all(overshoot <= SPEC["overshoot_max"], axis=1)
+        & (acc[:, 2] == 0)
+        & ~diverged
+    )
+    return {
+        "iae": acc[:, 0],
+        "overshoot": overshoot.max(axis=1),
+        "settling_time": acc[:, 7:10].max(axis=1) + dt,
+        "peak_torque": acc[:, 10:13].max(axis=1),
+        "saturated_fraction": acc[:, 2],
+        "diverged": diverged,
+        "meets_spec": ok,
+    }
