@@ -85,6 +85,20 @@ def positive_int(text: str) -> int:
     return value
 
 
+def integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def non_negative_int(text: str) -> int:
+    value = integer(text)
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
 def three_floats(values: Sequence[float], name: str) -> tuple[float, float, float]:
     if len(values) != 3:
         raise CommandError(f"{name} takes three values (one per joint), got {len(values)}")

@@ -37,7 +37,14 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
-from arm3dof._cli import ArgumentParser, CommandError, check_writable_dir, positive_float, run_command
+from arm3dof._cli import (
+    ArgumentParser,
+    CommandError,
+    check_writable_dir,
+    integer,
+    positive_float,
+    run_command,
+)
 
 __all__ = ["EVALUATIONS", "build_parser", "evaluate_policy", "main"]
 
@@ -52,15 +59,6 @@ EVALUATIONS: dict[str, tuple[str, str]] = {
 }
 
 
-def _int(text: str) -> int:
-    import argparse
-
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Evaluate a trained policy on the thesis's experiments.")
     p.add_argument("--policy", metavar="DIR", required=True, help="directory written by arm3dof train-rl --out")
@@ -72,7 +70,7 @@ def build_parser() -> ArgumentParser:
         help="experiments to run (default all: step ramp sine disturbance)",
     )
     p.add_argument("--plant", choices=MODELS, help="simulated plant (default: the training model)")
-    p.add_argument("--seed", type=_int, default=0, help="seed of the vibration noise (default 0)")
+    p.add_argument("--seed", type=integer, default=0, help="seed of the vibration noise (default 0)")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     p.add_argument("--out", metavar="DIR", help="write metrics.json and plots here")

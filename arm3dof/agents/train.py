@@ -49,6 +49,7 @@ from arm3dof._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
+    non_negative_int,
     positive_float,
     positive_int,
     run_command,
@@ -124,16 +125,6 @@ class TrainConfig:
 # --------------------------------------------------------------------------- command line
 
 
-def _nonneg_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
 def _reward_item(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
     if not sep or not name:
@@ -152,7 +143,7 @@ def build_parser() -> ArgumentParser:
     a = p.add_argument_group("agent")
     a.add_argument("--algo", choices=ALGOS, default=DEFAULT_ALGO, help=f"algorithm (default {DEFAULT_ALGO})")
     a.add_argument("--timesteps", type=positive_int, help="environment steps (default: the file's n_timesteps)")
-    a.add_argument("--seed", type=_nonneg_int, default=0, help="seed of the agent and environments (default 0)")
+    a.add_argument("--seed", type=non_negative_int, default=0, help="seed of the agent and environments (default 0)")
     a.add_argument("--n-envs", type=positive_int, help="parallel environments (default: the file's n_envs)")
     a.add_argument("--config", metavar="FILE", help="rl-zoo3 style YAML (default arm3dof/agents/hyperparams/ALGO.yml)")
     a.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
@@ -178,9 +169,11 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--observation", choices=OBSERVATIONS, default="tracking", help="agent input (default tracking)")
     o = p.add_argument_group("output")
     o.add_argument("--out", metavar="DIR", help="output directory (default runs/rl-ALGO-seedN)")
-    o.add_argument("--eval-freq", type=_nonneg_int, default=0, help="timesteps between evaluations (0: 10 per run)")
     o.add_argument(
-        "--eval-episodes", type=_nonneg_int, default=5, help="random start/target pairs per evaluation (default 5)"
+        "--eval-freq", type=non_negative_int, default=0, help="timesteps between evaluations (0: 10 per run)"
+    )
+    o.add_argument(
+        "--eval-episodes", type=non_negative_int, default=5, help="random start/target pairs per evaluation (default 5)"
     )
     o.add_argument("--quiet", action="store_true", help="print nothing but errors")
     return p

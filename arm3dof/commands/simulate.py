@@ -29,6 +29,7 @@ from arm3dof._cli import (
     CommandError,
     check_writable_dir,
     finite_float,
+    integer,
     non_negative_float,
     positive_float,
     run_command,
@@ -40,15 +41,6 @@ MODELS = ("thesis", "rigid_body")
 DISTURBANCES = ("none", "payload", "noise", "both")
 
 __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
-
-
-def _int(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        import argparse
-
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
 def build_parser() -> ArgumentParser:
@@ -78,7 +70,7 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
     e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
     e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    e.add_argument("--seed", type=_int, default=0, help="seed of the noise disturbance (default 0)")
+    e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     o.add_argument("--out", metavar="DIR", help="write trajectory.csv, metrics.json and plots here")

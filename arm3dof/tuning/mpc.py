@@ -41,7 +41,14 @@ from typing import Any
 
 import numpy as np
 
-from arm3dof._cli import ArgumentParser, CommandError, check_writable_dir, positive_float, run_command
+from arm3dof._cli import (
+    ArgumentParser,
+    CommandError,
+    check_writable_dir,
+    non_negative_int,
+    positive_float,
+    run_command,
+)
 from arm3dof._io import atomic_write_bytes, atomic_write_text, dumps_json
 from arm3dof.control import XI_MIN, MPCController, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
@@ -918,16 +925,6 @@ def _grid(text: str) -> list[float]:
     return out
 
 
-def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
 def _parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
     p.add_argument("--xi", type=float, default=0.74, help="damping ratio, >= 1/sqrt(2) (default 0.74)")
@@ -946,7 +943,7 @@ def _parser() -> ArgumentParser:
         "--horizon", type=positive_float, default=None, help="simulated time [s] (default: the experiment's)"
     )
     p.add_argument("--dt", type=positive_float, default=1e-3, help="integration step [s] (default 1e-3)")
-    p.add_argument("--seed", type=_seed, default=0, help="seed of the noise disturbance (default 0)")
+    p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
     p.add_argument("--out", default="reports/tune-mpc", help="output directory (default reports/tune-mpc)")
     p.add_argument("--json", action="store_true", help="print result.json on stdout instead of the table")
     return p
