@@ -329,7 +329,6 @@ def simulate(
 ) -> SimulationResult:
     """Run one closed-loop simulation and record it (see :func:`simulate_batch`)."""
     if hasattr(controller, "kernel_vector"):
-        seeds = None if seed is None else seed
         return simulate_batch(
             [controller],
             plant=plant,
@@ -339,7 +338,7 @@ def simulate(
             dt=dt,
             q0=q0,
             qd0=qd0,
-            seeds=seeds,
+            seeds=seed,
             record=True,
         ).recordings[0]  # type: ignore[index]
     if isinstance(controller, SampledController):

@@ -84,11 +84,7 @@ def _bound(x, lim):
     """``x`` clipped to [-lim, lim], NaN reported as 0 (only on a runaway state)."""
     if x != x:
         return 0.0
-    if x > lim:
-        return lim
-    if x < -lim:
-        return -lim
-    return x
+    return K.clip(x, lim)
 
 
 @njit(cache=True)

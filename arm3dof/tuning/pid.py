@@ -48,6 +48,7 @@ from arm3dof._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
+    integer,
     non_negative_float,
     positive_float,
     positive_int,
@@ -95,10 +96,7 @@ def _population(text: str) -> int:
 
 
 def _seed(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+    value = integer(text)
     if not 0 <= value <= 2**32 - 1:
         raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
     return value
