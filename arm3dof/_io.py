@@ -63,3 +63,28 @@ def _clean(obj: Any) -> Any:
 
 def write_json(path: str | Path, obj: Any) -> None:
     atomic_write_text(path, dumps_json(obj))
+
+
+MAX_JSON_BYTES = 64 * 2**20
+
+
+def read_json(path: str | Path, *, max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """Parse a JSON file from outside as data; ValueError naming the file on anything malformed.
+
+    Oversized files, invalid UTF-8 or JSON, and nesting deep enough to exhaust the parser's
+    recursion are all reported as ``ValueError`` rather than escaping as tracebacks.
+    """
+    path = Path(path)
+    try:
+        size = path.stat().st_size
+        if size > max_bytes:
+            raise ValueError(f"{str(path)!r} is {size} bytes; at most {max_bytes} are read")
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{str(path)!r} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    except RecursionError:
+        raise ValueError(f"{str(path)!r} is nested too deeply to be a result file") from None

@@ -163,7 +163,7 @@ def test_evaluate_bad_input_exits_2_with_one_line(tmp_path, tiny_policy, capsys)
     broken = tmp_path / "broken"
     broken.mkdir()
     (broken / "config.json").write_text((tiny_policy / "config.json").read_text())
-    cases.append((["--policy", str(broken)], "has no model.zip"))
+    cases.append((["--policy", str(broken)], "has no policy.npz"))
     for argv, message in cases:
         assert evaluate_cmd.main(argv) == 2
         err = capsys.readouterr().err
@@ -175,7 +175,7 @@ def test_evaluate_bad_input_exits_2_with_one_line(tmp_path, tiny_policy, capsys)
 
 def test_tiny_train_writes_every_output(tiny_policy):
     names = {p.name for p in tiny_policy.iterdir()}
-    expected = {"model.zip", "vecnormalize.pkl", "config.json", "training_curve.csv", "evaluations.csv"}
+    expected = {"policy.npz", "model.zip", "vecnormalize.pkl", "config.json", "training_curve.csv", "evaluations.csv"}
     assert expected | {"training_curve.png", "training.json"} <= names
     config = json.loads((tiny_policy / "config.json").read_text())
     assert config["algo"] == "ppo" and config["seed"] == 3 and config["timesteps"] == 256
@@ -233,7 +233,8 @@ def test_off_policy_algorithms_train_and_load(algo, tmp_path):
 
 @pytest.mark.parametrize("action", ["torque", "fl"])
 def test_policy_through_simulate_matches_the_environment(action, tmp_path, tiny_policy):
-    """The adapter rebuilds the agent's input and torque exactly: same trajectory as gym."""
+    """The adapter rebuilds the agent's input and torque exactly: same trajectory as gym fed the
+    environment's own observations."""
     directory = tiny_policy if action == "torque" else _train(tmp_path, "fl", "--action", "fl", "--eval-episodes", "0")
     policy = load_policy(directory)
     config = json.loads((directory / "config.json").read_text())
@@ -243,7 +244,7 @@ def test_policy_through_simulate_matches_the_environment(action, tmp_path, tiny_
         obs, _ = env.reset(seed=0)
         q = []
         for _ in range(500):
-            action_, _ = policy.model.predict(policy.normalizer.normalize_obs(obs), deterministic=True)
+            action_ = policy.act(policy.network.normalize_obs(obs))
             obs, _, terminated, truncated, _ = env.step(action_)
             q.append(env.unwrapped.q)
             if terminated or truncated:
@@ -278,19 +279,134 @@ def test_a_baseline_is_shipped_small():
 
 @pytest.mark.parametrize("directory", _shipped_dirs(), ids=lambda p: p.name)
 def test_shipped_policy_reproduces_its_committed_metrics(directory, capsys):
+    """Exact comparison: the evaluation is our own compiled float64 code, machine-independent
+    (tests/test_reproducibility.py checks that against a generic-CPU build)."""
     committed = json.loads((directory / "metrics.json").read_text())
     assert evaluate_cmd.main(["--policy", str(directory), "--experiment", *committed, "--json"]) == 0
     doc = json.loads(capsys.readouterr().out)
     assert doc.keys() == committed.keys()
     for name in doc:
         assert doc[name]["run"] == committed[name]["run"]
-        for key in ("iae", "final_error", "saturated_fraction"):
-            assert doc[name][key] == pytest.approx(committed[name][key], rel=1e-9, abs=1e-12), (name, key)
-        for key in TORQUE_KEYS:
-            assert doc[name]["torque"][key] == pytest.approx(committed[name]["torque"][key], rel=1e-9), (name, key)
+        for key in ("iae", "ise", "final_error", "saturated_fraction", "chi_start"):
+            assert doc[name][key] == committed[name][key], (name, key)
+        assert doc[name]["torque"] == committed[name]["torque"], name
     step = doc["step"]
     # The issue's target: the thesis step, deterministic, final error <= 0.05 rad per joint,
     # applied torque within the 40 N m limit.
     assert all(abs(e) <= 0.05 for e in step["final_error"])
     assert all(abs(t) <= step["torque_limit"] for k in ("min", "max") for t in step["torque"][k])
     assert not step["diverged"] and math.isfinite(step["iae"])
+
+
+# --------------------------------------------------------------------------- compiled policy vs torch
+
+
+def _torch_actions(directory: Path, q, qd, r, rd) -> np.ndarray:
+    """SB3's own deterministic predict on the environment's observation (trusted test files)."""
+    from arm3dof.agents.policy import _load_sb3
+
+    config = json.loads((directory / "config.json").read_text())
+    model, normalizer = _load_sb3(config["algo"], directory, bool(config["normalize"]))
+    qa, va = config["env_bounds"]
+    raw = np.concatenate([np.clip(q, -qa, qa), np.clip(qd, -va, va), r, rd], axis=1).astype(np.float32)
+    obs = tracking_features(raw) if config["observation"] == "tracking" else raw
+    if normalizer is not None:
+        obs = normalizer.normalize_obs(obs)
+    return model.predict(obs, deterministic=True)[0]
+
+
+def _random_states(n: int = 2000, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    q = rng.uniform(-2.5, 2.5, (n, 3))
+    qd = rng.uniform(-20.0, 20.0, (n, 3))
+    r = rng.uniform(-2.0, 2.0, (n, 3))
+    rd = rng.uniform(-1.0, 1.0, (n, 3))
+    return q, qd, r, rd
+
+
+def _check_against_torch(directory: Path) -> None:
+    policy = load_policy(directory)
+    q, qd, r, rd = _random_states()
+    ours = policy.act(policy.observe(q, qd, r, rd))
+    np.testing.assert_allclose(ours, _torch_actions(directory, q, qd, r, rd), rtol=0, atol=1e-5)
+    # The per-sample compiled law (what simulate calls) gives exactly the batch path's torque.
+    for i in range(50):
+        tau = policy(0.0, q[i], qd[i], r[i], rd[i])
+        np.testing.assert_array_equal(tau, policy.torque(ours[i], q[i], qd[i]))
+        np.testing.assert_array_equal(policy.last_action, ours[i])
+
+
+@pytest.mark.parametrize("directory", _shipped_dirs(), ids=lambda p: p.name)
+def test_compiled_shipped_policy_matches_torch_predict(directory):
+    _check_against_torch(directory)
+
+
+@pytest.mark.parametrize("algo", ALGOS)
+def test_compiled_policy_matches_torch_predict_for_every_algorithm(algo, tmp_path, tiny_policy):
+    directory = tiny_policy if algo == "ppo" else _train(tmp_path, algo, "--eval-episodes", "0", algo=algo)
+    _check_against_torch(directory)
+    # The FL action mode maps the same action through the nominal model.
+    if algo == "ppo":
+        _check_against_torch(_train(tmp_path, "fl", "--action", "fl", "--eval-episodes", "0"))
+
+
+def test_evaluation_needs_neither_torch_nor_pickles(tmp_path):
+    """evaluate reads policy.npz only: torch is never imported, SB3's pickles are never opened."""
+    import subprocess
+    import sys
+
+    src = SHIPPED / "ppo_torque"
+    d = tmp_path / "policy"
+    d.mkdir()
+    for name in ("config.json", "policy.npz", "metrics.json"):
+        (d / name).write_bytes((src / name).read_bytes())
+    code = (
+        "import sys, json; from arm3dof.agents import evaluate;"
+        f"rc = evaluate.main(['--policy', {str(d)!r}, '--experiment', 'step', '--json']);"
+        "assert rc == 0, rc; assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout)["step"]["iae"] == json.loads((src / "metrics.json").read_text())["step"]["iae"]
+
+
+def test_pickles_load_only_when_trusted(tmp_path, tiny_policy, capsys):
+    d = tmp_path / "old"
+    d.mkdir()
+    for name in ("config.json", "model.zip", "vecnormalize.pkl"):
+        (d / name).write_bytes((tiny_policy / name).read_bytes())
+    assert evaluate_cmd.main(["--policy", str(d), "--experiment", "step"]) == 2
+    err = capsys.readouterr().err
+    assert "policy.npz" in err and "--trust-pickle" in err and len(err.strip().splitlines()) == 1
+    assert evaluate_cmd.main(["--policy", str(d), "--experiment", "step", "--trust-pickle", "--json"]) == 0
+    trusted = json.loads(capsys.readouterr().out)
+    assert evaluate_cmd.main(["--policy", str(tiny_policy), "--experiment", "step", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["step"]["iae"] == trusted["step"]["iae"]
+
+
+@pytest.mark.parametrize(
+    "mutate, message",
+    [
+        (lambda a: a.pop("layout"), "no 'layout'"),
+        (lambda a: a.update(format=np.array("other")), "format"),
+        (lambda a: a.update(params=a["params"][:-1]), "params has"),
+        (lambda a: a.update(params=np.where(np.arange(a["params"].size) == 3, np.nan, a["params"])), "NaN"),
+        (lambda a: a.update(layout=a["layout"] * 1000), "inputs"),
+        (lambda a: a.update(obs_mean=np.zeros(4)), "obs_mean"),
+        (lambda a: a.update(params=np.array([object()], dtype=object)), "not a readable policy file"),
+    ],
+)
+def test_malformed_policy_files_are_rejected_with_a_clear_error(mutate, message, tmp_path, tiny_policy, capsys):
+    from arm3dof.agents.network import PolicyNetwork
+
+    with np.load(tiny_policy / "policy.npz", allow_pickle=False) as f:
+        arrays = {k: f[k] for k in f.files}
+    mutate(arrays)
+    d = tmp_path / "bad"
+    d.mkdir()
+    (d / "config.json").write_bytes((tiny_policy / "config.json").read_bytes())
+    np.savez(d / "policy.npz", **arrays)  # object arrays are pickled by savez: load must refuse them
+    with pytest.raises(ValueError, match=message):
+        PolicyNetwork.load(d / "policy.npz")
+    assert evaluate_cmd.main(["--policy", str(d), "--experiment", "step"]) == 2
+    assert "policy.npz" in capsys.readouterr().err

@@ -6,7 +6,8 @@ Examples::
     arm3dof evaluate --policy reports/rl/ppo_torque --experiment step --json
     arm3dof evaluate --policy runs/rl-ppo-seed0 --plant rigid_body --out runs/eval
 
-The policy runs as a :class:`~arm3dof.agents.PolicyController` through
+The policy (``policy.npz``, read without unpickling; see :mod:`arm3dof.agents.policy`)
+runs in compiled float64 code, without torch, as a :class:`~arm3dof.agents.PolicyController` through
 :func:`arm3dof.experiments.run_experiment`, exactly as the classical controllers do
 (sampled every control period, torque held, RK4 of ``--dt`` underneath), deterministically
 (the mean action). The experiments:
@@ -72,6 +73,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--plant", choices=MODELS, help="simulated plant (default: the training model)")
     p.add_argument("--seed", type=integer, default=0, help="seed of the vibration noise (default 0)")
     p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
+    p.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="read a directory without policy.npz from SB3's model.zip/vecnormalize.pkl (unpickling can run "
+        "code: only for files you trust)",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     p.add_argument("--out", metavar="DIR", help="write metrics.json and plots here")
     return p
@@ -152,7 +159,10 @@ def _run(argv: list[str] | None) -> int:
     from arm3dof.agents.policy import load_policy, read_policy_config
 
     experiments = _experiments(args.experiment)
-    config = read_policy_config(args.policy)  # validates the directory before loading anything
+    try:  # validates the directory before loading anything
+        config = read_policy_config(args.policy, trust_pickle=args.trust_pickle)
+    except ValueError as exc:
+        raise CommandError(f"--policy: {exc}") from None
     period = float(config["env_kwargs"].get("control_period", 0.01))
     n_sub = round(period / args.dt)
     if n_sub < 1 or abs(n_sub * args.dt - period) > 1e-9 * period:
@@ -160,12 +170,11 @@ def _run(argv: list[str] | None) -> int:
     out = None if args.out is None else check_writable_dir(args.out)
     plant = args.plant or config["env_kwargs"].get("model", "thesis")
 
-    import torch
-
-    torch.set_num_threads(int(config.get("threads", 1)))
     try:
-        controller = load_policy(args.policy)
-    except (OSError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:
+        controller = load_policy(args.policy, trust_pickle=args.trust_pickle)
+    except ValueError as exc:
+        raise CommandError(f"cannot load the policy in {args.policy!r}: {exc}") from None
+    except (OSError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:  # --trust-pickle only
         raise CommandError(f"cannot load the policy in {args.policy!r}: {exc}") from None
     doc, results = evaluate_policy(controller, experiments, plant=plant, seed=args.seed, dt=args.dt)
 

@@ -1,4 +1,4 @@
-"""A trained stable-baselines3 policy as a :class:`~arm3dof.simulation.SampledController`.
+"""A trained policy as a :class:`~arm3dof.simulation.SampledController`, evaluated without torch.
 
 :class:`PolicyController` turns the simulator's sample (t, q, qd, r, rd) into exactly the
 observation ``Arm3DOF-v0`` would have given the agent (clipped to the environment's
@@ -9,31 +9,40 @@ training, takes the deterministic action and maps it to torque as the environmen
 :func:`arm3dof.simulate` (torque held over ``control_period``, RK4 of ``dt`` underneath),
 a policy gives the same trajectory as stepping the environment with it.
 
+The network runs in compiled float64 code (:mod:`arm3dof.agents.network`,
+:func:`arm3dof.agents._kernels.policy_torque`), so an evaluation gives the same bits on
+every x86-64 CPU and needs neither torch nor stable-baselines3.
+
 A policy directory (what ``arm3dof train-rl --out DIR`` writes) holds
 
-* ``model.zip``: the SB3 model;
-* ``vecnormalize.pkl``: SB3's ``VecNormalize`` statistics (absent without normalisation);
+* ``policy.npz``: the deterministic actor and the observation statistics, plain arrays
+  read with ``allow_pickle=False`` (what evaluation loads);
 * ``config.json``: the full training configuration (algorithm, hyperparameters, the
-  environment's keyword arguments, the observation features, seeds).
+  environment's keyword arguments, the observation features, seeds);
+* ``model.zip`` and ``vecnormalize.pkl``: SB3's own files (pickles, for resuming training
+  in SB3). They are read only by :func:`load_policy` with ``trust_pickle=True``
+  (``arm3dof evaluate --trust-pickle``), for a directory of your own without
+  ``policy.npz``: unpickling a file can run arbitrary code.
 """
 
 from __future__ import annotations
 
-import json
-import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from arm3dof.agents.network import POLICY_FILE, PolicyNetwork
 from arm3dof.agents.wrappers import OBSERVATIONS, tracking_features
 
 __all__ = [
     "CONFIG_FILE",
     "MODEL_FILE",
     "NORMALIZE_FILE",
+    "POLICY_FILE",
     "PolicyController",
+    "export_policy",
     "load_policy",
     "read_policy_config",
 ]
@@ -41,27 +50,50 @@ __all__ = [
 MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.json"
+_CONFIG_TYPES = {"algo": str, "env_kwargs": dict, "observation": str, "normalize": (dict, type(None), bool)}
 
 
-def read_policy_config(directory: str | Path) -> dict[str, Any]:
-    """``config.json`` of a policy directory; ValueError naming what is missing or wrong."""
+def read_policy_config(directory: str | Path, *, trust_pickle: bool = False) -> dict[str, Any]:
+    """``config.json`` of a policy directory, validated; ValueError naming what is missing or wrong.
+
+    Without ``trust_pickle`` the directory must hold ``policy.npz``; with it, ``model.zip``
+    (and ``vecnormalize.pkl`` when trained with normalisation) will do.
+    """
     directory = Path(directory)
     if not directory.is_dir():
         raise ValueError(f"policy directory {str(directory)!r} does not exist")
     path = directory / CONFIG_FILE
     if not path.is_file():
         raise ValueError(f"policy directory {str(directory)!r} has no {CONFIG_FILE}")
-    try:
-        config = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{str(path)!r} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    from arm3dof._io import read_json
+
+    config = read_json(path)
+    if not isinstance(config, dict):
+        raise ValueError(f"{str(path)!r} is not a train-rl config (a JSON object)")
     missing = [k for k in ("algo", "env_kwargs", "observation", "normalize", "env_bounds") if k not in config]
-    if not isinstance(config, dict) or missing:
+    if missing:
         raise ValueError(f"{str(path)!r} is not a train-rl config (missing {missing})")
+    for key, types in _CONFIG_TYPES.items():
+        if not isinstance(config[key], types):
+            raise ValueError(f"{str(path)!r}: {key!r} has the wrong type ({type(config[key]).__name__})")
+    if config["observation"] not in OBSERVATIONS:
+        raise ValueError(f"{str(path)!r}: unknown observation {config['observation']!r}")
+    bounds = config["env_bounds"]
+    if (
+        not isinstance(bounds, list)
+        or len(bounds) != 2
+        or not all(isinstance(b, (int, float)) and not isinstance(b, bool) and 0 < b < 1e6 for b in bounds)
+    ):
+        raise ValueError(f"{str(path)!r}: env_bounds must be two positive numbers, got {bounds!r}")
+    if (directory / POLICY_FILE).is_file():
+        return config
+    if not trust_pickle:
+        raise ValueError(
+            f"policy directory {str(directory)!r} has no {POLICY_FILE}"
+            + (" (its SB3 pickles load only with --trust-pickle)" if (directory / MODEL_FILE).is_file() else "")
+        )
     if not (directory / MODEL_FILE).is_file():
-        raise ValueError(f"policy directory {str(directory)!r} has no {MODEL_FILE}")
+        raise ValueError(f"policy directory {str(directory)!r} has neither {POLICY_FILE} nor {MODEL_FILE}")
     if config["normalize"] and not (directory / NORMALIZE_FILE).is_file():
         raise ValueError(f"policy directory {str(directory)!r} has no {NORMALIZE_FILE} (trained with normalisation)")
     return config
@@ -72,10 +104,8 @@ class PolicyController:
 
     Parameters
     ----------
-    model
-        A stable-baselines3 model (``predict(obs, deterministic=True)``).
-    normalizer
-        The training ``VecNormalize`` (only its ``normalize_obs`` is used) or None.
+    network
+        The deterministic actor and its observation normalisation (:class:`PolicyNetwork`).
     env_kwargs
         The environment's keyword arguments in training (``action``, ``torque_limit``,
         ``chi_limit``, ``nominal_model``, ``model``, ``control_period``).
@@ -84,30 +114,33 @@ class PolicyController:
     env_bounds
         ``(angle_bound, velocity_bound)`` of the training environment's observation, which
         clips a runaway state before the agent sees it.
-    deterministic
-        Take the policy's mean action (default) rather than a sample.
     """
 
     def __init__(
         self,
-        model: Any,
+        network: PolicyNetwork,
         *,
-        normalizer: Any = None,
         env_kwargs: Mapping[str, Any] | None = None,
         observation: str = "tracking",
         env_bounds: tuple[float, float] = (2 * np.pi, 50.0),
-        deterministic: bool = True,
         name: str = "rl",
     ) -> None:
+        from arm3dof.agents import _kernels as PK
         from arm3dof.model.dynamics import make_model
 
         env_kwargs = dict(env_kwargs or {})
+        if not isinstance(network, PolicyNetwork):
+            raise TypeError(f"network must be a PolicyNetwork, got {type(network).__name__}")
         if observation not in OBSERVATIONS:
             raise ValueError(f"unknown observation {observation!r}; expected one of {list(OBSERVATIONS)}")
-        self.model = model
-        self.normalizer = normalizer
+        n_obs = 9 if observation == "tracking" else 12
+        if network.n_inputs != n_obs or network.n_outputs != 3:
+            raise ValueError(
+                f"the network maps {network.n_inputs} inputs to {network.n_outputs} outputs; "
+                f"observation {observation!r} needs {n_obs} -> 3"
+            )
+        self.network = network
         self.observation = observation
-        self.deterministic = bool(deterministic)
         self.name = name
         self.control_period = float(env_kwargs.get("control_period", 1e-2))
         self.action = env_kwargs.get("action", "torque")
@@ -120,19 +153,48 @@ class PolicyController:
         nominal = env_kwargs.get("nominal_model")
         self.nominal_model = plant if nominal is None else make_model(nominal)
         self.angle_bound, self.velocity_bound = (float(b) for b in env_bounds)
-        self.last_action = np.zeros(3, dtype=np.float32)
+        cfg = np.zeros(PK.CFG_SIZE)
+        cfg[PK.CFG_ANGLE] = self.angle_bound
+        cfg[PK.CFG_VEL] = self.velocity_bound
+        cfg[PK.CFG_TRACKING] = 1.0 if observation == "tracking" else 0.0
+        cfg[PK.CFG_NORM] = 1.0 if network.normalize else 0.0
+        cfg[PK.CFG_EPS] = network.epsilon
+        cfg[PK.CFG_CLIP] = network.clip_obs
+        cfg[PK.CFG_MODE] = PK.MODE_TORQUE if self.action == "torque" else PK.MODE_CHI
+        cfg[PK.CFG_TAU] = self.torque_limit
+        cfg[PK.CFG_CHI] = self.chi_limit
+        self.kernel_config = cfg
+        unit = np.ones(n_obs)
+        self._mean = network.obs_mean if network.normalize else np.zeros(n_obs)
+        self._var = network.obs_var if network.normalize else unit
+        width = int(max(network.layout[:, 0].max(), network.layout[:, 1].max()))
+        self._scratch = (np.empty(12), np.empty(width), np.empty(width))
+        self.last_action = np.zeros(3)
 
     @classmethod
-    def load(cls, directory: str | Path, *, deterministic: bool = True) -> PolicyController:
+    def load(cls, directory: str | Path, *, trust_pickle: bool = False) -> PolicyController:
         """Load what ``arm3dof train-rl --out DIR`` wrote (see the module docstring)."""
-        return load_policy(directory, deterministic=deterministic)
+        return load_policy(directory, trust_pickle=trust_pickle)
+
+    def kernel_arguments(self) -> tuple:
+        """``(cfg, layout, params, mean, var, nominal id, nominal parameters)`` of :func:`policy_torque`."""
+        nom = self.nominal_model
+        return (
+            self.kernel_config,
+            self.network.layout,
+            self.network.params,
+            self._mean,
+            self._var,
+            nom.kernel_id,
+            nom._P,
+        )
 
     def reset(self) -> None:
         """Nothing to reset: the policies are feed-forward (no recurrent state)."""
-        self.last_action = np.zeros(3, dtype=np.float32)
+        self.last_action = np.zeros(3)
 
     def observe(self, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-        """The agent's (normalised) input at a sample, as the environment and wrappers build it."""
+        """The agent's normalised input (float64) at a sample or a batch of samples, as :func:`policy_torque` forms it."""
         qa, va = self.angle_bound, self.velocity_bound
         raw = np.concatenate(
             [
@@ -144,14 +206,11 @@ class PolicyController:
             axis=-1,  # single samples (3,) or batches (N, 3) alike
         ).astype(np.float32)
         obs = tracking_features(raw) if self.observation == "tracking" else raw
-        if self.normalizer is not None:
-            obs = self.normalizer.normalize_obs(obs)
-        return obs
+        return self.network.normalize_obs(obs)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The policy's action in [-1, 1]^3 (float32) for one normalised observation."""
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
-        return np.asarray(action, dtype=np.float32).reshape(3)
+        """The policy's action in [-1, 1]^3 for normalised observations, (n_in,) or (n, n_in)."""
+        return np.clip(self.network(obs), -1.0, 1.0)
 
     def torque(self, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Commanded torque [N m] of an action, as ``Arm3DOF-v0`` computes it."""
@@ -180,9 +239,21 @@ class PolicyController:
         )
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-        action = self.act(self.observe(q, qd, r, rd))
+        from arm3dof.agents._kernels import policy_torque
+
+        f64 = np.float64
+        action = np.empty(3)
+        tau = policy_torque(
+            *self.kernel_arguments(),
+            np.ascontiguousarray(q, dtype=f64),
+            np.ascontiguousarray(qd, dtype=f64),
+            np.ascontiguousarray(r, dtype=f64),
+            np.ascontiguousarray(rd, dtype=f64),
+            *self._scratch,
+            action,
+        )
         self.last_action = action
-        return self.torque(action, q, qd)
+        return np.array(tau, dtype=np.float64)
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (the ``run.controller`` entry of the metrics document)."""
@@ -195,36 +266,60 @@ class PolicyController:
             "torque_limit": self.torque_limit,
             "chi_limit": self.chi_limit if self.action == "chi" else None,
             "nominal_model": self.nominal_model.name if self.action == "chi" else None,
-            "deterministic": self.deterministic,
+            "deterministic": True,
         }
 
 
-def _load_model(algo: str, path: Path):
+def _load_sb3(algo: str, directory: Path, normalize: bool):
+    """SB3's model and VecNormalize from their pickles: runs pickle, trusted files only."""
+    import pickle
+
     from arm3dof.agents.config import algorithm_class
 
     cls = algorithm_class(algo)
     # Schedules are pickled closures; a constant replaces them (they only matter in training).
     custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    return cls.load(path, device="cpu", custom_objects=custom)
-
-
-def load_policy(directory: str | Path, *, deterministic: bool = True) -> PolicyController:
-    """A :class:`PolicyController` from a policy directory (``train-rl --out DIR``)."""
-    directory = Path(directory)
-    config = read_policy_config(directory)
-    model = _load_model(config["algo"], directory / MODEL_FILE)
+    model = cls.load(directory / MODEL_FILE, device="cpu", custom_objects=custom)
     normalizer = None
-    if config["normalize"]:
+    if normalize:
         with open(directory / NORMALIZE_FILE, "rb") as fh:
-            normalizer = pickle.load(fh)
+            normalizer = pickle.load(fh)  # only behind trust_pickle: trusted files
         normalizer.training = False
         normalizer.norm_reward = False
+    return model, normalizer
+
+
+def export_policy(directory: str | Path) -> Path:
+    """Write ``policy.npz`` of a policy directory from its SB3 pickles (trusted files only)."""
+    from arm3dof.agents.network import network_from_sb3
+
+    directory = Path(directory)
+    config = read_policy_config(directory, trust_pickle=True)
+    model, normalizer = _load_sb3(config["algo"], directory, bool(config["normalize"]))
+    network_from_sb3(model, normalizer).save(directory / POLICY_FILE)
+    return directory / POLICY_FILE
+
+
+def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyController:
+    """A :class:`PolicyController` from a policy directory (``train-rl --out DIR``).
+
+    Reads ``policy.npz`` (no code can run). With ``trust_pickle=True`` a directory without
+    it is read from SB3's pickles instead: only for files you trust.
+    """
+    directory = Path(directory)
+    config = read_policy_config(directory, trust_pickle=trust_pickle)
+    if (directory / POLICY_FILE).is_file():
+        network = PolicyNetwork.load(directory / POLICY_FILE)
+    else:
+        from arm3dof.agents.network import network_from_sb3
+
+        network = network_from_sb3(*_load_sb3(config["algo"], directory, bool(config["normalize"])))
+    if not isinstance(config["env_kwargs"], dict):
+        raise ValueError(f"{str(directory / CONFIG_FILE)!r}: env_kwargs must be an object")
     return PolicyController(
-        model,
-        normalizer=normalizer,
+        network,
         env_kwargs=config["env_kwargs"],
         observation=config["observation"],
         env_bounds=tuple(config["env_bounds"]),
-        deterministic=deterministic,
-        name=config.get("name", directory.name),
+        name=str(config.get("name", directory.name)),
     )

@@ -16,9 +16,11 @@ records their SHA-256).
 
 ``--out DIR`` receives, each file written atomically once training has finished:
 
-* ``model.zip`` (the SB3 model), ``vecnormalize.pkl`` (observation normalisation
-  statistics, when the hyperparameters ask for it), ``config.json`` (the full
-  configuration: what :func:`arm3dof.agents.load_policy` needs to run the policy);
+* ``policy.npz`` (the deterministic actor and the observation statistics as plain
+  arrays: what :func:`arm3dof.agents.load_policy` evaluates, without torch and without
+  unpickling), ``config.json`` (the full configuration);
+* ``model.zip`` (the SB3 model) and ``vecnormalize.pkl`` (observation normalisation
+  statistics, when the hyperparameters ask for it): SB3's own pickles, to resume training;
 * ``training_curve.csv`` (one row per finished training episode: timesteps, return,
   length), ``evaluations.csv`` (the periodic deterministic evaluations: the thesis step
   through :func:`arm3dof.experiments.run_experiment`, and a fixed set of random
@@ -64,6 +66,7 @@ from arm3dof.agents.config import (
     load_hyperparams,
     parse_normalize,
 )
+from arm3dof.agents.network import POLICY_FILE, network_from_sb3
 from arm3dof.agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE, PolicyController
 from arm3dof.agents.wrappers import OBSERVATIONS, TrackingObservation
 
@@ -367,8 +370,7 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
 
         def evaluate(self) -> None:
             controller = PolicyController(
-                self.model,
-                normalizer=normalizer,
+                network_from_sb3(self.model, normalizer),
                 env_kwargs=config.env_kwargs,
                 observation=config.observation,
                 env_bounds=bounds,
@@ -567,6 +569,8 @@ def write_outputs(
     model.save(buf)
     atomic_write_bytes(out / MODEL_FILE, buf.getvalue())
     written.append(out / MODEL_FILE)
+    network_from_sb3(model, normalizer).save(out / POLICY_FILE)  # what evaluation reads (no pickle)
+    written.append(out / POLICY_FILE)
     if normalizer is not None:
         atomic_write_bytes(out / NORMALIZE_FILE, pickle.dumps(normalizer))
         written.append(out / NORMALIZE_FILE)

@@ -243,55 +243,10 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
 # --------------------------------------------------------------------------- sampled (RL) controllers
 
 
-def _advance_kernel():
-    """Compile lazily: the classical Monte Carlo does not need it."""
-    from numba import njit
-
-    from arm3dof.model._kernels import DIVERGENCE_RATE, step_held
-
-    @njit(cache=True)
-    def advance(ids, PP, X, TAU, tables, k0, n_sub, dt, target, q0, acc):
-        # acc[i]: iae, prev_ae, sat, diverged, peak excursion (3), last outside band (3), |tau| peak (3)
-        for i in range(X.shape[0]):
-            if acc[i, 3] != 0.0:
-                continue
-            lim = PP[i, 10]
-            for j in range(3):
-                if abs(TAU[i, j]) > lim:
-                    acc[i, 2] = 1.0
-                acc[i, 10 + j] = max(acc[i, 10 + j], min(abs(TAU[i, j]), lim))
-            for s in range(n_sub):
-                k = k0 + s
-                step_held(ids[i], PP[i], X[i], TAU[i], tables[i, k : k + 1], dt, 1)
-                ae = 0.0
-                for j in range(3):
-                    e = target[j] - X[i, j]
-                    ae += abs(e)
-                    st = target[j] - q0[j]
-                    sd = 1.0 if st > 0 else -1.0
-                    acc[i, 4 + j] = max(acc[i, 4 + j], (X[i, j] - q0[j]) * sd)
-                    if abs(e) > 0.02 * abs(st):
-                        acc[i, 7 + j] = (k + 1) * dt
-                acc[i, 0] += 0.5 * dt * (acc[i, 1] + ae)
-                acc[i, 1] = ae
-                bad = False
-                for j in range(6):
-                    if not np.isfinite(X[i, j]):
-                        bad = True
-                for j in range(3, 6):
-                    if abs(X[i, j]) > DIVERGENCE_RATE:
-                        bad = True
-                if bad:
-                    acc[i, 3] = 1.0
-                    break
-
-    return advance
-
-
 def monte_carlo_sampled(policy, plants, tables: np.ndarray, seconds: float = 10.0, dt: float = 1e-3) -> dict:
-    """The Monte Carlo for a sampled policy (RL): all plants advanced in lockstep, the policy
-    evaluated on the whole batch of observations once per control period, torque held."""
-    from arm3dof.model import ThesisModel as _TM
+    """The Monte Carlo for a sampled policy (RL): every plant run with the policy inside one
+    compiled loop (:func:`arm3dof.agents._kernels.policy_batch`), torque held per control period."""
+    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, policy_batch
 
     n_sub = round(policy.control_period / dt)
     n_ctrl = round(seconds / policy.control_period)
@@ -301,28 +256,12 @@ def monte_carlo_sampled(policy, plants, tables: np.ndarray, seconds: float = 10.
     X = np.zeros((N, 6))
     target = np.asarray(THESIS_TARGET, dtype=np.float64)
     q0 = np.zeros(3)
-    acc = np.zeros((N, 13))
-    acc[:, 1] = np.abs(target).sum()
-    acc[:, 4:7] = 0.0
-    advance = _advance_kernel()
-    nominal = policy.nominal_model if policy.action == "chi" else _TM()
-    r = np.broadcast_to(target, (N, 3))
-    rd = np.zeros((N, 3))
+    acc = np.zeros((N, ACC_SIZE))
+    acc[:, ACC_PREV_AE] = np.abs(target).sum()
     tables = np.ascontiguousarray(tables)
-    for c in range(n_ctrl):
-        q, qd = X[:, :3], X[:, 3:]
-        obs = policy.observe(q, qd, r, rd)
-        actions, _ = policy.model.predict(obs, deterministic=True)
-        a = np.clip(np.asarray(actions, dtype=np.float64).reshape(N, 3), -1.0, 1.0)
-        if policy.action == "torque":
-            tau = a * policy.torque_limit
-        else:
-            qs = np.nan_to_num(q)
-            qds = np.nan_to_num(qd)
-            tau = np.einsum("nij,nj->ni", nominal.inertia(qs), a * policy.chi_limit) + nominal.bias(qs, qds)
-        advance(ids, PP, X, np.ascontiguousarray(tau), tables, c * n_sub, n_sub, dt, target, q0, acc)
+    policy_batch(ids, PP, *policy.kernel_arguments(), tables, target, q0, n_ctrl, n_sub, dt, X, acc)
     step = np.abs(target)
-    overshoot = np.maximum(0.0, (acc[:, 4:7] - step) / step * 100.0)
+    overshoot = np.maximum(0.0, (acc[:, ACC_PEAK : ACC_PEAK + 3] - step) / step * 100.0)
     final_error = target - X[:, :3]
     diverged = acc[:, 3] != 0
     ok = (
