@@ -8,7 +8,8 @@
       "iae", "ise", "itae",
       "torque": {"start", "min", "max", "peak", "amplitude", "rms"}   (each a list of 3),
       "chi_start", "final_error", "max_abs_error"                    (each a list of 3),
-      "saturated_fraction", "diverged"
+      "saturated_fraction", "diverged",
+      "qp_failures"                       (only for a controller that reports them, e.g. cmpc)
     }
 
 Step metrics follow MATLAB ``stepinfo`` (which the thesis used), computed by
@@ -213,7 +214,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     limit = float(result.torque_limit)
     cmd = np.asarray(result.tau_command, dtype=np.float64)
     saturated = np.any(np.abs(cmd) > limit, axis=1)
-    return {
+    doc = {
         "joints": joints,
         "iae": iae,
         "ise": ise,
@@ -226,3 +227,6 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "torque_limit": limit,
         "diverged": bool(result.diverged),
     }
+    if "qp_failures" in result.info:  # an online-optimising controller (ConstrainedMPC): unsolved QPs
+        doc["qp_failures"] = int(result.info["qp_failures"])
+    return doc

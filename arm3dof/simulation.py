@@ -36,7 +36,8 @@ class SampledController(Protocol):
     """A controller evaluated every ``control_period`` seconds, torque held in between.
 
     ``__call__(t, q, qd, r, rd)`` returns the commanded joint torque (3,) [N m]; ``reset()``
-    is called before each run.
+    is called before each run. Optionally, ``run_info()`` returns a dict that :func:`simulate`
+    adds to the result's ``info`` after the run (``ConstrainedMPC``: ``qp_failures``).
     """
 
     control_period: float
@@ -386,4 +387,8 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
             for name in _RECORDED:
                 out[name][k + 1 :] = np.nan
             break
-    return SimulationResult(times, **out, torque_limit=float(lim), diverged=diverged)
+    result = SimulationResult(times, **out, torque_limit=float(lim), diverged=diverged)
+    run_info = getattr(controller, "run_info", None)
+    if callable(run_info):  # e.g. ConstrainedMPC's qp_failures, so that the metrics carry them
+        result.info.update(run_info())
+    return result

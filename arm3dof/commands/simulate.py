@@ -8,6 +8,7 @@ Examples::
     arm3dof simulate --omega0 15 --reference sine --out runs/sine15
     arm3dof simulate --model thesis --plant rigid_body # model mismatch
     arm3dof simulate --controller none --torque 5 5 5  # thesis Fig. 5.2 (open loop)
+    arm3dof simulate --controller cmpc --mpc-horizon 25 --control-period 0.01 --json  # constrained MPC
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
@@ -32,6 +33,7 @@ from arm3dof._cli import (
     integer,
     non_negative_float,
     positive_float,
+    positive_int,
     run_command,
 )
 
@@ -46,7 +48,9 @@ __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
     c = p.add_argument_group("controller")
-    c.add_argument("--controller", choices=("mpc", "pid", "none"), default="mpc", help="control law (default mpc)")
+    c.add_argument(
+        "--controller", choices=("mpc", "pid", "none", "cmpc"), default="mpc", help="control law (default mpc)"
+    )
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
     for name, what in (("kp", "proportional"), ("ki", "integral"), ("kd", "derivative")):
@@ -62,6 +66,8 @@ def build_parser() -> ArgumentParser:
     c.add_argument(
         "--torque", type=finite_float, nargs=3, metavar=("T1", "T2", "T3"), help="open loop: torque [N m] (default 0)"
     )
+    c.add_argument("--mpc-horizon", type=positive_int, help="cmpc: horizon [control periods] (default 25)")
+    c.add_argument("--control-period", type=positive_float, help="cmpc: control period [s] (default 0.01)")
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
@@ -83,7 +89,12 @@ def _controller(args):
     def given(*names: str) -> list[str]:
         return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
 
-    for kind, names in (("mpc", ("omega0", "xi")), ("pid", ("kp", "ki", "kd", "gains", "integrator_limit"))):
+    kinds = (
+        ("mpc", ("omega0", "xi")),
+        ("pid", ("kp", "ki", "kd", "gains", "integrator_limit")),
+        ("cmpc", ("mpc_horizon", "control_period")),
+    )
+    for kind, names in kinds:
         wrong = given(*names)
         if args.controller != kind and wrong:
             verb = "applies" if len(wrong) == 1 else "apply"
@@ -97,6 +108,13 @@ def _controller(args):
             xi=0.74 if args.xi is None else args.xi,
             model=args.model,
         )
+    if args.controller == "cmpc":
+        from arm3dof.control import ConstrainedMPC
+
+        period = 0.01 if args.control_period is None else args.control_period
+        if abs(round(period / args.dt) * args.dt - period) > 1e-9 * period or round(period / args.dt) < 1:
+            raise CommandError(f"--control-period {period:g} must be a whole number of --dt {args.dt:g}")
+        return ConstrainedMPC(25 if args.mpc_horizon is None else args.mpc_horizon, period, model=args.model)
     if args.controller == "pid":
         gains: dict[str, Any] = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
         if args.gains is not None:
@@ -178,6 +196,8 @@ def _summary(doc: dict[str, Any]) -> str:
     ctrl = run["controller"]
     if ctrl["kind"] == "mpc":
         what = f"MPC omega0={ctrl['omega0']:g} xi={ctrl['xi']:g} (p={ctrl['p']:.5g}, w={ctrl['w']:.5g})"
+    elif ctrl["kind"] == "cmpc":
+        what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
     elif ctrl["kind"] == "pid":
         what = f"PID kp={ctrl['kp']} ki={ctrl['ki']} kd={ctrl['kd']}"
     else:

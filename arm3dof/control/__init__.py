@@ -1,7 +1,8 @@
 """Controllers: feedback linearization with the thesis's MPC law or with PID.
 
 :mod:`arm3dof.control.laws` holds the laws, :mod:`arm3dof.control.base` the interface that
-they share with sampled controllers (RL policies) and a factory by name.
+they share with sampled controllers (RL policies) and a factory by name;
+:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC (OSQP), a sampled controller.
 """
 
 from arm3dof.control.base import (
@@ -15,6 +16,7 @@ from arm3dof.control.base import (
     load_pid_gains,
     make_controller,
 )
+from arm3dof.control.cmpc import ConstrainedMPC
 from arm3dof.control.laws import (
     THESIS_PID_GAINS,
     XI_MIN,
@@ -30,6 +32,7 @@ __all__ = [
     "CONTROLLER_NAMES",
     "THESIS_PID_GAINS",
     "XI_MIN",
+    "ConstrainedMPC",
     "Controller",
     "KernelController",
     "MPCController",

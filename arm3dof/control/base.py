@@ -179,6 +179,9 @@ def describe_controller(controller: object) -> dict[str, Any]:
         }
     if isinstance(controller, OpenLoop):
         return {"kind": "none", "torque": list(controller.torque)}
+    describe = getattr(controller, "describe", None)
+    if callable(describe):  # a sampled controller that describes itself (ConstrainedMPC, an RL policy)
+        return describe()
     out: dict[str, Any] = {"kind": type(controller).__name__}
     period = getattr(controller, "control_period", None)
     if period is not None:
