@@ -265,10 +265,12 @@ class ConstrainedMPC:
 
         solver = osqp.OSQP()
         n = 3 * self.horizon
+        # Copies: OSQP keeps and updates the matrices it is given in place, and every fresh
+        # solver must start from the same pattern and values for runs to repeat bit for bit.
         solver.setup(
-            self._P,
+            self._P.copy(),
             np.zeros(n),
-            self._A,
+            self._A.copy(),
             np.full(self._n_rows, -1e30),
             np.full(self._n_rows, 1e30),
             verbose=False,
@@ -348,6 +350,11 @@ class ConstrainedMPC:
         self.chi = np.linalg.solve(M, tau - h)
         self._prev_qd = qd.copy()
         return tau
+
+    @property
+    def plan(self) -> np.ndarray:
+        """The current plan chi[0..N-1], shape (N, 3) [rad/s^2] (a copy): solved, or the fallback."""
+        return self._plan.copy()
 
     def describe(self) -> dict[str, Any]:
         """JSON-ready description (the ``run.controller`` entry of the metrics document).
