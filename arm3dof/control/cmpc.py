@@ -37,11 +37,12 @@ constraint:
    :attr:`ConstrainedMPC.qp_failures`, never silent. Every solve is timed
    (:attr:`ConstrainedMPC.solve_times`).
 
-Default horizon: N = 25 periods of 10 ms, 0.25 s. The thesis step is done in about 0.3 s at
-the torque limit (joint 1 turns pi/2 with about 150 rad/s^2 available at rest, viscous
-friction eating most of the limit above 10 rad/s), so 0.25 s sees the whole accelerate-brake
-manoeuvre from the second or third period on, enough to brake in time without overshoot;
-longer horizons add solve time (the QP grows as N) and change the response little.
+Default horizon: N = 25 periods of 10 ms, 0.25 s, about the time the thesis step takes at
+the torque limit (settled within 2 % after 0.21 s), so the prediction sees the arm come to
+rest and brakes in time without a terminal cost. The response hardly depends on it: on the
+thesis step every N from 15 to 40 gives the same rise times (0.112, 0.082, 0.083 s), and on
+a larger step to (3, -1.5, 2.3) rad N = 10 to 40 agree within 0.01 s; the solve time grows
+about as N (median about 0.05 ms at N = 15, 0.1 ms at 25, 0.2 ms at 40 on one core).
 
 The commanded torque is finally clipped to +-torque_limit; this only removes the solver's
 tolerance-level excess (``max_clip`` records the largest amount removed).
@@ -119,15 +120,19 @@ class ConstrainedMPC:
     position_weight
         w_q [1/rad^2], one value or one per joint (default 1).
     velocity_weight
-        w_v [s^2/rad^2] on the velocity error rd - qd (default 0.01: damps the approach,
-        a velocity of 10 rad/s costs as much as 1 rad of error).
+        w_v [s^2/rad^2] on the velocity error rd - qd (default 1e-3: 10 rad/s cost as much
+        as 0.32 rad of error). It damps the approach: on the thesis step 0 gives 5-8 %
+        overshoot, 1e-2 slows the rise to 0.235 s (the analytic edge law's 0.225 s).
     move_weight
-        w_dchi [s^4/rad^2] on chi[k] - chi[k-1] (default 1e-6: a move of 100 rad/s^2 in one
-        period costs 0.01, as much as 0.1 rad of error for one period; large enough to keep
-        the torque smooth at rest, small enough to let the first moves use the limit).
+        w_dchi [s^4/rad^2] on chi[k] - chi[k-1] (default 1e-7: a move of 100 rad/s^2 costs
+        1e-3, as 0.03 rad of error for one period). Small enough to let the first moves
+        jump to the limit; 1e-6 leaves 1.6 % overshoot on joint 3 of the thesis step.
     observer_gain
-        L in [0, 1] of the input-disturbance observer (default 0.2: a time constant of
-        about 5 periods, 50 ms); 0 switches the estimate off (no offset-free action).
+        L in [0, 1] of the input-disturbance observer (default 0.5: the estimate halves
+        its error every period); 0 switches it off (no offset-free action). With masses
+        20 % light the 8 N m payload pulse gives a peak error of 0.071 rad at L = 0.2,
+        0.048 at 0.5 and 0.032 at 1 (deadbeat, which passes every velocity measurement's
+        noise straight into the torque).
     q_min, q_max
         [rad] optional joint position limits (one value or three; default none).
     max_iter
@@ -166,7 +171,7 @@ class ConstrainedMPC:
         position_weight: float | Sequence[float] = 1.0,
         velocity_weight: float | Sequence[float] = 1e-3,
         move_weight: float | Sequence[float] = 1e-7,
-        observer_gain: float = 0.2,
+        observer_gain: float = 0.5,
         q_min: float | Sequence[float] | None = None,
         q_max: float | Sequence[float] | None = None,
         max_iter: int = 4000,
