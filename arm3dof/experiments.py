@@ -160,6 +160,7 @@ def run_experiment(
     dt: float = 1e-3,
     seed: int | None = 0,
     target=None,
+    q0=(0.0, 0.0, 0.0),
 ) -> SimulationResult:
     """Run one of the thesis's experiments with ``controller`` and record it.
 
@@ -185,6 +186,9 @@ def run_experiment(
         Seed of the noise disturbance (ignored without noise); one seed, one realisation.
     target
         Step target [rad] of ``"custom"`` (or of ``"step"``).
+    q0
+        Initial joint angles [rad] (default rest at zero, as the thesis); a tiny offset is
+        how the reports measure a figure's sensitivity.
 
     Returns
     -------
@@ -208,6 +212,7 @@ def run_experiment(
         disturbance=dist,
         seconds=kw["seconds"],
         dt=dt,
+        q0=q0,
         seed=seed if dist.is_random else None,
     )
     result.info.update(

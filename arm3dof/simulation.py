@@ -79,6 +79,16 @@ def _vec3(name: str, value) -> np.ndarray:
     return arr
 
 
+def _vec3_or_rows(name: str, value, n: int) -> np.ndarray:
+    """A (3,) vector shared by every run, or one row of 3 per run ((n, 3))."""
+    a = np.asarray(value, dtype=np.float64)
+    if a.ndim == 2:
+        if a.shape != (n, 3) or not np.all(np.isfinite(a)):
+            raise ValueError(f"{name} must be 3 finite values or ({n}, 3) of them, got shape {a.shape}")
+        return a
+    return _vec3(name, value)
+
+
 def _rng(seed) -> np.random.Generator | None:
     if seed is None or isinstance(seed, np.random.Generator):
         return seed
@@ -222,6 +232,8 @@ def simulate_batch(
     disturbance_tables
         Precomputed disturbance torques, shape (n + 1, 3) shared or (N, n + 1, 3); overrides
         ``disturbance``.
+    q0, qd0
+        Initial joint angles [rad] and rates [rad/s]: (3,) shared by all runs, or (N, 3).
     """
     dt = check_dt(dt)
     n = _n_steps(seconds, dt)
@@ -235,8 +247,8 @@ def simulate_batch(
     else:
         plants = [make_model(plant)] * N  # one model object (and parameter vector) for all runs
     ref = make_reference(reference)
-    q0a = _vec3("q0", q0)
-    qd0a = _vec3("qd0", qd0)
+    q0a = _vec3_or_rows("q0", q0, N)
+    qd0a = _vec3_or_rows("qd0", qd0, N)
 
     plant_ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
     PP = np.stack([p._P for p in plants])
