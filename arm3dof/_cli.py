@@ -1,118 +1,35 @@
-"""Shared command-line plumbing: one-line errors with exit code 2, atomic outputs."""
+"""Pending alias of :mod:`arm3dof.commands._cli` (issue 12).
 
-from __future__ import annotations
+The shared command-line helpers live in ``arm3dof/commands/_cli.py``. This alias is kept only
+for ``arm3dof/agents/train.py`` and ``arm3dof/agents/evaluate.py``, whose commands move to
+``arm3dof/commands/`` next; remove it with them (``tests/test_architecture.py`` lists all
+three as pending).
+"""
 
-import argparse
-import math
-import os
-import sys
-from collections.abc import Callable, Sequence
-from pathlib import Path
+from arm3dof.commands._cli import (
+    ArgumentParser,
+    CommandError,
+    check_writable_dir,
+    finite_float,
+    integer,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run_command,
+    three_floats,
+)
 
 __all__ = [
     "ArgumentParser",
     "CommandError",
     "check_writable_dir",
     "finite_float",
+    "integer",
+    "non_negative_float",
+    "non_negative_int",
     "positive_float",
     "positive_int",
     "run_command",
     "three_floats",
 ]
-
-
-class CommandError(ValueError):
-    """Bad input detected by a command: printed as one line, exit code 2."""
-
-
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse that raises :class:`CommandError` instead of printing usage and exiting."""
-
-    def error(self, message: str):  # type: ignore[override]
-        raise CommandError(f"{self.prog}: {message}")
-
-
-def run_command(prog: str, fn: Callable[[], int | None]) -> int:
-    """Run ``fn``; turn bad input into one line on stderr and exit code 2."""
-    try:
-        rc = fn()
-    except CommandError as exc:
-        msg = str(exc)
-        print(msg if msg.startswith(prog) else f"{prog}: error: {msg}", file=sys.stderr)
-        return 2
-    except (ValueError, TypeError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except SystemExit as exc:  # argparse's --help / --version
-        return exc.code if isinstance(exc.code, int) else 0
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted; no result written", file=sys.stderr)
-        return 130
-    return 0 if rc is None else int(rc)
-
-
-def finite_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be finite, got {text!r}")
-    return value
-
-
-def positive_float(text: str) -> float:
-    value = finite_float(text)
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be positive, got {text!r}")
-    return value
-
-
-def non_negative_float(text: str) -> float:
-    value = finite_float(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be non-negative, got {text!r}")
-    return value
-
-
-def positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-    if value <= 0:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return value
-
-
-def integer(text: str) -> int:
-    try:
-        return int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
-
-
-def non_negative_int(text: str) -> int:
-    value = integer(text)
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
-    return value
-
-
-def three_floats(values: Sequence[float], name: str) -> tuple[float, float, float]:
-    if len(values) != 3:
-        raise CommandError(f"{name} takes three values (one per joint), got {len(values)}")
-    return tuple(values)  # type: ignore[return-value]
-
-
-def check_writable_dir(path: str | os.PathLike, option: str = "--out") -> Path:
-    """Fail early (before any work) if ``path`` cannot be created or written."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise CommandError(f"{option} {str(p)!r} exists and is not a directory")
-    probe = p
-    while not probe.exists():
-        probe = probe.parent
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise CommandError(f"{option} {str(p)!r} is not writable")
-    return p

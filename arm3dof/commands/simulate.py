@@ -24,7 +24,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from arm3dof._cli import (
+from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
