@@ -29,8 +29,9 @@ from pathlib import Path
 from typing import Any
 
 from arm3dof._cli import ArgumentParser, CommandError, check_writable_dir, run_command
+from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
-from arm3dof.reports.common import fmt, git_commit, md_table, versions
+from arm3dof.reports.common import git_commit, versions
 
 SECTIONS = ("tune-pid", "tune-mpc", "thesis", "comparison", "rl", "robustness", "index")
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "reports"

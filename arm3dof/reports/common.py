@@ -7,27 +7,13 @@ import os
 import platform
 import subprocess
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
+from arm3dof._format import fmt, md_table  # re-exported: reports/robustness.py imports them from here
 from arm3dof._io import atomic_write_bytes
 
-
-def fmt(x: Any, digits: int = 4) -> str:
-    """A number for a Markdown table: 4 significant decimals, '-' for missing/NaN."""
-    if x is None:
-        return "-"
-    if isinstance(x, str):
-        return x
-    x = float(x)
-    if not math.isfinite(x):
-        return "NaN" if math.isnan(x) else ("inf" if x > 0 else "-inf")
-    if x == 0:
-        return "0"
-    if abs(x) >= 1e4 or abs(x) < 1e-3:
-        return f"{x:.{digits - 1}e}"
-    return f"{x:.{digits}f}"
+__all__ = ["fmt", "git_commit", "md_table", "plt_agg", "rel_diff", "save_figure", "summary_stats", "versions"]
 
 
 def rel_diff(ours: float, thesis: float) -> float:
@@ -35,13 +21,6 @@ def rel_diff(ours: float, thesis: float) -> float:
     if thesis == 0 or not math.isfinite(ours):
         return float("nan")
     return 100.0 * (ours - thesis) / abs(thesis)
-
-
-def md_table(header: list[str], rows: list[list[Any]]) -> str:
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
-    for row in rows:
-        lines.append("| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |")
-    return "\n".join(lines) + "\n"
 
 
 def versions() -> dict[str, str]:

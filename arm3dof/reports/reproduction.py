@@ -14,13 +14,14 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof import thesis_values as TV
+from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
 from arm3dof.control import MPCController, PIDController, mpc_parameters
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ArmParams, fk
-from arm3dof.reports import thesis_values as TV
-from arm3dof.reports.common import fmt, md_table, plt_agg, rel_diff, save_figure
+from arm3dof.reports.common import plt_agg, rel_diff, save_figure
 
 JOINTS = (1, 2, 3)
 NOISE_SEED = 100  # the thesis's Band-Limited White Noise seed (our stream differs from MATLAB's)

@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof import thesis_values as TV
+from arm3dof._format import fmt, md_table
 from arm3dof.control import THESIS_PID_GAINS, PIDController
-from arm3dof.reports import thesis_values as TV
-from arm3dof.reports.common import fmt, md_table
 from arm3dof.simulation import SimulationResult, simulate
 from arm3dof.tuning._pid_ga import TunePIDConfig, TunePIDResult
 

@@ -1,4 +1,8 @@
-"""Numbers the thesis prints (chapter 4 and 5), for side-by-side tables. See thesis-notes.md."""
+"""Numbers the thesis prints (chapters 4 and 5), the one home of every printed value we compare with.
+
+The tuners' reports and `arm3dof report` both put them next to ours, so they sit below both
+(see the README's Architecture section). Sources: thesis-notes.md.
+"""
 
 from __future__ import annotations
 

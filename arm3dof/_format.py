@@ -1,0 +1,38 @@
+"""Number and table formatting shared by the tuners' reports and ``arm3dof report``.
+
+It sits below both ``arm3dof/tuning/`` and ``arm3dof/reports/`` so that a tuner can write
+its Markdown report without importing the report builder: one rule (:func:`fmt`) prints
+every number of every table, 4 decimals in the normal range and 4 significant digits in
+scientific notation outside it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+__all__ = ["fmt", "md_table"]
+
+
+def fmt(x: Any, digits: int = 4) -> str:
+    """A number for a Markdown table: 4 significant decimals, '-' for missing/NaN."""
+    if x is None:
+        return "-"
+    if isinstance(x, str):
+        return x
+    x = float(x)
+    if not math.isfinite(x):
+        return "NaN" if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if x == 0:
+        return "0"
+    if abs(x) >= 1e4 or abs(x) < 1e-3:
+        return f"{x:.{digits - 1}e}"
+    return f"{x:.{digits}f}"
+
+
+def md_table(header: list[str], rows: list[list[Any]]) -> str:
+    """A Markdown table; numbers (not strings) in ``rows`` go through :func:`fmt`."""
+    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    for row in rows:
+        lines.append("| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |")
+    return "\n".join(lines) + "\n"
