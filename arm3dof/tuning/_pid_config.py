@@ -1,0 +1,228 @@
+"""Settings of a PID tuning run (the thesis's PIDGA, section 4.4 and Appendix B), validated once.
+
+:class:`TunePIDConfig` is the frozen record of everything that determines a run: the GA's
+population, generations and seed, the bounds of the nine genes (Kp1..3, Ki1..3, Kd1..3;
+the thesis's are Kp in [0, 60], Ki in [0, 3], Kd in [0, 15]), the experiment (model,
+reference, disturbance, horizon, dt) and the cost (objective, constraints and how a
+violation is handled). It checks every value when it is built, so a bad setting fails
+before anything is simulated, and :meth:`TunePIDConfig.to_dict` is the ``config`` of
+``result.json``, with the GA operators and cost rules spelled out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from arm3dof.model.disturbance import DISTURBANCE_NAMES, make_disturbance
+from arm3dof.model.dynamics import MODEL_NAMES, make_model
+from arm3dof.model.reference import REFERENCE_NAMES
+from arm3dof.simulation import check_dt
+
+__all__ = [
+    "CONSTRAINT_MODES",
+    "DIVERGED_FACTOR",
+    "GA_SETTINGS",
+    "OBJECTIVES",
+    "REJECTED_FACTOR",
+    "THESIS_BOUNDS",
+    "TunePIDConfig",
+]
+
+#: Thesis Appendix B: LB = 0, UB = (60, 60, 60, 3, 3, 3, 15, 15, 15).
+THESIS_BOUNDS = {"kp": (0.0, 60.0), "ki": (0.0, 3.0), "kd": (0.0, 15.0)}
+OBJECTIVES = ("iae", "ise", "itae")
+CONSTRAINT_MODES = ("penalize", "reject")
+#: cost of a diverged / non-finite run, in units of C0 (the cost of not moving at all)
+DIVERGED_FACTOR = 100.0
+#: base cost of a rejected (constraint-violating) run, in units of C0
+REJECTED_FACTOR = 10.0
+
+#: GA settings. MATLAB's ``ga`` defaults (rank scaling + stochastic uniform selection,
+#: scattered crossover with fraction 0.8, adaptive-feasible mutation, elite count
+#: ceil(0.05 N)) translate here to tournament selection (rank-based, so the sign of the
+#: fitness does not matter), simulated binary crossover (SBX) and polynomial mutation (both
+#: stay inside the bounds, like MATLAB's feasible mutation) and an elite of ceil(0.05 N).
+#: In trials on the thesis problem this combination reached the optimum's neighbourhood
+#: for every seed tried; rank selection with scattered crossover (closer to MATLAB's
+#: operators) stalled at IAE 0.61-0.62 for some seeds within 50 generations.
+#: SBX and polynomial mutation are pygad's formulas (``sbx_crossover``,
+#: ``polynomial_mutation``), vectorised over the population (:func:`sbx_crossover`,
+#: :func:`polynomial_mutation`): pygad's own versions loop over genes in Python, about
+#: 25 ms per generation, as long as simulating the generation.
+GA_SETTINGS: dict[str, Any] = {
+    "parent_selection_type": "tournament",
+    "K_tournament": 3,
+    "crossover": "sbx",
+    "sbx_eta": 30.0,
+    "mutation": "polynomial",
+    "polynomial_eta": 20.0,
+    "mutation_probability": 1.0 / 9.0,
+}
+
+_SEED_MAX = 2**32 - 1  # numpy RandomState, which pygad seeds, takes 32-bit seeds
+
+
+def _bounds(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} bounds must be two numbers (lower, upper), got {value!r}") from None
+    for v in (lo, hi):
+        if not math.isfinite(v):
+            raise ValueError(f"{name} bounds must be finite, got ({lo!r}, {hi!r})")
+        if v < 0:
+            raise ValueError(f"{name} bounds must be non-negative (gains are >= 0), got ({lo!r}, {hi!r})")
+    if lo > hi:
+        raise ValueError(f"{name} lower bound {lo!r} is above its upper bound {hi!r}")
+    return lo, hi
+
+
+def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+    if value not in choices:
+        raise ValueError(f"unknown {name} {value!r}; expected one of {', '.join(choices)}")
+    return value
+
+
+def _optional_positive(name: str, value, *, allow_zero: bool = False) -> float | None:
+    if value is None:
+        return None
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
+        kind = "non-negative" if allow_zero else "positive"
+        raise ValueError(f"{name} must be a {kind} finite number, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class TunePIDConfig:
+    """Everything that determines a tuning run (the ``config`` of ``result.json``).
+
+    Defaults reproduce the thesis: population 40, 50 generations, the thesis's bounds, the
+    thesis model under feedback linearization + PID (plant and nominal model the same),
+    the step (0, 0, 0) -> (pi/2, -pi/6, -pi/4) rad, IAE over 5 s with fixed-step RK4 at
+    1 ms, no constraints, seed 0.
+    """
+
+    population: int = 40
+    generations: int = 50
+    seed: int = 0
+    kp_bounds: tuple[float, float] = THESIS_BOUNDS["kp"]
+    ki_bounds: tuple[float, float] = THESIS_BOUNDS["ki"]
+    kd_bounds: tuple[float, float] = THESIS_BOUNDS["kd"]
+    #: [s] simulated horizon; None: 5 s for the step, 10 s for ramp, sine or a disturbance
+    horizon: float | None = None
+    dt: float = 1e-3  #: [s] RK4 step (and sample step of the IAE)
+    model: str = "thesis"
+    reference: str = "step"
+    disturbance: str = "none"
+    objective: str = "iae"
+    #: [N m] reject/penalise candidates whose applied torque exceeds this (<= plant limit)
+    torque_limit: float | None = None
+    max_overshoot: float | None = None  #: [%] of the step, per joint (step reference only)
+    max_settling: float | None = None  #: [s] 2 % settling time, per joint (step reference only)
+    constraint: str = "penalize"  #: how a violated constraint is handled: penalize | reject
+    penalty_weight: float = 10.0  #: weight of the normalised violation, in units of C0
+    noise_seed: int | None = None  #: seed of the one noise realisation; None: ``seed``
+
+    def __post_init__(self) -> None:
+        for name, lowest in (("population", 2), ("generations", 1)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
+                raise ValueError(f"{name} must be an integer >= {lowest}, got {value!r}")
+            object.__setattr__(self, name, int(value))
+        if self.noise_seed is None:
+            object.__setattr__(self, "noise_seed", self.seed)
+        for name in ("seed", "noise_seed"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+                raise ValueError(f"{name} must be an integer, got {value!r}")
+            if not 0 <= value <= _SEED_MAX:
+                raise ValueError(f"{name} must be in [0, 2**32 - 1], got {value!r}")
+            object.__setattr__(self, name, int(value))
+        for gain in ("kp", "ki", "kd"):
+            object.__setattr__(self, f"{gain}_bounds", _bounds(gain, getattr(self, f"{gain}_bounds")))
+        _choice("model", self.model, MODEL_NAMES)
+        _choice("reference", self.reference, REFERENCE_NAMES)
+        _choice("disturbance", self.disturbance, DISTURBANCE_NAMES)
+        _choice("objective", self.objective, OBJECTIVES)
+        _choice("constraint mode", self.constraint, CONSTRAINT_MODES)
+        object.__setattr__(self, "dt", check_dt(self.dt))
+        if self.horizon is None:
+            from arm3dof.experiments import default_seconds
+
+            object.__setattr__(self, "horizon", float(default_seconds(self.reference, self.disturbance)))
+        horizon = _optional_positive("horizon", self.horizon)
+        if horizon < self.dt:  # type: ignore[operator]
+            raise ValueError(f"horizon ({horizon!r} s) must be at least one step of dt ({self.dt!r} s)")
+        object.__setattr__(self, "horizon", horizon)
+        limit = _optional_positive("torque_limit", self.torque_limit)
+        plant_limit = make_model(self.model).params.torque_limit
+        if limit is not None and limit > plant_limit:
+            raise ValueError(
+                f"torque_limit {limit!r} N m is above the plant's saturation {plant_limit:g} N m, "
+                "where the applied torque is clipped anyway"
+            )
+        object.__setattr__(self, "torque_limit", limit)
+        object.__setattr__(
+            self, "max_overshoot", _optional_positive("max_overshoot", self.max_overshoot, allow_zero=True)
+        )
+        object.__setattr__(self, "max_settling", _optional_positive("max_settling", self.max_settling))
+        if self.reference != "step" and (self.max_overshoot is not None or self.max_settling is not None):
+            raise ValueError(f"overshoot and settling-time bounds need the step reference, not {self.reference!r}")
+        weight = _optional_positive("penalty_weight", self.penalty_weight)
+        object.__setattr__(self, "penalty_weight", weight)
+
+    @property
+    def lower(self) -> np.ndarray:
+        """Lower bounds of the nine genes (Kp1..3, Ki1..3, Kd1..3)."""
+        return np.repeat([self.kp_bounds[0], self.ki_bounds[0], self.kd_bounds[0]], 3).astype(np.float64)
+
+    @property
+    def upper(self) -> np.ndarray:
+        """Upper bounds of the nine genes."""
+        return np.repeat([self.kp_bounds[1], self.ki_bounds[1], self.kd_bounds[1]], 3).astype(np.float64)
+
+    @property
+    def has_constraints(self) -> bool:
+        return any(v is not None for v in (self.torque_limit, self.max_overshoot, self.max_settling))
+
+    @property
+    def elitism(self) -> int:
+        """MATLAB ``ga``'s default elite count, ceil(0.05 N), at least 1 and below N."""
+        return max(1, min(math.ceil(0.05 * self.population), self.population - 1))
+
+    @property
+    def parents_mating(self) -> int:
+        return max(2, self.population // 2)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The settings, plus the GA operators, for ``result.json``."""
+        doc = asdict(self)
+        doc.update(
+            genes=["kp1", "kp2", "kp3", "ki1", "ki2", "ki3", "kd1", "kd2", "kd3"],
+            ga={
+                **GA_SETTINGS,
+                "keep_elitism": self.elitism,
+                "num_parents_mating": self.parents_mating,
+                "fitness_batch_size": self.population,
+                "save_solutions": False,
+                "save_best_solutions": False,
+                "keep_parents": "pygad default (-1)",
+                "fitness": "-cost (pygad maximises)",
+            },
+            cost={
+                "diverged": f"{DIVERGED_FACTOR:g} * C0",
+                "rejected": f"{REJECTED_FACTOR:g} * C0 + C0 * violation",
+                "penalized": "objective + penalty_weight * C0 * violation",
+                "C0": "objective of q = q0 over the horizon",
+            },
+            common_random_numbers=make_disturbance(self.disturbance).is_random,
+        )
+        return doc

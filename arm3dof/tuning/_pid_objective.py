@@ -1,0 +1,142 @@
+"""The cost of PID gains for the GA: one batch simulation per generation, penalties in the kernel.
+
+Fitness and cost
+----------------
+pygad *maximises*; the GA is given ``fitness = -cost`` (negative IAE by default), and
+everything reported (``fitness``, ``history``) is the **cost**, the number MATLAB's ``ga``
+minimised. The cost of a candidate is
+
+* its objective (IAE, ISE or ITAE of the run, trapezoid rule as the kernel's metrics), or
+* ``DIVERGED_FACTOR * C0`` when the simulation diverged or returned a non-finite value
+  (explicit and finite, never NaN), where ``C0`` is the objective of an arm that does not
+  move at all (q = q0 over the horizon; 14.4 for the thesis's IAE over 5 s), or
+* with constraints (torque limit, overshoot and settling-time bounds, evaluated in the
+  kernel): ``J + penalty_weight * C0 * v`` ("penalize") or ``REJECTED_FACTOR * C0 + C0 * v``
+  ("reject"), with ``v`` the normalised violation (see :meth:`PIDObjective.violation`).
+  A rejected candidate always ranks below every feasible one; its violation still orders
+  the rejected among themselves, so the search is led back toward feasibility.
+
+:class:`PIDObjective` maps a population's genes (N, 9) to their costs (N,) with one call of
+:func:`arm3dof.simulate_batch`; a random disturbance uses one noise realisation for every
+run (common random numbers, see :mod:`arm3dof.tuning._pid_ga`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from arm3dof.control import PIDController
+from arm3dof.model.disturbance import make_disturbance
+from arm3dof.model.dynamics import make_model
+from arm3dof.model.reference import make_reference
+from arm3dof.simulation import BatchResult, simulate_batch
+from arm3dof.tuning._pid_config import DIVERGED_FACTOR, REJECTED_FACTOR, TunePIDConfig
+
+__all__ = ["Q0", "PIDObjective", "genes_to_gains"]
+
+#: [rad] initial joint angles of every run (the thesis's rest pose)
+Q0 = np.zeros(3)
+
+
+def genes_to_gains(genes) -> dict[str, tuple[float, float, float]]:
+    """``{"kp", "ki", "kd"}`` of one gene vector (Kp1..3, Ki1..3, Kd1..3)."""
+    g = [float(v) for v in np.asarray(genes, dtype=np.float64).reshape(9)]
+    return {"kp": tuple(g[0:3]), "ki": tuple(g[3:6]), "kd": tuple(g[6:9])}  # type: ignore[dict-item]
+
+
+class PIDObjective:
+    """The batch cost function of a configuration: genes (N, 9) -> cost (N,).
+
+    Counts the simulations it runs in :attr:`simulations`.
+    """
+
+    def __init__(self, config: TunePIDConfig) -> None:
+        self.config = config
+        self.model = make_model(config.model)
+        self.reference = make_reference(config.reference)
+        self.disturbance = make_disturbance(config.disturbance)
+        self.seeds = config.noise_seed if self.disturbance.is_random else None
+        n = int(round(config.horizon / config.dt))  # type: ignore[operator]
+        table = self.reference.table(config.dt, n)
+        r = table[::2, :3]  # r at the samples t_k = k dt
+        self.t = np.arange(n + 1) * config.dt
+        self.step = r[-1] - Q0
+        self.baseline = self._integral(r - Q0)
+        if not (math.isfinite(self.baseline) and self.baseline > 0):
+            self.baseline = 1.0
+        self.simulations = 0
+
+    def _integral(self, e: np.ndarray) -> float:
+        obj = self.config.objective
+        if obj == "iae":
+            y = np.abs(e).sum(axis=1)
+        elif obj == "ise":
+            y = (e * e).sum(axis=1)
+        else:
+            y = self.t * np.abs(e).sum(axis=1)
+        return float(np.sum(0.5 * self.config.dt * (y[1:] + y[:-1])))
+
+    def simulate(self, genes: np.ndarray) -> BatchResult:
+        """One batch simulation of the candidates ``genes`` (N, 9)."""
+        genes = np.asarray(genes, dtype=np.float64).reshape(-1, 9)
+        controllers = [PIDController(kp=g[0:3], ki=g[3:6], kd=g[6:9]) for g in genes]
+        self.simulations += len(controllers)
+        return simulate_batch(
+            controllers,
+            plant=self.model,
+            reference=self.reference,
+            disturbance=self.disturbance,
+            seconds=self.config.horizon,  # type: ignore[arg-type]
+            dt=self.config.dt,
+            q0=Q0,
+            seeds=self.seeds,
+        )
+
+    def violation(self, res: BatchResult) -> np.ndarray:
+        """Normalised constraint violation per run (0 when feasible).
+
+        torque: (max_j |tau_j| - limit) / limit, plus the share of samples at which the
+        commanded torque exceeded the plant's saturation; overshoot: sum over joints of the
+        excess over the bound in percentage points / 100, from the kernel's peak excursion;
+        settling: sum over joints of (t_s - bound) / bound, with t_s one step after the last
+        sample outside the 2 % band (the kernel's estimate of ``stepinfo``'s settling time).
+        """
+        cfg = self.config
+        v = np.zeros(res.iae.shape[0])
+        if cfg.torque_limit is not None:
+            peak = res.tau_peak_abs.max(axis=1)
+            v += np.maximum(0.0, peak - cfg.torque_limit) / cfg.torque_limit + res.saturated_fraction
+        moving = np.abs(self.step) > 0
+        if cfg.max_overshoot is not None and moving.any():
+            size = np.abs(self.step[moving])
+            overshoot = 100.0 * np.maximum(0.0, res.peak_excursion[:, moving] - size) / size
+            v += np.maximum(0.0, overshoot - cfg.max_overshoot).sum(axis=1) / 100.0
+        if cfg.max_settling is not None and moving.any():
+            settle = res.last_outside_band[:, moving] + cfg.dt
+            v += np.maximum(0.0, settle - cfg.max_settling).sum(axis=1) / cfg.max_settling
+        return v
+
+    def objective_values(self, res: BatchResult) -> np.ndarray:
+        return np.asarray(getattr(res, self.config.objective), dtype=np.float64)
+
+    def costs(self, res: BatchResult) -> np.ndarray:
+        """Cost of each run of ``res`` (finite; see the module documentation)."""
+        cfg = self.config
+        c0 = self.baseline
+        j = self.objective_values(res)
+        cost = j.copy()
+        if cfg.has_constraints:
+            v = self.violation(res)
+            bad = v > 0
+            if cfg.constraint == "reject":
+                cost[bad] = REJECTED_FACTOR * c0 + c0 * v[bad]
+            else:
+                cost = cost + cfg.penalty_weight * c0 * v
+        broken = res.diverged | ~np.isfinite(cost)
+        cost[broken] = DIVERGED_FACTOR * c0
+        return cost
+
+    def __call__(self, genes: np.ndarray) -> np.ndarray:
+        return self.costs(self.simulate(genes))
