@@ -1,10 +1,20 @@
-"""Atomic file writes: a result or report is either complete or absent."""
+"""Atomic file writes: a result or report is either complete or absent.
+
+One file is written under a temporary name beside its destination, fsynced, then renamed
+over it (:func:`atomic_write_bytes`); a set of files that belongs together (a result and
+its report) is first staged in full and only then renamed into place, last name last, with
+Ctrl-C held over the renames (:func:`write_file_set`).
+"""
 
 from __future__ import annotations
 
 import json
 import os
+import signal
 import tempfile
+import threading
+from collections.abc import Mapping, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -63,3 +73,65 @@ def _clean(obj: Any) -> Any:
 
 def write_json(path: str | Path, obj: Any) -> None:
     atomic_write_text(path, dumps_json(obj))
+
+
+def write_file_set(out: str | os.PathLike, files: Mapping[str, bytes], order: Sequence[str] = ()) -> list[Path]:
+    """Write ``files`` into ``out`` as one set: all staged first, then renamed into place.
+
+    Every file is first written in full (and fsynced) under a temporary name in ``out``;
+    only then are they renamed over their final names, those named in ``order`` in that
+    order, then the rest sorted, with Ctrl-C held. An error or interrupt before
+    the renames removes the temporary files (and ``out`` if this call created it), leaving
+    the directory as it was.
+    """
+    out = Path(out)
+    created = not out.exists()
+    out.mkdir(parents=True, exist_ok=True)
+    names = [n for n in order if n in files] + sorted(n for n in files if n not in order)
+    staged: dict[str, str] = {}
+    try:
+        for name in names:
+            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
+            staged[name] = tmp
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(files[name])
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o666 & ~_umask())
+        with _sigint_deferred():
+            for name in names:
+                os.replace(staged[name], out / name)
+                del staged[name]
+    except BaseException:
+        for tmp in staged.values():
+            try:
+                os.unlink(tmp)
+            except FileNotFoundError:
+                pass
+        if created:
+            try:
+                out.rmdir()
+            except OSError:
+                pass
+        raise
+    return [out / n for n in names]
+
+
+@contextmanager
+def _sigint_deferred():
+    """Hold Ctrl-C while the output files are moved into place (a few renames)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[int] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -94,7 +94,7 @@ def main(argv: list[str] | None = None) -> int:
 
     if not args.skip_command:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "arm3dof.tuning.pid", "--quiet", "--out", str(Path(tmp) / "run")]
+            cmd = [sys.executable, "-m", "arm3dof.commands.tune_pid", "--quiet", "--out", str(Path(tmp) / "run")]
             walls = []
             for _ in range(2):
                 t0 = time.perf_counter()

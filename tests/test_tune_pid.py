@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from arm3dof import PIDController, simulate, simulate_batch
+from arm3dof.commands import tune_pid as pid
 from arm3dof.control import THESIS_PID_GAINS
 from arm3dof.metrics import compute_metrics
-from arm3dof.tuning import pid
 from arm3dof.tuning._pid_ga import (
     DIVERGED_FACTOR,
     REJECTED_FACTOR,

@@ -52,10 +52,12 @@ def _quiet_main(fn, argv: list[str]) -> int:
 
 
 def section_tune_pid(out: Path, ctx: dict) -> dict:
-    from arm3dof.tuning import pid
+    from arm3dof._io import write_file_set
+    from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, tune_pid_outputs
 
-    _quiet_main(pid.main, ["--out", str(out), "--quiet"])
-    return json.loads((out / "result.json").read_text())
+    files = tune_pid_outputs(TunePIDConfig()).files  # the defaults of `tune-pid`
+    write_file_set(out, files, OUTPUT_FILES)
+    return json.loads(files["result.json"])
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:

@@ -1,7 +1,7 @@
 """``tune-pid``'s report: ``report.md`` and its PNG figures, built in memory.
 
 Every file is returned as bytes so that the command can write the whole set at once
-(see :func:`arm3dof.tuning.pid.write_outputs`).
+(see :func:`arm3dof.tuning.pid.tune_pid_outputs`).
 """
 
 from __future__ import annotations

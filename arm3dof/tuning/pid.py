@@ -1,64 +1,30 @@
-"""``tune-pid`` (also ``arm3dof tune-pid``): genetic-algorithm PID tuning, the thesis's PIDGA.
+"""PID tuning end to end, the thesis's PIDGA: the GA, the gap to the thesis, the result and report files.
 
 The thesis tuned the nine gains of feedback linearization + PID (eq. 4.32) with MATLAB
 ``ga`` over Simulink runs: population 40, 50 generations, bounds Kp in [0, 60],
 Ki in [0, 3], Kd in [0, 15], fitness the IAE of the step response (section 4.4,
-Appendix B). This command does the same with pygad, each generation simulated as one batch
-of the compiled kernel (see :mod:`arm3dof.tuning._pid_ga` for the GA, the cost, the
-penalties and the common random numbers of the noise disturbance).
+Appendix B). :func:`tune_pid_outputs` does the same in three steps:
 
-Examples::
+1. :func:`tune_pid` runs the GA with pygad, each generation simulated as one batch of the
+   compiled kernel (:mod:`arm3dof.tuning._pid_ga` for the GA, the cost, the penalties and
+   the common random numbers of the noise disturbance);
+2. on the thesis's own experiment, :func:`arm3dof.tuning._pid_gap.thesis_gap` explains the
+   difference between the tuned IAE and the printed 0.5607;
+3. :func:`arm3dof.tuning._pid_report.build_report` draws ``report.md`` and its figures,
+   and :func:`result_document` is ``result.json``.
 
-    tune-pid                                        # the thesis's PIDGA, seed 0
-    tune-pid --seed 3 --out runs/pid3
-    tune-pid --objective itae --kp-bounds 0 100 --torque-limit 30 --constraint reject
-    tune-pid --max-overshoot 2 --max-settling 0.8   # stepinfo-like requirements, penalised
-    tune-pid --disturbance noise --horizon 5        # one noise realisation for every run
-    arm3dof simulate --controller pid --gains reports/tune-pid/result.json
-
-Outputs, in ``--out`` (default ``reports/tune-pid``), written when the GA has finished and
-all at once (each file atomically, ``result.json`` last; Ctrl-C before that leaves the
-directory as it was):
-
-* ``result.json``: ``gains`` {kp, ki, kd}, ``fitness`` (best cost, the IAE by default),
-  ``history`` {best, mean} (cost per generation, 0 = initial population), ``config``,
-  ``seed``, ``versions`` and ``timing``; everything but ``timing`` is the same, bit for
-  bit, for two runs with the same options on the same machine;
-* ``report.md`` with ``fitness.png``, ``joints.png``, ``torques.png`` and ``chi.png``.
-
-Progress goes to stderr: a bar on a terminal, one line per generation otherwise, nothing
-with ``--quiet``; the final summary goes to stdout. Bad input exits with code 2 and one
-line on stderr before anything is simulated or written.
+Every file comes back as bytes, so the caller (``tune-pid``, ``arm3dof report``) writes the
+whole set at once (:func:`arm3dof._io.write_file_set`, in the order :data:`OUTPUT_FILES`).
 """
 
 from __future__ import annotations
 
-import argparse
-import os
-import signal
-import sys
-import tempfile
-import threading
 import time
-from contextlib import contextmanager
-from pathlib import Path
-from typing import Any
+from typing import Any, NamedTuple
 
-from arm3dof._cli import (
-    ArgumentParser,
-    CommandError,
-    check_writable_dir,
-    integer,
-    non_negative_float,
-    positive_float,
-    positive_int,
-    run_command,
-)
 from arm3dof.tuning._pid_ga import (
-    CONSTRAINT_MODES,
-    OBJECTIVES,
-    THESIS_BOUNDS,
     PIDObjective,
+    ProgressCallback,
     TunePIDConfig,
     TunePIDResult,
     genes_to_gains,
@@ -66,134 +32,32 @@ from arm3dof.tuning._pid_ga import (
 )
 
 __all__ = [
-    "DEFAULT_OUT",
+    "OUTPUT_FILES",
     "PIDObjective",
     "TunePIDConfig",
+    "TunePIDOutputs",
     "TunePIDResult",
-    "build_parser",
-    "config_from_args",
     "genes_to_gains",
-    "main",
     "result_document",
     "tune_pid",
-    "write_outputs",
+    "tune_pid_outputs",
+    "versions",
 ]
 
-PROG = "tune-pid"
-DEFAULT_OUT = "reports/tune-pid"
-MODELS = ("thesis", "rigid_body")
-REFERENCES = ("step", "ramp", "sine")
-DISTURBANCES = ("none", "payload", "noise", "both")
-#: order in which the files are moved into place (result.json last)
+#: the files of a run, in the order they are moved into place (result.json last)
 OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json")
 
 
-def _population(text: str) -> int:
-    value = positive_int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be at least 2, got {text!r}")
-    return value
+class TunePIDOutputs(NamedTuple):
+    """What :func:`tune_pid_outputs` returns."""
+
+    result: TunePIDResult  #: the GA's outcome
+    files: dict[str, bytes]  #: file name -> content, every name of :data:`OUTPUT_FILES`
+    timing: dict[str, Any]  #: the ``timing`` of ``result.json`` (seconds, simulations, workers)
 
 
-def _seed(text: str) -> int:
-    value = integer(text)
-    if not 0 <= value <= 2**32 - 1:
-        raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
-    return value
-
-
-def build_parser() -> ArgumentParser:
-    p = ArgumentParser(
-        prog=PROG,
-        description="Tune the nine PID gains of feedback linearization + PID with a genetic algorithm "
-        "(thesis section 4.4, Appendix B).",
-    )
-    ga = p.add_argument_group("genetic algorithm")
-    ga.add_argument("--population", type=_population, default=40, help="candidates per generation, >= 2 (default 40)")
-    ga.add_argument("--generations", type=positive_int, default=50, help="generations, >= 1 (default 50)")
-    ga.add_argument("--seed", type=_seed, default=0, help="seed of the GA and of the noise realisation (default 0)")
-    ga.add_argument(
-        "--bounds",
-        type=non_negative_float,
-        nargs=6,
-        metavar=("KP_LO", "KP_HI", "KI_LO", "KI_HI", "KD_LO", "KD_HI"),
-        help="bounds of the gains, the same on every joint (default 0 60 0 3 0 15, the thesis's)",
-    )
-    for gain in ("kp", "ki", "kd"):
-        lo, hi = THESIS_BOUNDS[gain]
-        ga.add_argument(
-            f"--{gain}-bounds",
-            type=non_negative_float,
-            nargs=2,
-            metavar=("LO", "HI"),
-            help=f"bounds of {gain.capitalize()} alone (default {lo:g} {hi:g})",
-        )
-    ex = p.add_argument_group("experiment")
-    ex.add_argument("--model", choices=MODELS, default="thesis", help="plant and linearizing model (default thesis)")
-    ex.add_argument("--reference", choices=REFERENCES, default="step", help="test signal (default step)")
-    ex.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
-    ex.add_argument(
-        "--horizon", type=positive_float, help="simulated time [s] (default 5; 10 for ramp, sine, disturbed)"
-    )
-    ex.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    ex.add_argument("--objective", choices=OBJECTIVES, default="iae", help="cost to minimise (default iae, eq. 4.31)")
-    co = p.add_argument_group("constraints (none by default, as the thesis)")
-    co.add_argument("--torque-limit", type=positive_float, metavar="NM", help="bound on |applied torque| [N m], <= 40")
-    co.add_argument("--max-overshoot", type=non_negative_float, metavar="PCT", help="overshoot bound [%% of the step]")
-    co.add_argument("--max-settling", type=positive_float, metavar="S", help="2 %% settling-time bound [s]")
-    co.add_argument("--constraint", choices=CONSTRAINT_MODES, help="how a violation is handled (default penalize)")
-    co.add_argument("--penalty-weight", type=positive_float, help="penalty per unit of violation, in C0 (default 10)")
-    run = p.add_argument_group("run")
-    run.add_argument("--workers", type=positive_int, help="threads of the batch simulator (default: all cores)")
-    run.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
-    run.add_argument("--quiet", action="store_true", help="print nothing but the final summary")
-    return p
-
-
-def config_from_args(args: argparse.Namespace) -> TunePIDConfig:
-    """A validated :class:`TunePIDConfig` from parsed options (raises CommandError / ValueError)."""
-    bounds = dict(THESIS_BOUNDS)
-    per_gain = [g for g in ("kp", "ki", "kd") if getattr(args, f"{g}_bounds") is not None]
-    if args.bounds is not None:
-        if per_gain:
-            raise CommandError(f"--bounds cannot be combined with --{per_gain[0]}-bounds")
-        b = args.bounds
-        bounds = {"kp": (b[0], b[1]), "ki": (b[2], b[3]), "kd": (b[4], b[5])}
-    for g in per_gain:
-        bounds[g] = tuple(getattr(args, f"{g}_bounds"))
-    has_constraints = any(v is not None for v in (args.torque_limit, args.max_overshoot, args.max_settling))
-    if args.constraint is not None and not has_constraints:
-        raise CommandError("--constraint needs a constraint: --torque-limit, --max-overshoot or --max-settling")
-    if args.penalty_weight is not None and (not has_constraints or args.constraint == "reject"):
-        raise CommandError("--penalty-weight applies to penalised constraints (--constraint penalize)")
-    kw: dict[str, Any] = {}
-    if args.penalty_weight is not None:
-        kw["penalty_weight"] = args.penalty_weight
-    try:
-        return TunePIDConfig(
-            population=args.population,
-            generations=args.generations,
-            seed=args.seed,
-            kp_bounds=bounds["kp"],
-            ki_bounds=bounds["ki"],
-            kd_bounds=bounds["kd"],
-            horizon=args.horizon,
-            dt=args.dt,
-            model=args.model,
-            reference=args.reference,
-            disturbance=args.disturbance,
-            objective=args.objective,
-            torque_limit=args.torque_limit,
-            max_overshoot=args.max_overshoot,
-            max_settling=args.max_settling,
-            constraint=args.constraint or "penalize",
-            **kw,
-        )
-    except ValueError as exc:
-        raise CommandError(str(exc).replace("_bounds", " bounds")) from None
-
-
-def _versions() -> dict[str, str]:
+def versions() -> dict[str, str]:
+    """Versions of Python and of the packages that decide a tuning run's numbers."""
     import importlib.metadata as md
     import platform
 
@@ -219,147 +83,41 @@ def result_document(result: TunePIDResult, timing: dict[str, Any], versions: dic
     }
 
 
-class _Progress:
-    """Per-generation progress on stderr: tqdm bar on a terminal, plain lines otherwise."""
+def tune_pid_outputs(
+    config: TunePIDConfig | None = None,
+    *,
+    progress: ProgressCallback | None = None,
+    workers: int | None = None,
+    started: float | None = None,
+) -> TunePIDOutputs:
+    """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
 
-    def __init__(self, total: int, quiet: bool) -> None:
-        self.total = total
-        self.bar = None
-        self.enabled = not quiet
-        if self.enabled and _terminal():
-            try:  # tqdm comes with the "rl" extra; without it, plain lines
-                from tqdm import tqdm
-            except ImportError:  # pragma: no cover - tqdm is installed in the dev environment
-                return
-            self.bar = tqdm(total=total, desc=PROG, unit="gen", file=sys.stderr, leave=False, dynamic_ncols=True)
+    Parameters
+    ----------
+    config, progress, workers
+        As for :func:`tune_pid` (default config: the thesis's PIDGA).
+    started
+        ``time.perf_counter()`` at which the caller started, for ``timing.total_seconds``
+        (default: when this call started).
 
-    def __call__(self, generation: int, best: float, mean: float, elapsed: float) -> None:
-        if not self.enabled:
-            return
-        if self.bar is not None:
-            self.bar.set_postfix_str(f"best {best:.5g}  mean {mean:.4g}", refresh=False)
-            self.bar.update(1 if generation > 0 else 0)
-        else:
-            print(
-                f"generation {generation:>3}/{self.total}  best {best:.6g}  mean {mean:.6g}  elapsed {elapsed:.2f} s",
-                file=sys.stderr,
-                flush=True,
-            )
-
-    def close(self) -> None:
-        if self.bar is not None:
-            self.bar.close()
-
-
-def _terminal() -> bool:
-    """stderr is a terminal with a known size (a 0 x 0 pseudo-terminal hides tqdm's bar)."""
-    try:
-        size = os.get_terminal_size(sys.stderr.fileno())
-    except (OSError, ValueError, AttributeError):
-        return False
-    return sys.stderr.isatty() and size.columns > 0 and size.lines > 0
-
-
-@contextmanager
-def _sigint_deferred():
-    """Hold Ctrl-C while the output files are moved into place (a few renames)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
-def write_outputs(out: str | os.PathLike, files: dict[str, bytes]) -> list[Path]:
-    """Write ``files`` into ``out`` as one set: all staged first, then renamed into place.
-
-    Every file is first written in full (and fsynced) under a temporary name in ``out``;
-    only then are they renamed over their final names, ``result.json`` last, with Ctrl-C
-    held. An error or interrupt before the renames removes the temporary files (and
-    ``out`` if this call created it), leaving the directory as it was.
+    Returns
+    -------
+    TunePIDOutputs
+        ``(result, files, timing)``.
     """
-    out = Path(out)
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    names = [n for n in OUTPUT_FILES if n in files] + sorted(n for n in files if n not in OUTPUT_FILES)
-    staged: dict[str, str] = {}
-    try:
-        for name in names:
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            staged[name] = tmp
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(files[name])
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o666 & ~_umask())
-        with _sigint_deferred():
-            for name in names:
-                os.replace(staged[name], out / name)
-                del staged[name]
-    except BaseException:
-        for tmp in staged.values():
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-        if created:
-            try:
-                out.rmdir()
-            except OSError:
-                pass
-        raise
-    return [out / n for n in names]
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def _summary(result: TunePIDResult, timing: dict[str, Any], written: list[Path] | None) -> str:
-    cfg = result.config
-    lines = [
-        f"{PROG}: {cfg.objective.upper()} {result.fitness:.6g} after {cfg.generations} generations of "
-        f"{cfg.population} ({result.simulations} simulations; GA {timing['ga_seconds']:.2f} s, "
-        f"total {timing['total_seconds']:.2f} s)"
-    ]
-    for gain in ("kp", "ki", "kd"):
-        lines.append(f"  {gain} = " + "  ".join(f"{v:.6g}" for v in result.gains[gain]))
-    if cfg.has_constraints:
-        lines.append("  constraints: " + ("met" if result.violation == 0 else f"violated ({result.violation:.4g})"))
-    if written:
-        lines.append(f"wrote {written[0].parent}/{{{', '.join(p.name for p in written)}}}")
-    return "\n".join(lines)
-
-
-def _run(argv: list[str] | None, t0: float) -> int:
-    args = build_parser().parse_args(argv)
-    # Validate everything before simulating or writing anything.
-    config = config_from_args(args)
-    from arm3dof.tuning._pid_ga import _num_threads
-
-    workers = _num_threads(args.workers)
-    out = check_writable_dir(args.out)
-
     import numba
 
-    progress = _Progress(config.generations, args.quiet)
-    try:
-        result = tune_pid(config, progress=progress, workers=workers)
-    finally:
-        progress.close()
-    threads = workers if workers is not None else numba.get_num_threads()
-
-    t_report = time.perf_counter()
+    from arm3dof._io import dumps_json
     from arm3dof.tuning._pid_gap import thesis_gap
     from arm3dof.tuning._pid_report import build_report
 
-    versions = _versions()
+    t0 = time.perf_counter() if started is None else started
+    config = TunePIDConfig() if config is None else config
+    result = tune_pid(config, progress=progress, workers=workers)
+    threads = workers if workers is not None else numba.get_num_threads()
+
+    t_report = time.perf_counter()
+    found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
     gap = thesis_gap(result.gains if default_experiment and config.objective == "iae" else None)
     timing: dict[str, Any] = {
@@ -369,26 +127,8 @@ def _run(argv: list[str] | None, t0: float) -> int:
         "simulations_per_second": result.simulations / result.ga_seconds if result.ga_seconds > 0 else float("nan"),
         "workers": threads,
     }
-    files = build_report(result, versions=versions, timing=timing, gap=gap)
+    files = build_report(result, versions=found, timing=timing, gap=gap)
     timing["report_seconds"] = time.perf_counter() - t_report
     timing["total_seconds"] = time.perf_counter() - t0
-
-    from arm3dof._io import dumps_json
-
-    files["result.json"] = dumps_json(result_document(result, timing, versions)).encode("utf-8")
-    try:
-        written = write_outputs(out, files)
-    except OSError as exc:
-        raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
-    print(_summary(result, timing, written))
-    return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
-    t0 = time.perf_counter()
-    return run_command(PROG, lambda: _run(argv, t0))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    files["result.json"] = dumps_json(result_document(result, timing, found)).encode("utf-8")
+    return TunePIDOutputs(result, files, timing)
