@@ -10,6 +10,7 @@ import pytest
 
 import arm3dof
 from arm3dof.cli import main as cli_main
+from arm3dof.commands import tune_mpc
 from arm3dof.control import MPCController, PIDController
 from arm3dof.tuning import mpc as tm
 
@@ -19,7 +20,7 @@ SWEEP_KEYS = {"omega0", "alpha", "beta", "p", "w", "tau_min", "tau_max"}
 
 def _run(tmp_path, name, *args):
     out = tmp_path / name
-    rc = tm.main([*args, "--out", str(out)])
+    rc = tune_mpc.main([*args, "--out", str(out)])
     return rc, out
 
 
@@ -33,7 +34,7 @@ def default_run(tmp_path_factory):
 @pytest.fixture(scope="module")
 def pidga_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("tune-mpc") / "pidga"
-    rc = tm.main(["--budget", "pidga", "--out", str(out)])
+    rc = tune_mpc.main(["--budget", "pidga", "--out", str(out)])
     return rc, out, json.loads((out / "result.json").read_text())
 
 
@@ -283,7 +284,7 @@ def _bad_file(tmp_path, name, text):
 )
 def test_bad_input_exits_2_with_one_line_and_no_file(tmp_path, capsys, args, match):
     out = tmp_path / "out"
-    assert tm.main([*args, "--out", str(out)]) == 2
+    assert tune_mpc.main([*args, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and match in err, err
     assert not out.exists()
@@ -301,7 +302,7 @@ def test_bad_input_exits_2_with_one_line_and_no_file(tmp_path, capsys, args, mat
 def test_bad_budget_file_exits_2(tmp_path, capsys, text, match):
     out = tmp_path / "out"
     path = _bad_file(tmp_path, "gains.json", text)
-    assert tm.main(["--budget", path, "--out", str(out)]) == 2
+    assert tune_mpc.main(["--budget", path, "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and match in err, err
     assert not out.exists()
@@ -310,7 +311,7 @@ def test_bad_budget_file_exits_2(tmp_path, capsys, text, match):
 def test_out_that_is_a_file_exits_2(tmp_path, capsys):
     f = tmp_path / "file"
     f.write_text("x")
-    assert tm.main(["--out", str(f)]) == 2
+    assert tune_mpc.main(["--out", str(f)]) == 2
     assert "not a directory" in capsys.readouterr().err
     assert f.read_text() == "x"
 

@@ -16,8 +16,6 @@ and ``commit`` entries are provenance, not results, and are skipped); exit 1 on 
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import re
@@ -42,15 +40,6 @@ REL_TOL = 1e-9
 # --------------------------------------------------------------------------- sections
 
 
-def _quiet_main(fn, argv: list[str]) -> int:
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        rc = fn(argv)
-    if rc:
-        raise RuntimeError(f"{fn.__module__} {' '.join(argv)} failed with exit code {rc}:\n{buf.getvalue()}")
-    return rc
-
-
 def section_tune_pid(out: Path, ctx: dict) -> dict:
     from arm3dof._io import write_file_set
     from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, tune_pid_outputs
@@ -61,10 +50,15 @@ def section_tune_pid(out: Path, ctx: dict) -> dict:
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:
-    from arm3dof.tuning import mpc
+    from arm3dof._io import atomic_write_bytes
+    from arm3dof.tuning.mpc import OUTPUT_FILES, TuneConfig, tune_mpc_outputs
 
-    _quiet_main(mpc.main, ["--out", str(out)])
-    return json.loads((out / "result.json").read_text())
+    doc, files = tune_mpc_outputs(TuneConfig())  # the defaults of `arm3dof tune-mpc`
+    for name in OUTPUT_FILES:
+        atomic_write_bytes(out / name, files[name])
+    if doc["omega0"] is None:
+        raise RuntimeError(f"tune-mpc found no edge: {doc['metrics']['search']['message']}")
+    return json.loads(files["result.json"])
 
 
 def _ga_result(ctx: dict) -> dict:
