@@ -12,7 +12,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "tune-mpc": ("arm3dof.commands.tune_mpc", "search the MPC natural frequency under the torque constraint"),
     "train-rl": ("arm3dof.agents.train", "train a stable-baselines3 agent on Arm3DOF-v0"),
     "evaluate": ("arm3dof.agents.evaluate", "evaluate a trained policy on the thesis experiments"),
-    "report": ("arm3dof.reports.build", "regenerate reports/"),
+    "report": ("arm3dof.commands.report", "regenerate reports/"),
 }
 
 

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import pytest
 
+from arm3dof.commands import report
 from arm3dof.reports import build
 
 REPORTS = Path(__file__).resolve().parents[1] / "reports"
@@ -14,7 +15,7 @@ needs_reports = pytest.mark.skipif(not (REPORTS / "thesis" / "results.json").exi
 
 @needs_reports
 def test_committed_thesis_report_is_reproduced(capsys):
-    rc = build.main(["--only", "thesis", "--check", "--quiet"])
+    rc = report.main(["--only", "thesis", "--check", "--quiet"])
     out = capsys.readouterr().out
     assert rc == 0, out
     assert "0 difference(s)" in out
@@ -46,11 +47,11 @@ def test_checker_catches_a_changed_number(tmp_path):
 
 
 def test_bad_section_exits_2(capsys):
-    assert build.main(["--only", "everything"]) == 2
+    assert report.main(["--only", "everything"]) == 2
     err = capsys.readouterr().err
     assert "invalid choice" in err and len(err.strip().splitlines()) == 1
 
 
 def test_bad_n_plants_exits_2(capsys):
-    assert build.main(["--n-plants", "0", "--check"]) == 2
+    assert report.main(["--n-plants", "0", "--check"]) == 2
     assert "--n-plants" in capsys.readouterr().err

@@ -1,4 +1,4 @@
-"""``arm3dof report``: regenerate ``reports/`` from one command, or check it.
+"""Building ``reports/`` (``arm3dof report``): every section regenerated from the library, or checked.
 
 Sections (``--only NAME``, repeatable):
 
@@ -26,7 +26,6 @@ import time
 from pathlib import Path
 from typing import Any
 
-from arm3dof._cli import ArgumentParser, CommandError, check_writable_dir, run_command
 from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
 from arm3dof.reports.common import git_commit, versions
@@ -65,7 +64,7 @@ def _ga_result(ctx: dict) -> dict:
     if "tune-pid" not in ctx:
         path = ctx["committed"] / "tune-pid" / "result.json"
         if not path.exists():
-            raise CommandError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
         ctx["tune-pid"] = json.loads(path.read_text())
     return ctx["tune-pid"]
 
@@ -389,70 +388,36 @@ def compare_trees(new_root: Path, old_root: Path, only: list[str]) -> list[str]:
     return diffs
 
 
-# --------------------------------------------------------------------------- command
+# --------------------------------------------------------------------------- check and write
 
 
-def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog="arm3dof report", description=__doc__.split("\n\n")[0])
-    p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
-    p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
-    p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
-    p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
-    p.add_argument("--quiet", action="store_true")
-    return p
+def check_reports(out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False) -> list[str]:
+    """Regenerate ``only`` into a temporary folder and compare it with ``out``; the differences."""
+    if not out.exists():
+        raise ValueError(f"--out {str(out)!r} does not exist: nothing to check against")
+    with tempfile.TemporaryDirectory(prefix="arm3dof-report-") as tmp:
+        build(Path(tmp), only, committed=out, n_plants=n_plants, quiet=quiet)
+        return compare_trees(Path(tmp), out, only)
 
 
-def main(argv: list[str] | None = None) -> int:
-    def run() -> int:
-        args = _parser().parse_args(argv)
-        if args.n_plants < 1:
-            raise CommandError(f"--n-plants must be >= 1, got {args.n_plants}")
-        only = list(dict.fromkeys(args.only or SECTIONS))
-        out = Path(args.out)
-        if args.retrain:
-            import shlex
+def write_reports(out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False) -> dict[str, float]:
+    """Regenerate ``only`` into ``out`` and record ``provenance.json``; the seconds each section took.
 
-            from arm3dof.agents import train
-
-            for sub in RL_POLICIES:
-                cmd = shlex.split(json.loads((out / "rl" / sub / "config.json").read_text())["command"])
-                rc = train.main(cmd[2:])  # drop "arm3dof train-rl"
-                if rc:
-                    return rc
-        if args.check:
-            if not out.exists():
-                raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
-            with tempfile.TemporaryDirectory(prefix="arm3dof-report-") as tmp:
-                build(Path(tmp), only, committed=out, n_plants=args.n_plants, quiet=args.quiet)
-                diffs = compare_trees(Path(tmp), out, only)
-            for d in diffs:
-                print(d)
-            print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
-            return 1 if diffs else 0
-        check_writable_dir(out)
-        out.mkdir(parents=True, exist_ok=True)
-        # Build beside the destination, then move each finished section into place, so an
-        # interrupted run leaves the committed reports as they were.
-        with tempfile.TemporaryDirectory(prefix=".report-", dir=out) as tmp:
-            tmp_root = Path(tmp)
-            timing = build(tmp_root, only, committed=out, n_plants=args.n_plants, quiet=args.quiet)
-            for name in only:
-                if name == "index":
-                    (tmp_root / "README.md").replace(out / "README.md")
-                    continue
-                sub = SECTION_DIRS.get(name, name)
-                dest = out / sub
-                if dest.exists():
-                    shutil.rmtree(dest)
-                (tmp_root / sub).replace(dest)
-        write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": timing})
-        if not args.quiet:
-            print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
-        return 0
-
-    return run_command("arm3dof report", run)
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    The sections are built beside the destination, then each finished one is moved into
+    place, so an interrupted run leaves the committed reports as they were.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix=".report-", dir=out) as tmp:
+        tmp_root = Path(tmp)
+        timing = build(tmp_root, only, committed=out, n_plants=n_plants, quiet=quiet)
+        for name in only:
+            if name == "index":
+                (tmp_root / "README.md").replace(out / "README.md")
+                continue
+            sub = SECTION_DIRS.get(name, name)
+            dest = out / sub
+            if dest.exists():
+                shutil.rmtree(dest)
+            (tmp_root / sub).replace(dest)
+    write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": timing})
+    return timing

@@ -1,0 +1,89 @@
+"""``arm3dof report``: regenerate ``reports/`` from one command, or check it.
+
+Examples::
+
+    arm3dof report                          # every section into the repository's reports/
+    arm3dof report --only thesis --check    # regenerate the thesis tables elsewhere and compare
+    arm3dof report --out /tmp/r --only tune-mpc
+
+The sections and the comparison rules are :mod:`arm3dof.reports.build`'s. This command
+checks the options before any work, optionally retrains the shipped RL policies
+(``--retrain``, through ``arm3dof train-rl``), then either compares a fresh build with
+``--out`` (:func:`arm3dof.reports.build.check_reports`; exit 1 on a difference, each printed
+on a line) or writes the sections into ``--out``
+(:func:`arm3dof.reports.build.write_reports`). Bad input exits with code 2 and one line on
+stderr.
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+from arm3dof.commands._cli import ArgumentParser, CommandError, check_writable_dir, run_command
+from arm3dof.reports.build import DEFAULT_OUT, RL_POLICIES, SECTIONS, check_reports, write_reports
+
+__all__ = ["main"]
+
+PROG = "arm3dof report"
+
+
+def _parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
+    p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
+    p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
+    p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
+    p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
+    p.add_argument("--quiet", action="store_true")
+    return p
+
+
+def _retrain(out: Path) -> int:
+    """Retrain every shipped policy with the command recorded in its ``config.json``."""
+    import shlex
+
+    from arm3dof.agents import train
+
+    for sub in RL_POLICIES:
+        cmd = shlex.split(json.loads((out / "rl" / sub / "config.json").read_text())["command"])
+        rc = train.main(cmd[2:])  # drop "arm3dof train-rl"
+        if rc:
+            return rc
+    return 0
+
+
+def _run(argv: list[str] | None) -> int:
+    args = _parser().parse_args(argv)
+    if args.n_plants < 1:
+        raise CommandError(f"--n-plants must be >= 1, got {args.n_plants}")
+    only = list(dict.fromkeys(args.only or SECTIONS))
+    out = Path(args.out)
+    if args.check and not out.exists():
+        raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
+    if not args.check:
+        check_writable_dir(out)
+    if args.retrain:
+        rc = _retrain(out)
+        if rc:
+            return rc
+    if args.check:
+        diffs = check_reports(out, only, n_plants=args.n_plants, quiet=args.quiet)
+        for d in diffs:
+            print(d)
+        print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
+        return 1 if diffs else 0
+    timing = write_reports(out, only, n_plants=args.n_plants, quiet=args.quiet)
+    if not args.quiet:
+        print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``arm3dof report`` (see the module docstring)."""
+    return run_command(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())
