@@ -1,7 +1,7 @@
 """``tune-pid``'s report: ``report.md`` and its PNG figures, built in memory.
 
 Every file is returned as bytes so that the command can write the whole set at once
-(see :func:`arm3dof.tuning.pid.write_outputs`).
+(see :func:`arm3dof.tuning.pid.tune_pid_outputs`).
 """
 
 from __future__ import annotations
@@ -11,9 +11,9 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof import thesis_values as TV
+from arm3dof._format import fmt, md_table
 from arm3dof.control import THESIS_PID_GAINS, PIDController
-from arm3dof.reports import thesis_values as TV
-from arm3dof.reports.common import fmt, md_table
 from arm3dof.simulation import SimulationResult, simulate
 from arm3dof.tuning._pid_ga import TunePIDConfig, TunePIDResult
 
