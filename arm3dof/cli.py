@@ -13,6 +13,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "train-rl": ("arm3dof.agents.train", "train a stable-baselines3 agent on Arm3DOF-v0"),
     "evaluate": ("arm3dof.agents.evaluate", "evaluate a trained policy on the thesis experiments"),
     "report": ("arm3dof.reports.build", "regenerate reports/"),
+    "export": ("arm3dof.commands.export", "write the arm as URDF or MJCF (Pinocchio, MuJoCo, PyBullet)"),
 }
 
 
