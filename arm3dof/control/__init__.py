@@ -25,6 +25,7 @@ from arm3dof.control.laws import (
     mpc_parameters,
     mpc_parameters_from_horizon,
 )
+from arm3dof.control.linear import linear_loop
 
 __all__ = [
     "CONTROLLER_NAMES",
@@ -40,6 +41,7 @@ __all__ = [
     "SampledLaw",
     "check_controller",
     "describe_controller",
+    "linear_loop",
     "load_pid_gains",
     "make_controller",
     "mpc_parameters",
