@@ -1,0 +1,38 @@
+"""rl-zoo3 trains Arm3DOF-v0 with the package's own hyperparameter file (README command)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rl_zoo3")
+
+from arm3dof.agents.config import default_hyperparams_path
+
+
+def test_rl_zoo3_trains_with_the_package_ppo_file(tmp_path):
+    # rl-zoo3 imports --gym-packages (arm3dof registers Arm3DOF-v0 on import) and reads our yml:
+    # its normalize and policy_kwargs strings and the lin_3e-4 schedule are rl-zoo3's own syntax.
+    conf = default_hyperparams_path("ppo")
+    logs = tmp_path / "logs"
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train",
+        "--algo", "ppo", "--env", "Arm3DOF-v0", "--gym-packages", "arm3dof",
+        "--conf-file", str(conf), "-n", "2000", "-f", str(logs),
+        "--seed", "0", "--hyperparams", "n_envs:2", "--vec-env", "dummy",
+        "--eval-freq", "-1", "--log-interval", "-1",
+    ]  # fmt: skip
+    root = str(Path(__file__).resolve().parents[1])  # this checkout's arm3dof, installed or not
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    run = logs / "ppo" / "Arm3DOF-v0_1"
+    model = run / "Arm3DOF-v0.zip"
+    assert model.is_file() and model.stat().st_size > 1000
+    assert (run / "Arm3DOF-v0" / "vecnormalize.pkl").is_file()  # normalize: norm_obs was honoured
+    config = (run / "Arm3DOF-v0" / "config.yml").read_text()
+    assert "net_arch=[64, 64]" in config and "n_envs" in config
