@@ -8,6 +8,9 @@ Prints env steps per second of
   so 10 RK4 steps per env step), both with ``gym.make``'s default wrappers (TimeLimit,
   OrderEnforcing, PassiveEnvChecker), and their ratio (target: >= 1, i.e. at most
   Pendulum-v1's cost per step);
+* ``gym.make("Reacher-v5")``, Gymnasium's MuJoCo two-link arm (the closest arm in
+  Gymnasium; 2 MuJoCo steps of 10 ms per env step), and the ratio Arm3DOF-v0 / Reacher-v5
+  beside the one against Pendulum-v1 (skipped, with a message, without ``mujoco``);
 * ``gym.make_vec("Arm3DOF-v0", num_envs, vectorization_mode="sync")`` (Gymnasium's
   ``SyncVectorEnv``) and the native vector environment
   (``vectorization_mode="vector_entry_point"``, one batched kernel), and their ratio.
@@ -76,7 +79,18 @@ def main(argv: list[str] | None = None) -> int:
     arm_rate = _single_rate(arm, rng.uniform(-1, 1, (args.steps, 3)).astype(np.float32), args.repeats)
     print(f"Pendulum-v1 via gym.make:        {pend_rate / 1e3:8.1f} k steps/s")
     print(f"Arm3DOF-v0 via gym.make:         {arm_rate / 1e3:8.1f} k steps/s (10 x 1 ms RK4 per step)")
+    try:
+        reacher = gym.make("Reacher-v5")
+    except (ImportError, gym.error.DependencyNotInstalled) as exc:
+        reacher = None
+        print(f"Reacher-v5: skipped ({exc}); pip install mujoco to time it")
+    if reacher is not None:
+        reacher_actions = np.random.default_rng(1).uniform(-1, 1, (args.steps, 2)).astype(np.float32)
+        reacher_rate = _single_rate(reacher, reacher_actions, args.repeats)
+        print(f"Reacher-v5 (MuJoCo) via gym.make:{reacher_rate / 1e3:8.1f} k steps/s")
     print(f"ratio Arm3DOF-v0 / Pendulum-v1:  {arm_rate / pend_rate:8.2f}")
+    if reacher is not None:
+        print(f"ratio Arm3DOF-v0 / Reacher-v5:   {arm_rate / reacher_rate:8.2f}")
 
     n = args.num_envs
     vec_actions = rng.uniform(-1, 1, (args.vector_steps, n, 3)).astype(np.float32)
