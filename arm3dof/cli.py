@@ -10,8 +10,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("arm3dof.commands.simulate", "run one experiment and print or write its metrics"),
     "tune-pid": ("arm3dof.commands.tune_pid", "tune the PID gains with a genetic algorithm (thesis PIDGA)"),
     "tune-mpc": ("arm3dof.commands.tune_mpc", "search the MPC natural frequency under the torque constraint"),
-    "train-rl": ("arm3dof.agents.train", "train a stable-baselines3 agent on Arm3DOF-v0"),
-    "evaluate": ("arm3dof.agents.evaluate", "evaluate a trained policy on the thesis experiments"),
+    "train-rl": ("arm3dof.commands.train_rl", "train a stable-baselines3 agent on Arm3DOF-v0"),
+    "evaluate": ("arm3dof.commands.evaluate", "evaluate a trained policy on the thesis experiments"),
     "report": ("arm3dof.commands.report", "regenerate reports/"),
     "export": ("arm3dof.commands.export", "write the arm as URDF or MJCF (Pinocchio, MuJoCo, PyBullet)"),
 }

@@ -15,8 +15,6 @@ import gymnasium as gym
 
 import arm3dof  # noqa: F401
 from arm3dof.agents import TrackingObservation, load_hyperparams, load_policy, tracking_features
-from arm3dof.agents import evaluate as evaluate_cmd
-from arm3dof.agents import train as train_cmd
 from arm3dof.agents.config import (
     ALGOS,
     HYPERPARAMS_DIR,
@@ -25,6 +23,9 @@ from arm3dof.agents.config import (
     parse_policy_kwargs,
     parse_schedule,
 )
+from arm3dof.agents.train import DEFAULT_REWARD
+from arm3dof.commands import evaluate as evaluate_cmd
+from arm3dof.commands import train_rl as train_cmd
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import JOINT_KEYS, TORQUE_KEYS, compute_metrics
 
@@ -179,7 +180,7 @@ def test_tiny_train_writes_every_output(tiny_policy):
     assert expected | {"training_curve.png", "training.json"} <= names
     config = json.loads((tiny_policy / "config.json").read_text())
     assert config["algo"] == "ppo" and config["seed"] == 3 and config["timesteps"] == 256
-    assert config["env_kwargs"]["reward_weights"] == train_cmd.DEFAULT_REWARD
+    assert config["env_kwargs"]["reward_weights"] == DEFAULT_REWARD
     assert config["hyperparams"]["n_steps"] == 64 and config["normalize"]["norm_obs"] is True
     assert config["command"].startswith("arm3dof train-rl --algo ppo")
     summary = json.loads((tiny_policy / "training.json").read_text())
@@ -361,7 +362,7 @@ def test_evaluation_needs_neither_torch_nor_pickles(tmp_path):
     for name in ("config.json", "policy.npz", "metrics.json"):
         (d / name).write_bytes((src / name).read_bytes())
     code = (
-        "import sys, json; from arm3dof.agents import evaluate;"
+        "import sys, json; from arm3dof.commands import evaluate;"
         f"rc = evaluate.main(['--policy', {str(d)!r}, '--experiment', 'step', '--json']);"
         "assert rc == 0, rc; assert 'torch' not in sys.modules and 'stable_baselines3' not in sys.modules"
     )
@@ -410,3 +411,44 @@ def test_malformed_policy_files_are_rejected_with_a_clear_error(mutate, message,
         PolicyNetwork.load(d / "policy.npz")
     assert evaluate_cmd.main(["--policy", str(d), "--experiment", "step"]) == 2
     assert "policy.npz" in capsys.readouterr().err
+
+
+# --------------------------------------------------------------------------- report --retrain
+
+
+def test_retrain_rebuilds_the_command_from_validated_fields(tmp_path):
+    """A planted ``command`` is never run: the arguments come from checked fields, --out inside the report."""
+    from arm3dof.commands.train_rl import argv_from_config, build_parser
+
+    config = json.loads((SHIPPED / "ppo_torque" / "config.json").read_text())
+    config["command"] = "arm3dof train-rl --out /etc/evil; rm -rf /"
+    argv = argv_from_config(config, tmp_path / "rl" / "ppo_torque")
+    args = build_parser().parse_args(argv)
+    assert args.out == str(tmp_path / "rl" / "ppo_torque") and args.algo == "ppo" and args.timesteps == 2_000_000
+    assert not any("evil" in a or "rm " in a for a in argv)
+
+
+@pytest.mark.parametrize(
+    "field, value, message",
+    [
+        ("hyperparams_file", "/tmp/evil.yml", "hyperparams_file"),
+        ("algo", "a2c; ls", "algo"),
+        ("seed", "--out=/etc", "seed"),
+        ("observation", ["tracking"], "observation"),
+    ],
+)
+def test_report_retrain_rejects_a_planted_config_before_training(field, value, message, tmp_path, capsys):
+    from arm3dof.commands import report as report_cmd
+
+    out = tmp_path / "reports"
+    for sub in ("ppo_torque", "ppo_fl_chi300"):
+        (out / "rl" / sub).mkdir(parents=True)
+        (out / "rl" / sub / "config.json").write_text((SHIPPED / sub / "config.json").read_text())
+    config = json.loads((out / "rl" / "ppo_fl_chi300" / "config.json").read_text())
+    config[field] = value
+    (out / "rl" / "ppo_fl_chi300" / "config.json").write_text(json.dumps(config))
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    assert report_cmd.main(["--retrain", "--out", str(out), "--only", "index"]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # nothing trained or written

@@ -32,26 +32,20 @@ LAYERS = {
     "control": 2,
     "experiments": 2,
     "metrics": 2,
+    "export": 2,  # URDF/MJCF text of the arm (model parameters only)
     "envs": 2,
     "__init__": 2,  # the package root re-exports model, simulation and control
     "tuning": 3,
     "agents": 3,
     "reports": 4,
     "commands": 5,
-    "_cli": 5,  # pending alias of commands/_cli.py, kept for the two agents commands below
     "cli": 5,
 }
 #: the packages the issue names: none of them may import reports/ or commands/
 LIBRARY = ("tuning", "agents", "control", "envs", "model", "simulation")
 
-#: PENDING (issue 12): the train-rl and evaluate commands still live in agents/ (argparse,
-#: ``def main``, arm3dof._cli, and evaluate's use of commands/simulate.py's plot). They move
-#: to arm3dof/commands/ in a separate change; the lead removes this allow-list then
-#: (test_pending_modules_still_break_a_rule fails as soon as an entry is no longer needed).
-PENDING = {
-    "arm3dof/agents/train.py": "train-rl's CLI, moves to arm3dof/commands/train_rl.py",
-    "arm3dof/agents/evaluate.py": "evaluate's CLI, moves to arm3dof/commands/evaluate.py",
-}
+#: modules allowed to break a rule (none: every command lives in arm3dof/commands/)
+PENDING: dict[str, str] = {}
 
 
 def _modules() -> list[Path]:

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from arm3dof.agents.network import forward
+from arm3dof.agents.network import _activate, forward
 from arm3dof.model import _kernels as K
 
 # Policy configuration vector (see policy_config).
@@ -49,30 +49,27 @@ def _bounded32(x, lim):
     return np.float32(x)
 
 
-@njit(cache=True)
-def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x, buf_a, buf_b, action):
-    """Torque (t1, t2, t3) the policy commands at (q, qd, r, rd); ``action`` receives a in [-1, 1]^3.
-
-    ``x`` (the network's input width), ``buf_a`` and ``buf_b`` (the widest layer) are scratch.
-    """
+@njit(cache=True, inline="always")
+def _observation(cfg, mean, var, q, qd, r, rd, x):
+    """Fill ``x`` with the network's input at (q, qd, r, rd); returns its length."""
     qa = cfg[CFG_ANGLE]
     va = cfg[CFG_VEL]
-    o = np.empty(12, dtype=np.float32)
+    tracking = cfg[CFG_TRACKING] != 0.0
     for j in range(3):
-        o[j] = _bounded32(q[j], qa)
-        o[3 + j] = _bounded32(qd[j], va)
-        o[6 + j] = np.float32(r[j])
-        o[9 + j] = np.float32(rd[j])
-    if cfg[CFG_TRACKING] != 0.0:
-        for j in range(3):
-            x[j] = np.float64(o[6 + j] - o[j])
-            x[3 + j] = np.float64(o[9 + j] - o[3 + j])
-            x[6 + j] = np.float64(o[j])
-        n_obs = 9
-    else:
-        for j in range(12):
-            x[j] = np.float64(o[j])
-        n_obs = 12
+        q32 = _bounded32(q[j], qa)
+        qd32 = _bounded32(qd[j], va)
+        r32 = np.float32(r[j])
+        rd32 = np.float32(rd[j])
+        if tracking:  # float32 arithmetic, as tracking_features
+            x[j] = np.float64(r32 - q32)
+            x[3 + j] = np.float64(rd32 - qd32)
+            x[6 + j] = np.float64(q32)
+        else:
+            x[j] = np.float64(q32)
+            x[3 + j] = np.float64(qd32)
+            x[6 + j] = np.float64(r32)
+            x[9 + j] = np.float64(rd32)
+    n_obs = 9 if tracking else 12
     if cfg[CFG_NORM] != 0.0:
         eps = cfg[CFG_EPS]
         lim = cfg[CFG_CLIP]
@@ -83,25 +80,119 @@ def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x
             elif v < -lim:
                 v = -lim
             x[j] = v
-    forward(layout, params, x, buf_a, buf_b, action)
-    for j in range(3):
-        a = action[j]
-        if a > 1.0:
-            a = 1.0
-        elif a < -1.0:
-            a = -1.0
-        action[j] = a
+    return n_obs
+
+
+@njit(cache=True, inline="always")
+def _clip1(a):
+    if a > 1.0:
+        return 1.0
+    if a < -1.0:
+        return -1.0
+    return a
+
+
+@njit(cache=True, inline="always")
+def _action_torque(cfg, nom_model, NP, q, qd, a1, a2, a3):
+    """Torque of the (clipped) action, as ``Arm3DOF-v0`` maps it (raw torque or chi through FL)."""
     if cfg[CFG_MODE] == MODE_TORQUE:
         lim = cfg[CFG_TAU]
-        return action[0] * lim, action[1] * lim, action[2] * lim
+        return a1 * lim, a2 * lim, a3 * lim
     chi_lim = cfg[CFG_CHI]
-    c1 = action[0] * chi_lim
-    c2 = action[1] * chi_lim
-    c3 = action[2] * chi_lim
+    c1 = a1 * chi_lim
+    c2 = a2 * chi_lim
+    c3 = a3 * chi_lim
     m11, m22, m23, m32, m33, h1, h2, h3 = K.model_terms(
         nom_model, q[1], q[2], qd[0], qd[1], qd[2], K.sgn(qd[0]), K.sgn(qd[1]), K.sgn(qd[2]), NP
     )
     return m11 * c1 + h1, m22 * c2 + m23 * c3 + h2, m32 * c2 + m33 * c3 + h3
+
+
+@njit(cache=True)
+def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x, buf_a, buf_b, action):
+    """Torque (t1, t2, t3) the policy commands at (q, qd, r, rd); ``action`` receives a in [-1, 1]^3.
+
+    ``x`` (the network's input width), ``buf_a`` and ``buf_b`` (the widest layer) are scratch.
+    """
+    _observation(cfg, mean, var, q, qd, r, rd, x)
+    forward(layout, params, x, buf_a, buf_b, action)
+    for j in range(3):
+        action[j] = _clip1(action[j])
+    return _action_torque(cfg, nom_model, NP, q, qd, action[0], action[1], action[2])
+
+
+@njit(cache=True)
+def _forward_columns(layout, params, A, B):
+    """:func:`forward` on every column of ``A`` (inputs x plants); returns the array holding the output.
+
+    The plants are the innermost loop, so it vectorises across plants; each plant's sum
+    still runs over its inputs in ascending order from 0.0, then adds the bias, exactly
+    as :func:`forward`, so every column equals the single-sample result bit for bit.
+    """
+    N = A.shape[1]
+    src = A
+    dst = B
+    for layer in range(layout.shape[0]):
+        n_in = layout[layer, 0]
+        n_out = layout[layer, 1]
+        act = layout[layer, 2]
+        w0 = layout[layer, 3]
+        b0 = layout[layer, 4]
+        for j in range(n_out):
+            row = w0 + j * n_in
+            acc = dst[j]
+            for n in range(N):
+                acc[n] = 0.0
+            for i in range(n_in):
+                w = params[row + i]
+                xi = src[i]
+                for n in range(N):
+                    acc[n] = acc[n] + w * xi[n]
+            b = params[b0 + j]
+            for n in range(N):
+                acc[n] = _activate(acc[n] + b, act)
+        src, dst = dst, src
+    return src
+
+
+@njit(cache=True, inline="always")
+def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc):
+    """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held."""
+    if acc[i, ACC_DIVERGED] != 0.0:
+        return
+    lim = PP[i, 10]
+    for j in range(3):
+        if abs(TAU[i, j]) > lim:
+            acc[i, ACC_SAT] = 1.0
+        acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(TAU[i, j]), lim))
+    for s in range(n_sub):
+        k = k0 + s
+        K.step_held(ids[i], PP[i], X[i], TAU[i], tables[i, k : k + 1], dt, 1)
+        ae = 0.0
+        for j in range(3):
+            e = target[j] - X[i, j]
+            ae += abs(e)
+            st = target[j] - q0[j]
+            sd = 1.0 if st > 0 else -1.0
+            acc[i, ACC_PEAK + j] = max(acc[i, ACC_PEAK + j], (X[i, j] - q0[j]) * sd)
+            if abs(e) > 0.02 * abs(st):
+                acc[i, ACC_LASTOUT + j] = (k + 1) * dt
+        acc[i, ACC_IAE] += 0.5 * dt * (acc[i, ACC_PREV_AE] + ae)
+        acc[i, ACC_PREV_AE] = ae
+        bad = False
+        for j in range(6):
+            if not np.isfinite(X[i, j]):
+                bad = True
+        for j in range(3, 6):
+            if abs(X[i, j]) > K.DIVERGENCE_RATE:
+                bad = True
+        if bad:
+            acc[i, ACC_DIVERGED] = 1.0
+            return
+
+
+#: plants per lockstep chunk: the network is vectorised across a chunk's plants
+CHUNK = 64
 
 
 @njit(cache=True, parallel=True)
@@ -115,66 +206,52 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
     (0/1), the peak excursion along the step's direction, the last time outside the 2 %
     band, and the peak applied |tau|, per joint. ``acc[i, ACC_PREV_AE]`` must start at
     the initial |e| sum.
+
+    The plants are split into chunks of :data:`CHUNK`, run in parallel (one parallel
+    region for the whole run: many short ones stall whenever another process holds a
+    core). Within a chunk the plants advance in lockstep: every period the network runs on
+    the whole chunk at once (:func:`_forward_columns`, vectorised across plants). A plant's
+    numbers are those of :func:`policy_torque` and :func:`~arm3dof.model._kernels.step_held`
+    run for it alone, whatever the chunking or the thread.
     """
     N = X.shape[0]
-    width = 0
+    width = 12
     for layer in range(layout.shape[0]):
         width = max(width, layout[layer, 0], layout[layer, 1])
-    for i in prange(N):
-        x_in = np.empty(max(12, layout[0, 0]))
-        buf_a = np.empty(width)
-        buf_b = np.empty(width)
-        action = np.empty(layout[layout.shape[0] - 1, 1])
-        tau = np.empty(3)
+    n_chunks = (N + CHUNK - 1) // CHUNK
+    for ci in prange(n_chunks):
+        lo = ci * CHUNK
+        hi = min(N, lo + CHUNK)
+        m = hi - lo
+        A = np.empty((width, m))
+        B = np.empty((width, m))
+        x = np.empty(width)
         zero = np.zeros(3)
-        lim = PP[i, 10]
         for c in range(n_ctrl):
-            if acc[i, ACC_DIVERGED] != 0.0:
-                break
-            t1, t2, t3 = policy_torque(
-                cfg,
-                layout,
-                params,
-                mean,
-                var,
-                nom_model,
-                NP,
-                X[i, :3],
-                X[i, 3:],
-                target,
-                zero,
-                x_in,
-                buf_a,
-                buf_b,
-                action,
-            )
-            tau[0], tau[1], tau[2] = t1, t2, t3
-            for j in range(3):
-                if abs(tau[j]) > lim:
-                    acc[i, ACC_SAT] = 1.0
-                acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(tau[j]), lim))
-            k0 = c * n_sub
-            for s in range(n_sub):
-                k = k0 + s
-                K.step_held(ids[i], PP[i], X[i], tau, tables[i, k : k + 1], dt, 1)
-                ae = 0.0
-                for j in range(3):
-                    e = target[j] - X[i, j]
-                    ae += abs(e)
-                    st = target[j] - q0[j]
-                    sd = 1.0 if st > 0 else -1.0
-                    acc[i, ACC_PEAK + j] = max(acc[i, ACC_PEAK + j], (X[i, j] - q0[j]) * sd)
-                    if abs(e) > 0.02 * abs(st):
-                        acc[i, ACC_LASTOUT + j] = (k + 1) * dt
-                acc[i, ACC_IAE] += 0.5 * dt * (acc[i, ACC_PREV_AE] + ae)
-                acc[i, ACC_PREV_AE] = ae
-                bad = False
-                for j in range(6):
-                    if not np.isfinite(X[i, j]):
-                        bad = True
-                for j in range(3, 6):
-                    if abs(X[i, j]) > K.DIVERGENCE_RATE:
-                        bad = True
-                if bad:
-                    acc[i, ACC_DIVERGED] = 1.0
-                    break
+            for n in range(m):
+                n_obs = _observation(cfg, mean, var, X[lo + n, :3], X[lo + n, 3:], target, zero, x)
+                for j in range(n_obs):
+                    A[j, n] = x[j]
+            out = _forward_columns(layout, params, A, B)
+            for n in range(m):
+                i = lo + n
+                a1 = _clip1(out[0, n])
+                a2 = _clip1(out[1, n])
+                a3 = _clip1(out[2, n])
+                t1, t2, t3 = _action_torque(cfg, nom_model, NP, X[i, :3], X[i, 3:], a1, a2, a3)
+                TAU_i = np.empty((1, 3))
+                TAU_i[0, 0], TAU_i[0, 1], TAU_i[0, 2] = t1, t2, t3
+                _advance_one(
+                    0,
+                    ids[i : i + 1],
+                    PP[i : i + 1],
+                    X[i : i + 1],
+                    TAU_i,
+                    tables[i : i + 1],
+                    target,
+                    q0,
+                    c * n_sub,
+                    n_sub,
+                    dt,
+                    acc[i : i + 1],
+                )

@@ -1,16 +1,6 @@
-"""``arm3dof evaluate``: run a trained policy through the thesis's experiments.
+"""Run a trained policy (or any controller) through the thesis's experiments: :func:`evaluate_policy`.
 
-Examples::
-
-    arm3dof evaluate --policy reports/rl/ppo_torque                 # all four, a table
-    arm3dof evaluate --policy reports/rl/ppo_torque --experiment step --json
-    arm3dof evaluate --policy runs/rl-ppo-seed0 --plant rigid_body --out runs/eval
-
-The policy (``policy.npz``, read without unpickling; see :mod:`arm3dof.agents.policy`)
-runs in compiled float64 code, without torch, as a :class:`~arm3dof.agents.PolicyController` through
-:func:`arm3dof.experiments.run_experiment`, exactly as the classical controllers do
-(sampled every control period, torque held, RK4 of ``--dt`` underneath), deterministically
-(the mean action). The experiments:
+The experiments (:data:`EVALUATIONS`):
 
 ===============  ======================================================  =======
 name             run                                                     horizon
@@ -19,38 +9,19 @@ name             run                                                     horizon
 ``ramp``         thesis Fig. 5.20 (see :mod:`arm3dof.experiments`)        10 s
 ``sine``         thesis Fig. 5.21                                         10 s
 ``disturbance``  the step with payload pulse and vibration noise          10 s
-                 (``"both"``, section 5.3; noise seed ``--seed``)
+                 (``"both"``, section 5.3)
 ===============  ======================================================  =======
 
-The JSON document maps each experiment's name to the document ``arm3dof simulate --json``
-prints for that run (:func:`arm3dof.metrics.compute_metrics` plus its ``run`` settings);
-``--out DIR`` writes it as ``metrics.json`` with ``<experiment>_joints.png`` and
-``<experiment>_torque.png``. Bad input (a missing policy file, unknown names) exits with
-code 2 and one line on stderr; a run that diverges still reports, and exits with code 1.
+Each run goes through :func:`arm3dof.experiments.run_experiment`, exactly as the classical
+controllers do; the command line is :mod:`arm3dof.commands.evaluate`.
 """
 
 from __future__ import annotations
 
-import math
-import pickle
-import sys
-import zipfile
-from pathlib import Path
 from typing import Any
 
-from arm3dof._cli import (
-    ArgumentParser,
-    CommandError,
-    check_writable_dir,
-    integer,
-    positive_float,
-    run_command,
-)
+__all__ = ["EVALUATIONS", "evaluate_policy"]
 
-__all__ = ["EVALUATIONS", "build_parser", "evaluate_policy", "main"]
-
-PROG = "arm3dof evaluate"
-MODELS = ("thesis", "rigid_body")
 #: experiment name -> (experiment of arm3dof.experiments, disturbance)
 EVALUATIONS: dict[str, tuple[str, str]] = {
     "step": ("step", "none"),
@@ -58,38 +29,6 @@ EVALUATIONS: dict[str, tuple[str, str]] = {
     "sine": ("sine", "none"),
     "disturbance": ("step", "both"),
 }
-
-
-def build_parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description="Evaluate a trained policy on the thesis's experiments.")
-    p.add_argument("--policy", metavar="DIR", required=True, help="directory written by arm3dof train-rl --out")
-    p.add_argument(
-        "--experiment",
-        nargs="+",
-        choices=(*EVALUATIONS, "all"),
-        default=["all"],
-        help="experiments to run (default all: step ramp sine disturbance)",
-    )
-    p.add_argument("--plant", choices=MODELS, help="simulated plant (default: the training model)")
-    p.add_argument("--seed", type=integer, default=0, help="seed of the vibration noise (default 0)")
-    p.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    p.add_argument(
-        "--trust-pickle",
-        action="store_true",
-        help="read a directory without policy.npz from SB3's model.zip/vecnormalize.pkl (unpickling can run "
-        "code: only for files you trust)",
-    )
-    p.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
-    p.add_argument("--out", metavar="DIR", help="write metrics.json and plots here")
-    return p
-
-
-def _experiments(names: list[str]) -> list[str]:
-    if "all" in names:
-        if len(names) > 1:
-            raise CommandError("--experiment all cannot be combined with other names")
-        return list(EVALUATIONS)
-    return list(dict.fromkeys(names))
 
 
 def evaluate_policy(
@@ -127,88 +66,3 @@ def evaluate_policy(
         doc[name] = metrics
         results[name] = result
     return doc, results
-
-
-def _fmt(v: float | None, digits: int = 4) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
-
-
-def _summary(doc: dict[str, Any], policy: str) -> str:
-    lines = [f"policy {policy}", ""]
-    header = (
-        f"{'experiment':<12}{'joint':<6}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}"
-        f"{'e(T) [rad]':>12}{'tau min':>10}{'tau max':>10}"
-    )
-    lines.append(header)
-    for name, m in doc.items():
-        for j, jm in enumerate(m["joints"]):
-            lines.append(
-                f"{name if j == 0 else '':<12}{j + 1:<6}{_fmt(jm['rise_time']):>10}{_fmt(jm['settling_time']):>12}"
-                f"{_fmt(jm['overshoot']):>13}{_fmt(m['final_error'][j], 3):>12}"
-                f"{_fmt(m['torque']['min'][j]):>10}{_fmt(m['torque']['max'][j]):>10}"
-            )
-        lines.append(
-            f"{'':<12}IAE {_fmt(m['iae'])}  ISE {_fmt(m['ise'])}  saturated {100 * m['saturated_fraction']:.1f} %"
-            + ("  DIVERGED" if m["diverged"] else "")
-        )
-    return "\n".join(lines)
-
-
-def _run(argv: list[str] | None) -> int:
-    args = build_parser().parse_args(argv)
-    from arm3dof.agents.policy import load_policy, read_policy_config
-
-    experiments = _experiments(args.experiment)
-    try:  # validates the directory before loading anything
-        config = read_policy_config(args.policy, trust_pickle=args.trust_pickle)
-    except ValueError as exc:
-        raise CommandError(f"--policy: {exc}") from None
-    period = float(config["env_kwargs"].get("control_period", 0.01))
-    n_sub = round(period / args.dt)
-    if n_sub < 1 or abs(n_sub * args.dt - period) > 1e-9 * period:
-        raise CommandError(f"--dt {args.dt:g} must divide the policy's control period ({period:g} s)")
-    out = None if args.out is None else check_writable_dir(args.out)
-    plant = args.plant or config["env_kwargs"].get("model", "thesis")
-
-    try:
-        controller = load_policy(args.policy, trust_pickle=args.trust_pickle)
-    except ValueError as exc:
-        raise CommandError(f"cannot load the policy in {args.policy!r}: {exc}") from None
-    except (OSError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:  # --trust-pickle only
-        raise CommandError(f"cannot load the policy in {args.policy!r}: {exc}") from None
-    doc, results = evaluate_policy(controller, experiments, plant=plant, seed=args.seed, dt=args.dt)
-
-    if out is not None:
-        try:
-            _write(out, doc, results)
-        except OSError as exc:
-            raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
-    if args.json:
-        from arm3dof._io import dumps_json
-
-        sys.stdout.write(dumps_json(doc))
-    else:
-        print(_summary(doc, args.policy))
-        if out is not None:
-            print(f"\nwrote {out}/metrics.json and plots")
-    return 1 if any(m["diverged"] for m in doc.values()) else 0
-
-
-def _write(out: Path, doc: dict[str, Any], results: dict[str, Any]) -> None:
-    from arm3dof._io import atomic_write_bytes, write_json
-    from arm3dof.commands.simulate import plot_result
-
-    out.mkdir(parents=True, exist_ok=True)
-    for name, result in results.items():
-        for file, data in plot_result(result, title=f"RL policy, {name}").items():
-            atomic_write_bytes(out / f"{name}_{file}", data)
-    write_json(out / "metrics.json", doc)
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``arm3dof evaluate``; returns the exit code (2 for bad input)."""
-    return run_command(PROG, lambda: _run(argv))
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())

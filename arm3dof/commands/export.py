@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from arm3dof._cli import ArgumentParser, CommandError, positive_float, run_command
+from arm3dof.commands._cli import ArgumentParser, CommandError, positive_float, run_command
 
 PROG = "arm3dof export"
 

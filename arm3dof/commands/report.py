@@ -17,7 +17,6 @@ stderr.
 
 from __future__ import annotations
 
-import json
 import sys
 from pathlib import Path
 
@@ -41,14 +40,24 @@ def _parser() -> ArgumentParser:
 
 
 def _retrain(out: Path) -> int:
-    """Retrain every shipped policy with the command recorded in its ``config.json``."""
-    import shlex
+    """Retrain every shipped policy into ``out/rl/<dir>`` from its validated ``config.json`` fields.
 
-    from arm3dof.agents import train
+    The stored ``command`` string is never run: :func:`~arm3dof.commands.train_rl.argv_from_config`
+    rebuilds the arguments from checked fields, with ``--out`` inside ``out``.
+    """
+    from arm3dof._io import read_json
+    from arm3dof.commands import train_rl
 
-    for sub in RL_POLICIES:
-        cmd = shlex.split(json.loads((out / "rl" / sub / "config.json").read_text())["command"])
-        rc = train.main(cmd[2:])  # drop "arm3dof train-rl"
+    argvs = []
+    for sub in RL_POLICIES:  # validate every config before training anything
+        path = out / "rl" / sub / "config.json"
+        try:
+            config = read_json(path)
+        except ValueError as exc:
+            raise CommandError(f"--retrain: {exc}") from None
+        argvs.append(train_rl.argv_from_config(config, out / "rl" / sub))
+    for argv in argvs:
+        rc = train_rl.main(argv)
         if rc:
             return rc
     return 0

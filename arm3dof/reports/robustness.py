@@ -71,18 +71,27 @@ def draw_plants(n: int, seed: int) -> tuple[list[ThesisModel], np.ndarray, np.nd
     return plants, tables, draws
 
 
-def monte_carlo(controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict[str, dict]:
+def monte_carlo(
+    controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022, q0: np.ndarray | None = None
+) -> dict[str, dict]:
+    """Every controller on the same ``n_plants`` plants; ``q0`` (n_plants, 3): perturbed initial angles."""
     plants, tables, draws = draw_plants(n_plants, seed)
     nominal = ThesisModel()
     step = np.abs(np.asarray(THESIS_TARGET))
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
         if not hasattr(ctrl, "kernel_vector"):  # an RL policy: sampled, lockstep over the plants
-            out[name] = monte_carlo_sampled(ctrl, plants, tables)
+            out[name] = monte_carlo_sampled(ctrl, plants, tables, x0=q0)
             out[name]["viscous_factor"] = draws[:, 4]
             continue
         ctrl = ctrl if ctrl.model is not None else _with_nominal(ctrl, nominal)
-        b = simulate_batch([ctrl] * n_plants, plant=plants, seconds=10.0, disturbance_tables=tables)
+        b = simulate_batch(
+            [ctrl] * n_plants,
+            plant=plants,
+            seconds=10.0,
+            disturbance_tables=tables,
+            q0=np.zeros(3) if q0 is None else q0,
+        )
         overshoot = np.maximum(0.0, (b.peak_excursion - step) / step * 100.0)
         settling = b.last_outside_band + 1e-3
         peak = b.tau_peak_abs.max(axis=1)
@@ -111,6 +120,34 @@ def _with_nominal(ctrl, nominal):
     return dataclasses.replace(ctrl, model=nominal)
 
 
+#: [rad] standard deviation of the initial-angle perturbation of the sensitivity replicas
+PERTURBATION = 1e-9
+N_REPLICAS = 6
+PERTURBATION_SEED = 7
+
+
+def perturbations(n: int, seed: int = PERTURBATION_SEED) -> np.ndarray:
+    """(n, 3) initial angles N(0, PERTURBATION^2): a change in the 9th decimal, far below any sensor."""
+    return np.random.default_rng(seed).normal(0.0, PERTURBATION, size=(n, 3))
+
+
+def _sensitive(values: list[float]) -> bool:
+    """A figure is sensitive when replicas a billionth of a radian apart disagree beyond rounding."""
+    v = np.asarray(values, dtype=np.float64)
+    if not np.all(np.isfinite(v)):
+        return bool(np.any(np.isfinite(v)))
+    return bool(v.max() - v.min() > 1e-3 + 1e-2 * abs(v[0]))
+
+
+def _cell(values: list[float]) -> tuple[str, dict | None]:
+    """The nominal value, with the replicas' range and a dagger when the figure is sensitive."""
+    if not _sensitive(values):
+        return fmt(values[0]), None
+    finite = [x for x in values if np.isfinite(x)]
+    lo, hi = (min(finite), max(finite)) if finite else (float("nan"), float("nan"))
+    return f"{fmt(values[0])} [{fmt(lo)}, {fmt(hi)}]†", {"nominal": values[0], "min": lo, "max": hi}
+
+
 def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"config": {"n_plants": n_plants, "seed": seed, "spec": SPEC, "spec_text": SPEC_TEXT}}
@@ -118,26 +155,42 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
     mismatch_rows = []
     mismatch = {}
     nominal = ThesisModel()
+    columns = (
+        ("iae", lambda m: m["iae"]),
+        ("overshoot", lambda m: max(j["overshoot"] for j in m["joints"])),
+        ("settling_time", lambda m: max(j["settling_time"] for j in m["joints"])),
+        ("final_error", lambda m: max(abs(j["steady_state_error"]) for j in m["joints"])),
+        ("peak_torque", lambda m: max(abs(v) for v in m["torque"]["peak"])),
+    )
+    sensitivity: dict[str, dict] = {}
+    replicas = perturbations(N_REPLICAS)
     for name, ctrl in controllers.items():
         c = _with_nominal(ctrl, nominal) if hasattr(ctrl, "kernel_vector") else ctrl
         for case, dist in (("step", "none"), ("disturbance", "both")):
             for plant in ("thesis", "rigid_body"):
                 m = compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100))
-                mismatch[f"{name}/{case}/{plant}"] = m
-                mismatch_rows.append(
-                    [
-                        name,
-                        case,
-                        plant,
-                        fmt(m["iae"]),
-                        fmt(max(j["overshoot"] for j in m["joints"])),
-                        fmt(max(j["settling_time"] for j in m["joints"])),
-                        fmt(max(abs(j["steady_state_error"]) for j in m["joints"])),
-                        fmt(max(abs(v) for v in m["torque"]["peak"])),
-                    ]
-                )
+                key = f"{name}/{case}/{plant}"
+                mismatch[key] = m
+                others = [
+                    compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100, q0=d))
+                    for d in replicas
+                ]
+                row = [name, case, plant]
+                for col, get in columns:
+                    text, spread = _cell([get(m)] + [get(o) for o in others])
+                    row.append(text)
+                    if spread is not None:
+                        sensitivity.setdefault(key, {})[col] = spread
+                mismatch_rows.append(row)
     results["model_mismatch"] = mismatch
+    results["sensitivity"] = {
+        "perturbation_rad": PERTURBATION,
+        "replicas": N_REPLICAS,
+        "seed": PERTURBATION_SEED,
+        "model_mismatch": sensitivity,
+    }
     mc = monte_carlo(controllers, n_plants, seed)
+    mc_perturbed = monte_carlo(controllers, n_plants, seed, q0=perturbations(n_plants, PERTURBATION_SEED + 1))
     rows = []
     summary = {}
     for name, r in mc.items():
@@ -152,9 +205,17 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
         s["share_meeting_spec_viscous_above_critical"] = (
             float(np.mean(r["meets_spec"][~low])) if (~low).any() else float("nan")
         )
+        rp = mc_perturbed[name]
+        s["perturbed"] = {k: summary_stats(rp[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
+        s["perturbed"]["share_meeting_spec"] = float(np.mean(rp["meets_spec"]))
+        s["verdicts_changed_by_perturbation"] = int(np.sum(rp["meets_spec"] != r["meets_spec"]))
         summary[name] = s
         for k in ("iae", "overshoot", "settling_time", "peak_torque"):
-            rows.append([name, k, fmt(s[k]["p5"]), fmt(s[k]["median"]), fmt(s[k]["p95"]), fmt(s[k]["max"])])
+            cells = []
+            for q in ("p5", "median", "p95", "max"):
+                text, _ = _cell([s[k][q], s["perturbed"][k][q]])
+                cells.append(text)
+            rows.append([name, k, *cells])
     results["monte_carlo"] = summary
     share_rows = [
         [
@@ -164,6 +225,7 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
             f"{100 * s['share_meeting_spec_viscous_below_critical']:.1f} %",
             f"{100 * s['share_saturating']:.1f} %",
             str(s["diverged"]),
+            f"{100 * s['perturbed']['share_meeting_spec']:.1f} % ({s['verdicts_changed_by_perturbation']})",
         ]
         for n, s in summary.items()
     ]
@@ -189,8 +251,14 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
         "# Robustness (beyond the thesis)\n\n"
         "The thesis claims robustness but never tests it. Every classical controller linearizes with the thesis model "
         "at its default parameters; the RL policies were trained on the thesis model (the FL one linearizes with it). "
-        "The RL policies are evaluated on all plants at once, one batched forward pass per 10 ms (float32 batch "
-        "arithmetic differs from single-sample evaluation in the 7th digit).\n\n"
+        "The RL policies run in compiled float64 code, with the policy inside the simulation loop (no torch), so "
+        "every figure here is the same on every x86-64 CPU.\n\n"
+        f"**Sensitivity.** A closed loop near a stability boundary turns a last-digit difference into another "
+        f"settling time. Every figure is therefore recomputed from initial angles perturbed by N(0, "
+        f"({PERTURBATION:g} rad)^2) (seeded: {N_REPLICAS} replicas in (a), one whole replica of the Monte Carlo in "
+        "(b)). A figure marked † changes beyond rounding under that perturbation: the bracket gives the range over "
+        "the replicas, and only the range, not the single value, is a result. Unmarked figures agree to within "
+        "0.001 + 1 % across the replicas.\n\n"
         "## (a) Model mismatch: thesis-model controllers on the rigid-body plant\n\n"
         "Step from rest to (pi/2, -pi/6, -pi/4); 'disturbance' adds the 8 N m pulse (5-5.5 s) and noise (seed 100), 10 s.\n\n"
         + md_table(
@@ -220,6 +288,7 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
                 f"... viscous factor < {VISCOUS_CRITICAL:.3f}",
                 "plants saturating",
                 "diverged",
+                "meeting the spec, perturbed (verdicts changed)",
             ],
             share_rows,
         )
@@ -243,9 +312,12 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
 # --------------------------------------------------------------------------- sampled (RL) controllers
 
 
-def monte_carlo_sampled(policy, plants, tables: np.ndarray, seconds: float = 10.0, dt: float = 1e-3) -> dict:
+def monte_carlo_sampled(
+    policy, plants, tables: np.ndarray, seconds: float = 10.0, dt: float = 1e-3, x0: np.ndarray | None = None
+) -> dict:
     """The Monte Carlo for a sampled policy (RL): every plant run with the policy inside one
-    compiled loop (:func:`arm3dof.agents._kernels.policy_batch`), torque held per control period."""
+    compiled loop (:func:`arm3dof.agents._kernels.policy_batch`), torque held per control period.
+    Each plant's run is independent of the others and of the thread it runs on."""
     from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, policy_batch
 
     n_sub = round(policy.control_period / dt)
@@ -254,10 +326,12 @@ def monte_carlo_sampled(policy, plants, tables: np.ndarray, seconds: float = 10.
     ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
     PP = np.stack([p._P for p in plants])
     X = np.zeros((N, 6))
+    if x0 is not None:  # perturbed initial angles; the step is still measured from rest at 0
+        X[:, :3] = x0
     target = np.asarray(THESIS_TARGET, dtype=np.float64)
     q0 = np.zeros(3)
     acc = np.zeros((N, ACC_SIZE))
-    acc[:, ACC_PREV_AE] = np.abs(target).sum()
+    acc[:, ACC_PREV_AE] = np.abs(target - X[:, :3]).sum(axis=1)
     tables = np.ascontiguousarray(tables)
     policy_batch(ids, PP, *policy.kernel_arguments(), tables, target, q0, n_ctrl, n_sub, dt, X, acc)
     step = np.abs(target)
