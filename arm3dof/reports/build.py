@@ -84,15 +84,23 @@ def section_thesis(out: Path, ctx: dict) -> dict:
     return build_thesis(out, ga_gains=ga["gains"], ga_fitness=ga["fitness"], sweep=mpc["sweep"] if mpc else None)
 
 
+#: the constrained MPC's label (online torque constraint, OSQP; arm3dof.control.ConstrainedMPC)
+CMPC_LABEL = "cmpc (OSQP, 40 N m online)"
+
+
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
-    from arm3dof.control import MPCController, PIDController
+    from arm3dof.control import ConstrainedMPC, MPCController, PIDController
 
     ga = _ga_result(ctx)["gains"]
-    ctrls: dict[str, Any] = {
-        "MPC (omega0 = 7.5)": MPCController(7.5, 0.74),
-        "PIDGA (thesis gains)": PIDController(),
-        "PIDGA (our GA gains)": PIDController(kp=ga["kp"], ki=ga["ki"], kd=ga["kd"]),
-    }
+    ctrls: dict[str, Any] = {"MPC (omega0 = 7.5)": MPCController(7.5, 0.74)}
+    mpc = _mpc_result(ctx)
+    if mpc and mpc.get("omega0"):
+        # The analytic law at the largest omega0 whose torques stay within 40 N m (tune-mpc):
+        # the same torque budget as cmpc and the RL policies.
+        ctrls[f"MPC (edge omega0 = {mpc['omega0']:.3f})"] = MPCController(float(mpc["omega0"]), 0.74)
+    ctrls["PIDGA (thesis gains)"] = PIDController()
+    ctrls["PIDGA (our GA gains)"] = PIDController(kp=ga["kp"], ki=ga["ki"], kd=ga["kd"])
+    ctrls[CMPC_LABEL] = ConstrainedMPC()
     if with_rl:
         ctrls.update(_rl_controllers(ctx))
     return ctrls
@@ -161,11 +169,14 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         "(5-5.5 s) + vibration noise (seed 100), 10 s. Per-joint figures are the worst joint; step metrics of the "
         "ramp and sine runs are not defined (NaN).\n\n",
     ]
+    runs: dict[str, dict[str, Any]] = {}
     for exp_name, exp, dist in EXPERIMENTS:
         results[exp_name] = {}
         rows = []
         for name, c in ctrls.items():
-            m = compute_metrics(run_experiment(c, exp, disturbance=dist, seed=100))
+            run = run_experiment(c, exp, disturbance=dist, seed=100)
+            runs.setdefault(exp_name, {})[name] = run
+            m = compute_metrics(run)
             s = _summary(m)
             results[exp_name][name] = {"summary": s, "metrics": m}
             rows.append([name] + [fmt(s[k]) for k, _ in COMPARE_KEYS])
@@ -204,6 +215,14 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         '## Does "MPC outperforms PIDGA" hold? (lower is better for every metric)\n\n'
         f"MPC is better on {n_yes} of {len(verdict)} comparisons.\n\n"
         + md_table(["experiment", "against", "metric", "MPC", "PIDGA", "MPC better?"], verdict_rows)
+    )
+    from arm3dof.reports.figures import overlay_figures
+
+    names = overlay_figures(out, runs, CMPC_LABEL)
+    parts.append(
+        "\n## Figures\n\nThe thesis step and the disturbance case, every controller overlaid: angles, errors and "
+        "applied torques, with the +-40 N m limit and the pulse window (5-5.5 s) marked.\n\n"
+        + "".join(f"![{n}]({n})\n" for n in names)
     )
     atomic_write_text(out / "README.md", "".join(parts))
     write_json(out / "results.json", results)
@@ -247,7 +266,9 @@ def section_rl(out: Path, ctx: dict) -> dict:
 def section_robustness(out: Path, ctx: dict) -> dict:
     from arm3dof.reports.robustness import build_robustness
 
-    return build_robustness(out, _controllers(ctx), n_plants=ctx.get("n_plants", 1000))
+    # cmpc solves one QP per 10 ms in Python (about 1 s per 10 s run): 1000 plants would take
+    # 20 minutes, so it joins the model-mismatch table but not the Monte Carlo.
+    return build_robustness(out, _controllers(ctx), n_plants=ctx.get("n_plants", 1000), mc_exclude=(CMPC_LABEL,))
 
 
 def section_index(out: Path, ctx: dict) -> dict:

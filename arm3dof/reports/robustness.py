@@ -148,7 +148,9 @@ def _cell(values: list[float]) -> tuple[str, dict | None]:
     return f"{fmt(values[0])} [{fmt(lo)}, {fmt(hi)}]†", {"nominal": values[0], "min": lo, "max": hi}
 
 
-def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict:
+def build_robustness(
+    out: Path, controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022, mc_exclude: tuple[str, ...] = ()
+) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"config": {"n_plants": n_plants, "seed": seed, "spec": SPEC, "spec_text": SPEC_TEXT}}
     # (a) model mismatch: thesis-model controllers on the rigid-body plant
@@ -189,8 +191,9 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
         "seed": PERTURBATION_SEED,
         "model_mismatch": sensitivity,
     }
-    mc = monte_carlo(controllers, n_plants, seed)
-    mc_perturbed = monte_carlo(controllers, n_plants, seed, q0=perturbations(n_plants, PERTURBATION_SEED + 1))
+    in_mc = {k: v for k, v in controllers.items() if k not in mc_exclude}
+    mc = monte_carlo(in_mc, n_plants, seed)
+    mc_perturbed = monte_carlo(in_mc, n_plants, seed, q0=perturbations(n_plants, PERTURBATION_SEED + 1))
     rows = []
     summary = {}
     for name, r in mc.items():
@@ -275,7 +278,13 @@ def build_robustness(out: Path, controllers: dict[str, Any], n_plants: int = 100
             mismatch_rows,
         )
         + f"\n## (b) Monte Carlo: {n_plants} plants per controller, seed {seed}\n\n"
-        "Link masses and payload pulse amplitude x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + "
+        + (
+            f"Not in the Monte Carlo: {', '.join(mc_exclude)} (one QP per 10 ms in Python: about 1 s per 10 s run, "
+            "20 minutes for the plants; `arm3dof robustness --controller cmpc` runs it).\n\n"
+            if mc_exclude
+            else ""
+        )
+        + "Link masses and payload pulse amplitude x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + "
         "noise on, 10 s; the same plants and noise for every controller. Overshoot and settling time are the kernel's "
         "sample-based estimates (largest excursion past the target; last sample outside the 2 % band, plus one step).\n\n"
         + md_table(["controller", "metric", "p5", "median", "p95", "max"], rows)

@@ -211,6 +211,9 @@ def _report(doc: dict[str, Any], table41: list[dict[str, Any]]) -> str:
         out += [*_why_not_7_5(doc), ""]
     elif _start_edge_line(doc):
         out += [*_start_edge_line(doc), ""]
+    from arm3dof.tuning._mpc_online import online_constraint_paragraph
+
+    out += online_constraint_paragraph(doc)
     out += [
         "![peak torque per joint against omega0](peak_torque.png)",
         "",

@@ -309,4 +309,9 @@ def tune_mpc_outputs(
     from arm3dof.tuning._mpc_report import report_files
 
     doc = tune_mpc(config, gains)
+    thesis_experiment = config.reference == "step" and config.disturbance == "none" and config.model == "thesis"
+    if doc["omega0"] is not None and thesis_experiment:
+        from arm3dof.tuning._mpc_online import online_constraint_comparison
+
+        doc["online_constraint"] = online_constraint_comparison(doc["omega0"], config.xi, config.torque_limit)
     return doc, report_files(doc, table_4_1_comparison())
