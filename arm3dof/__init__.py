@@ -5,6 +5,8 @@ Manipulator* (2022). Importing the package registers the Gymnasium environment
 ``Arm3DOF-v0``.
 """
 
+# First, before numba is imported: a read-only install caches its kernels under ~/.cache/arm3dof.
+from arm3dof import _jit  # noqa: F401  (runs arm3dof._jit.configure_cache())
 from arm3dof.control import MPCController, OpenLoop, PIDController, mpc_parameters
 from arm3dof.model import (
     ArmParams,

@@ -289,16 +289,30 @@ def simulate_batch(
         else:
             tables = dist.table(times, None)[None]
             dist_idx = np.zeros(N, dtype=np.int64)
-    tables = np.array(tables, order="C")
 
     ref_table = ref.table(dt, n)[None]
     ref_idx = np.zeros(N, dtype=np.int64)
-    Q0 = np.array(np.broadcast_to(q0a, (N, 3)))  # writable copies: one kernel signature
-    QD0 = np.array(np.broadcast_to(qd0a, (N, 3)))
     rec = np.empty((N, 7, n + 1 if record else 0, 3))
     met = np.empty((N, K.MET_SIZE))
+    # The kernel's dispatcher makes every array writable, C-contiguous, of one dtype
+    # (K.as_kernel_array), so that a batch of 1 and of 40 share one compiled signature.
     K.closed_loop_batch(
-        plant_ids, PP, nom_ids, NP, ctrl, ref_table, ref_idx, tables, dist_idx, Q0, QD0, dt, n, record, rec, met
+        plant_ids,
+        PP,
+        nom_ids,
+        NP,
+        ctrl,
+        ref_table,
+        ref_idx,
+        tables,
+        dist_idx,
+        np.broadcast_to(q0a, (N, 3)),
+        np.broadcast_to(qd0a, (N, 3)),
+        dt,
+        n,
+        record,
+        rec,
+        met,
     )
 
     recordings = None
@@ -393,7 +407,7 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
         out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
         if k == n:
             break
-        K.step_held(model.kernel_id, P, x, tau_cmd, dtab[k : k + 1], dt, 1)
+        K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
         if not np.all(np.isfinite(x)) or np.any(np.abs(x[3:]) > K.DIVERGENCE_RATE):
             diverged = True
             for name in _RECORDED:

@@ -4,7 +4,7 @@ Every module of ``arm3dof/`` is parsed with :mod:`ast` (nothing is imported), an
 ``import`` statements, at any depth (lazy imports inside functions count), is resolved to
 the ``arm3dof`` module it names. The layers, lowest first (README, "Architecture"):
 
-    model, thesis_values, _format, _io  <-  simulation  <-  control, experiments, metrics, envs
+    model, thesis_values, _format, _io, _jit  <-  simulation  <-  control, experiments, metrics, envs
         <-  tuning, agents  <-  reports  <-  commands, cli
 
 A module may import its own layer or lower ones, never a higher one.
@@ -28,6 +28,7 @@ LAYERS = {
     "thesis_values": 0,
     "_format": 0,
     "_io": 0,
+    "_jit": 0,
     "simulation": 1,
     "control": 2,
     "experiments": 2,

@@ -32,7 +32,6 @@ RANDOM_LOW = (-math.pi, -math.pi / 2, -3 * math.pi / 4)
 RANDOM_HIGH = (math.pi, math.pi / 2, 3 * math.pi / 4)
 CHI_LIMIT = 100.0  #: [rad/s^2] default bound of the synthetic control (thesis chi(0) is at most 94)
 
-_F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
 _SHAPE3 = (3,)
 # (terminated, truncated) by the kernel's return code.
@@ -325,8 +324,9 @@ class Arm3DOFEnv(gym.Env):
         a = action if type(action) is np.ndarray else np.asarray(action, dtype=np.float64)
         if a.shape != _SHAPE3:
             raise ValueError(f"action must have shape (3,), got shape {a.shape}: {action!r}")
-        if a.dtype is not _F64 and a.dtype is not _F32:
-            a = a.astype(np.float64)
+        if a.dtype is not _F64 or not a.flags.c_contiguous:
+            # float64, C-contiguous: one compiled signature (float32 -> float64 is exact).
+            a = np.ascontiguousarray(a, dtype=np.float64)
         obs = np.empty(E.OBS_SIZE, np.float32)
         out = np.empty(E.OUT_SIZE)
         code = E.env_step(self._cfg, self._st, a, self._ref, self._dist, obs, out)

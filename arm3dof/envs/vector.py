@@ -15,7 +15,6 @@ from arm3dof.envs.arm import Arm3DOFEnv
 
 __all__ = ["Arm3DOFVectorEnv"]
 
-_F32 = np.dtype(np.float32)
 _F64 = np.dtype(np.float64)
 # Info keys of a step, with their columns in the kernel's output.
 _STEP_KEYS = (
@@ -133,8 +132,9 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         a = actions if type(actions) is np.ndarray else np.asarray(actions, dtype=np.float64)
         if a.shape != (n, 3):
             raise ValueError(f"actions must have shape ({n}, 3), got shape {a.shape}")
-        if a.dtype is not _F64 and a.dtype is not _F32:
-            a = a.astype(np.float64)
+        if a.dtype is not _F64 or not a.flags.c_contiguous:
+            # float64, C-contiguous: one compiled signature (float32 -> float64 is exact).
+            a = np.ascontiguousarray(a, dtype=np.float64)
         restart = self._autoreset
         stepped = ~restart
         obs = np.empty((n, E.OBS_SIZE), dtype=np.float32)

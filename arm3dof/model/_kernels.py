@@ -16,6 +16,18 @@ Conventions
   evaluate ``sg = sign(qd)`` once at the start of every integration step and hold it over
   the RK4 stages (see :func:`closed_loop_batch`), so that the right-hand side is smooth
   inside a step and plant and controller always see the same friction direction.
+
+Compilation
+-----------
+The batch kernel is built per (plant model, nominal model) pair
+(:func:`closed_loop_kernel`): the ids are closure constants, which numba passes on as
+literal ints, so :func:`model_terms_trig` is compiled, branch pruned, for the one model
+each call needs, and a command compiles only the pair it runs. ``inline="always"``
+(numba's own inliner, whose cost grows with the caller's size times the number of sites)
+is kept for the RK4 stage functions; the model terms are ordinary calls that LLVM
+inlines. The float64 operations are the same, in the same order, as a single generic
+kernel's, so the results are too, bit for bit (``arm3dof report --check`` and
+``tests/test_reproducibility.py`` check it).
 """
 
 from __future__ import annotations
@@ -25,6 +37,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from arm3dof._jit import notify_if_compiling
 from arm3dof.model._rigid_body_terms import rb_terms
 
 THESIS = 0
@@ -146,7 +159,7 @@ def thesis_terms(c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
     return m11, m22, m23, -m23, m33, b1 + cc1, b2 + cc2 + g2, b3 + cc3 + g3
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P):
     """``(m11, m22, m23, m32, m33, h1, h2, h3)`` of either model at one state."""
     return model_terms_trig(
@@ -154,7 +167,7 @@ def model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P):
     )
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
     """:func:`model_terms` from the sines and cosines of q2 and q3."""
     if model == THESIS:
@@ -607,7 +620,66 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     met[MET_STEPS] = steps
 
 
-@njit(cache=True, parallel=True)
+def as_kernel_array(a, dtype=np.float64) -> np.ndarray:
+    """``a`` as a writable C-contiguous array of ``dtype``, copied only when it is not one.
+
+    numba compiles one specialisation per array type (dtype, layout, read-only flag), so
+    every kernel argument goes through here: a batch of 1 and a batch of 40 then share
+    one signature (``np.array`` of a broadcast view is Fortran-ordered for N >= 2 and
+    ``np.broadcast_to`` returns read-only views).
+    """
+    out = np.ascontiguousarray(a, dtype=dtype)
+    return out if out.flags.writeable else out.copy()
+
+
+_BATCH_KERNELS: dict[tuple[int, int], object] = {}
+
+
+def closed_loop_kernel(plant_model: int, nom_model: int):
+    """The batch kernel specialised for one (plant model, nominal model) pair.
+
+    The model ids are compile-time constants of the returned function (closure cells
+    holding plain ints, so numba's on-disk cache key is stable across processes): numba
+    inlines :func:`_run_one` into it and prunes the branches of the model that is not
+    used, so a command compiles only the pair it runs (the thesis model alone for
+    tune-pid) instead of both models at every RK4 stage. The arithmetic is the same
+    sequence of float64 operations as a generic kernel's, so the results are the same
+    bit for bit. See :func:`closed_loop_batch` for the arguments.
+    """
+    key = (int(plant_model), int(nom_model))
+    if key[0] not in (THESIS, RIGID_BODY) or key[1] not in (THESIS, RIGID_BODY):
+        raise ValueError(f"model ids must be {THESIS} (thesis) or {RIGID_BODY} (rigid body), got {key}")
+    kernel = _BATCH_KERNELS.get(key)
+    if kernel is None:
+        kernel = _BATCH_KERNELS[key] = _make_closed_loop_kernel(*key)
+    return kernel
+
+
+def _make_closed_loop_kernel(plant: int, nominal: int):
+    @njit(cache=True, parallel=True)
+    def closed_loop_batch_pair(PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, dt, n, record, rec, met):
+        N = PP.shape[0]
+        for i in prange(N):
+            _run_one(
+                plant,
+                PP[i],
+                nominal,
+                NP[i],
+                ctrl[i],
+                ref[ref_idx[i]],
+                dist[dist_idx[i]],
+                q0[i],
+                qd0[i],
+                dt,
+                n,
+                record,
+                rec[i],
+                met[i],
+            )
+
+    return closed_loop_batch_pair
+
+
 def closed_loop_batch(
     plant_model, PP, nom_model, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, dt, n, record, rec, met
 ):
@@ -632,21 +704,42 @@ def closed_loop_batch(
     metrics. Each simulation is independent of the others and of the thread it runs on,
     so the result is the same bit for bit whatever the batch composition.
     """
-    N = PP.shape[0]
-    for i in prange(N):
-        _run_one(
-            plant_model[i],
-            PP[i],
-            nom_model[i],
-            NP[i],
-            ctrl[i],
-            ref[ref_idx[i]],
-            dist[dist_idx[i]],
-            q0[i],
-            qd0[i],
+    plant_model = np.asarray(plant_model, dtype=np.int64)
+    nom_model = np.asarray(nom_model, dtype=np.int64)
+    for name, out in (("rec", rec), ("met", met)):
+        if out.dtype != np.float64 or not out.flags.c_contiguous:
+            raise ValueError(f"{name} must be a C-contiguous float64 array (it is written in place)")
+    dt, n, record = float(dt), int(n), bool(record)
+    ref = as_kernel_array(ref)
+    dist = as_kernel_array(dist)
+    for pair in sorted(set(zip(plant_model.tolist(), nom_model.tolist()))):
+        sel = np.flatnonzero((plant_model == pair[0]) & (nom_model == pair[1]))
+        whole = sel.size == plant_model.size
+
+        def part(a, dtype=np.float64, sel=sel, whole=whole):
+            return as_kernel_array(a if whole else np.asarray(a)[sel], dtype)
+
+        rec_g = rec if whole else np.ascontiguousarray(rec[sel])
+        met_g = met if whole else np.empty((sel.size, met.shape[1]))
+        args = (
+            part(PP),
+            part(NP),
+            part(ctrl),
+            ref,
+            part(ref_idx, np.int64),
+            dist,
+            part(dist_idx, np.int64),
+            part(q0),
+            part(qd0),
             dt,
             n,
             record,
-            rec[i],
-            met[i],
+            rec_g,
+            met_g,
         )
+        kernel = closed_loop_kernel(*pair)
+        notify_if_compiling(kernel, args, "closed-loop simulation kernel")
+        kernel(*args)
+        if not whole:
+            rec[sel] = rec_g
+            met[sel] = met_g
