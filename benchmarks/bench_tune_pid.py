@@ -90,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{ga_s - sim_s:.2f} s ({1e3 * (ga_s - sim_s) / config.generations:.1f} ms per generation); "
         f"IAE {res.fitness:.5f}"
     )
-    print(f"  target <= 2 s: {'met' if ga_s <= 2.0 else 'NOT met'} on this machine now")
+    print(f"  target <= 1.2 s (issue 16): {'met' if ga_s <= 1.2 else 'NOT met'} on this machine now")
 
     if not args.skip_command:
         with tempfile.TemporaryDirectory() as tmp:
@@ -102,8 +102,8 @@ def main(argv: list[str] | None = None) -> int:
                 walls.append(time.perf_counter() - t0)
         print(
             f"whole command `tune-pid --quiet` (new process, report included): {min(walls):.2f} s "
-            f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); target <= 8 s: "
-            f"{'met' if min(walls) <= 8.0 else 'NOT met'}"
+            f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); target <= 3 s (issue 16): "
+            f"{'met' if min(walls) <= 3.0 else 'NOT met'}"
         )
 
     g = max(1, args.python_generations)
