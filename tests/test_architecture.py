@@ -29,6 +29,8 @@ LAYERS = {
     "_format": 0,
     "_io": 0,
     "simulation": 1,
+    "export": 1,  # URDF / MJCF writer: reads model/ only (was missing here after the export merge)
+    "distributed": 1,  # the chunk executors (local, Ray): generic, import nothing of the package
     "control": 2,
     "experiments": 2,
     "metrics": 2,
@@ -36,13 +38,14 @@ LAYERS = {
     "__init__": 2,  # the package root re-exports model, simulation and control
     "tuning": 3,
     "agents": 3,
+    "robust": 3,  # plants, spec v1 and the Monte Carlo over them; runs RL policies too, so beside agents
     "reports": 4,
     "commands": 5,
     "_cli": 5,  # pending alias of commands/_cli.py, kept for the two agents commands below
     "cli": 5,
 }
 #: the packages the issue names: none of them may import reports/ or commands/
-LIBRARY = ("tuning", "agents", "control", "envs", "model", "simulation")
+LIBRARY = ("tuning", "agents", "robust", "distributed", "control", "envs", "model", "simulation")
 
 #: PENDING (issue 12): the train-rl and evaluate commands still live in agents/ (argparse,
 #: ``def main``, arm3dof._cli, and evaluate's use of commands/simulate.py's plot). They move

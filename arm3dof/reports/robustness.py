@@ -20,18 +20,10 @@ from arm3dof._io import atomic_write_text, write_json
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ArmParams, ThesisModel
-from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
 from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure, summary_stats
+from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
 from arm3dof.simulation import simulate_batch
-
-#: The specification a plant must meet (disturbance case, 10 s)
-SPEC = {"final_error_max": 0.05, "overshoot_max": 100.0}
-SPEC_TEXT = (
-    "|e(10 s)| <= 0.05 rad on every joint (the RL baseline's acceptance bound), overshoot <= 100 % on every joint "
-    "(the nominal disturbance case reaches 68 % from the pulse), no commanded torque beyond 40 N m, no divergence"
-)
-
 
 # Feedback linearization cancels the nominal viscous friction Fv qd. On a plant with less
 # friction the surplus (Fv_nom - Fv) qd acts as negative damping; on joint 3 (inertia
@@ -39,36 +31,6 @@ SPEC_TEXT = (
 # damping when (Fv_nom - Fv)/m33 > beta, i.e. below this viscous factor for MPC at 7.5 rad/s.
 _M33 = ArmParams().m3 * ArmParams().a3 ** 2 / 3
 VISCOUS_CRITICAL = 1.0 - 2.0 * 0.74 * 7.5 * _M33 / ArmParams().viscous
-
-
-def draw_plants(n: int, seed: int) -> tuple[list[ThesisModel], np.ndarray, np.ndarray]:
-    rng = np.random.default_rng(seed)
-    base = ArmParams()
-    mass = rng.uniform(0.7, 1.3, size=(n, 3))
-    payload = rng.uniform(0.7, 1.3, size=n)
-    friction = rng.uniform(0.5, 1.5, size=(n, 2))
-    plants = [
-        ThesisModel(
-            base.replace(
-                m1=base.m1 * mass[i, 0],
-                m2=base.m2 * mass[i, 1],
-                m3=base.m3 * mass[i, 2],
-                viscous=base.viscous * friction[i, 0],
-                coulomb=base.coulomb * friction[i, 1],
-            )
-        )
-        for i in range(n)
-    ]
-    seconds, dt = 10.0, 1e-3
-    t = np.arange(round(seconds / dt) + 1) * dt
-    noise = BandLimitedWhiteNoise()
-    n_samples = int(np.floor(t[-1] / noise.sample_time + 1e-9)) + 1
-    pulse = PayloadPulse()(t)  # (n_t, 3) of 8 N m
-    tables = np.empty((n, t.size, 3))
-    for i in range(n):
-        tables[i] = payload[i] * pulse + noise.at(t, noise.samples(n_samples, rng))
-    draws = np.column_stack([mass, payload, friction])
-    return plants, tables, draws
 
 
 def monte_carlo(controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022) -> dict[str, dict]:

@@ -1,0 +1,384 @@
+"""A controller over sampled plants: per-plant outcomes and their summary, on a local or Ray backend.
+
+Method
+------
+1. Draw the plants (:func:`arm3dof.robust.plants.draw_plants`: parameters and disturbance
+   tables from one seed).
+2. Split the (controller, plant) runs into chunks of consecutive runs. A chunk is plain
+   arrays: for a kernel controller (MPC, PID) its ``kernel_vector`` rows, the parameters of
+   its nominal model and the plant indices; for an RL policy its compiled network's arrays;
+   for a sampled Python controller (constrained MPC) its constructor settings. Every chunk
+   reads the one shared plant set (parameters and tables).
+3. Each chunk runs through the same compiled batch runner: :func:`arm3dof.simulate_batch`
+   for kernel controllers (RK4 at 1 ms, the law inside the right-hand side),
+   :func:`arm3dof.agents._kernels.policy_batch` for a policy (held every control period),
+   :func:`arm3dof.simulate` plant by plant for a Python controller. A run's result does not
+   depend on the batch it is in, so chunking, the backend (:mod:`arm3dof.distributed`)
+   and the number of workers leave every bit unchanged.
+4. The chunks' arrays, gathered in submission order, give per plant: IAE, overshoot and
+   settling time (worst joint), peak |tau|, the share of samples with commanded torque
+   beyond the limit, divergence, |e(10 s)|, and whether spec v1 holds.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from arm3dof.distributed import LocalExecutor, RayExecutor, make_executor
+from arm3dof.model import ThesisModel
+from arm3dof.model.reference import THESIS_TARGET
+from arm3dof.robust.plants import (
+    DEFAULT_FRICTION_SPREAD,
+    DEFAULT_MASS_SPREAD,
+    DT,
+    SECONDS,
+    SPEC_TEXT,
+    SPEC_V1,
+    PlantSample,
+    draw_plants,
+    meets_spec_v1,
+    overshoot_percent,
+    plant_from_row,
+)
+
+__all__ = [
+    "DEFAULT_CHUNK",
+    "METRIC_KEYS",
+    "PlantEvaluation",
+    "controller_chunks",
+    "evaluate_over_plants",
+    "gather",
+    "kernel_chunks",
+    "outcomes",
+    "run_kernel_chunk",
+    "run_policy_chunk",
+    "run_sampled_chunk",
+    "shared_plants",
+    "summarize",
+]
+
+#: runs per chunk (a chunk's disturbance tables take 240 kB per run)
+DEFAULT_CHUNK = 200
+#: the summarised per-plant metrics, in the order of the ``--json`` document
+METRIC_KEYS = ("iae", "overshoot", "settling_time", "peak_torque")
+_TARGET = np.asarray(THESIS_TARGET, dtype=np.float64)
+_STEP = np.abs(_TARGET)
+
+
+def shared_plants(sample: PlantSample) -> dict[str, np.ndarray]:
+    """What every chunk reads: the plants' parameter rows (n, 11) and disturbance tables (n, 10001, 3)."""
+    return {"params": sample.params, "tables": np.ascontiguousarray(sample.tables)}
+
+
+class _Packed:
+    """A kernel controller rebuilt from its packed vector and its nominal model (inside a task)."""
+
+    __slots__ = ("_vector", "model")
+
+    def __init__(self, vector: np.ndarray, model: ThesisModel) -> None:
+        self._vector = vector
+        self.model = model
+
+    def kernel_vector(self) -> np.ndarray:
+        return self._vector
+
+
+def _models(rows: np.ndarray) -> list[ThesisModel]:
+    cache: dict[bytes, ThesisModel] = {}
+    out = []
+    for row in rows:
+        key = row.tobytes()
+        if key not in cache:
+            cache[key] = plant_from_row(row)
+        out.append(cache[key])
+    return out
+
+
+def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Task function: kernel controllers ``chunk["ctrl"]`` (m, CTRL_SIZE) with nominal models
+    ``chunk["nominal"]`` (m, 11) on plants ``chunk["plant"]`` (m,) of ``shared``; raw per-run arrays."""
+    from arm3dof.simulation import simulate_batch
+
+    idx = np.asarray(chunk["plant"], dtype=np.int64)
+    plants = _models(np.asarray(shared["params"])[idx])
+    nominals = _models(np.asarray(chunk["nominal"]))
+    ctrls = [_Packed(np.array(v, dtype=np.float64), m) for v, m in zip(chunk["ctrl"], nominals)]
+    b = simulate_batch(
+        ctrls, plant=plants, seconds=SECONDS, dt=DT, disturbance_tables=np.asarray(shared["tables"])[idx]
+    )
+    return {
+        "iae": b.iae,
+        "peak_excursion": b.peak_excursion,
+        "last_outside_band": b.last_outside_band,
+        "final_error": b.final_error,
+        "tau_peak": b.tau_peak_abs,
+        "saturated": b.saturated_fraction,
+        "diverged": b.diverged,
+    }
+
+
+def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``, ``chunk["period"]``)
+    on plants ``chunk["plant"]``, all in one compiled loop (``saturated``: 1 when any sample commanded beyond the limit)."""
+    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, policy_batch
+
+    idx = np.asarray(chunk["plant"], dtype=np.int64)
+    rows = np.asarray(shared["params"])[idx]
+    plants = _models(rows)
+    period = float(chunk["period"])
+    n_sub = round(period / DT)
+    n_ctrl = round(SECONDS / period)
+    N = len(plants)
+    ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
+    PP = np.stack([p._P for p in plants])
+    X = np.zeros((N, 6))
+    acc = np.zeros((N, ACC_SIZE))
+    acc[:, ACC_PREV_AE] = np.abs(_TARGET).sum()
+    tables = np.ascontiguousarray(np.asarray(shared["tables"])[idx])
+    policy_batch(ids, PP, *chunk["policy"], tables, _TARGET.copy(), np.zeros(3), n_ctrl, n_sub, DT, X, acc)
+    return {
+        "iae": acc[:, 0].copy(),
+        "peak_excursion": acc[:, ACC_PEAK : ACC_PEAK + 3].copy(),
+        "last_outside_band": acc[:, 7:10].copy(),
+        "final_error": _TARGET - X[:, :3],
+        "tau_peak": acc[:, 10:13].copy(),
+        "saturated": acc[:, 2].copy(),
+        "diverged": acc[:, 3] != 0,
+    }
+
+
+def _tabulated(values: np.ndarray):
+    from dataclasses import dataclass as _dc
+
+    from arm3dof.model.disturbance import Disturbance
+
+    @_dc(frozen=True, eq=False)
+    class Tabulated(Disturbance):
+        """A precomputed disturbance table (the plant's own pulse and noise)."""
+
+        values: np.ndarray | None = None
+
+        def table(self, times, rng):
+            return self.values
+
+    return Tabulated(name="plant", values=values)
+
+
+def run_sampled_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Task function: a sampled Python controller (``chunk["cmpc"]``: ``ConstrainedMPC`` keyword
+    arguments) plant by plant, with the metrics computed from the recordings as the kernel computes them."""
+    from arm3dof.control import ConstrainedMPC
+    from arm3dof.simulation import simulate
+
+    idx = np.asarray(chunk["plant"], dtype=np.int64)
+    rows = np.asarray(shared["params"])[idx]
+    tables = np.asarray(shared["tables"])[idx]
+    keys = ("iae", "peak_excursion", "last_outside_band", "final_error", "tau_peak", "saturated", "diverged")
+    out: dict[str, list] = {k: [] for k in keys}
+    for row, table in zip(rows, tables):
+        plant = plant_from_row(row)
+        ctrl = ConstrainedMPC(**chunk["cmpc"])
+        r = simulate(ctrl, plant=plant, disturbance=_tabulated(np.array(table)), seconds=SECONDS, dt=DT)
+        e = r.reference - r.q
+        y = np.abs(e).sum(axis=1)
+        out["iae"].append(float(np.sum(0.5 * DT * (y[1:] + y[:-1]))))
+        direction = np.sign(_TARGET)
+        out["peak_excursion"].append(np.nanmax(direction * r.q, axis=0))
+        outside = np.abs(r.q - _TARGET) > 0.02 * _STEP
+        last = np.array([r.t[np.nonzero(outside[:, j])[0][-1]] if outside[:, j].any() else 0.0 for j in range(3)])
+        out["last_outside_band"].append(last)
+        out["final_error"].append(_TARGET - r.q[-1])
+        out["tau_peak"].append(np.nanmax(np.abs(r.tau), axis=0))
+        over = np.any(np.abs(r.tau_command) > r.torque_limit, axis=1)
+        out["saturated"].append(float(np.mean(over)))
+        out["diverged"].append(bool(r.diverged))
+    return {k: np.asarray(v) for k, v in out.items()}
+
+
+def kernel_chunks(
+    ctrl_rows: np.ndarray, nominal_rows: np.ndarray, n_plants: int, chunk_size: int = DEFAULT_CHUNK
+) -> list[dict[str, np.ndarray]]:
+    """Chunks of the runs (candidate c, plant p), c-major (run c n_plants + p), ``chunk_size`` runs each."""
+    ctrl_rows = np.atleast_2d(np.asarray(ctrl_rows, dtype=np.float64))
+    nominal_rows = np.atleast_2d(np.asarray(nominal_rows, dtype=np.float64))
+    C = ctrl_rows.shape[0]
+    run_c = np.repeat(np.arange(C), n_plants)
+    run_p = np.tile(np.arange(n_plants), C)
+    return [
+        {
+            "ctrl": ctrl_rows[run_c[s : s + chunk_size]],
+            "nominal": nominal_rows[run_c[s : s + chunk_size]],
+            "plant": run_p[s : s + chunk_size],
+        }
+        for s in range(0, C * n_plants, chunk_size)
+    ]
+
+
+def gather(results: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """The chunks' arrays, concatenated in submission order."""
+    return {k: np.concatenate([np.asarray(r[k]) for r in results]) for k in results[0]}
+
+
+def outcomes(raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """Per-run outcomes of gathered raw arrays: the metrics of the summary and spec v1."""
+    overshoot = overshoot_percent(raw["peak_excursion"], _TARGET)
+    return {
+        "iae": raw["iae"],
+        "overshoot": overshoot.max(axis=1),
+        "settling_time": (raw["last_outside_band"] + DT).max(axis=1),
+        "peak_torque": raw["tau_peak"].max(axis=1),
+        "final_error": raw["final_error"],
+        "saturated_fraction": raw["saturated"],
+        "diverged": raw["diverged"].astype(bool),
+        "meets_spec": meets_spec_v1(raw["final_error"], overshoot, raw["saturated"], raw["diverged"]),
+    }
+
+
+def _stats(x: np.ndarray) -> dict[str, float]:
+    finite = np.asarray(x, dtype=np.float64)
+    finite = finite[np.isfinite(finite)]
+    if finite.size == 0:
+        return {"p5": math.nan, "median": math.nan, "p95": math.nan, "max": math.nan}
+    return {
+        "p5": float(np.percentile(finite, 5)),
+        "median": float(np.median(finite)),
+        "p95": float(np.percentile(finite, 95)),
+        "max": float(finite.max()),
+    }
+
+
+def summarize(per_plant: dict[str, np.ndarray], n_plants: int, seed: int) -> dict[str, Any]:
+    """The ``arm3dof robustness --json`` document (percentiles over the finite values)."""
+    doc: dict[str, Any] = {
+        "n_plants": int(n_plants),
+        "seed": int(seed),
+        "spec": {**SPEC_V1, "text": SPEC_TEXT},
+        "pass_rate": float(np.mean(per_plant["meets_spec"])),
+    }
+    for key in METRIC_KEYS:
+        doc[key] = _stats(per_plant[key])
+    doc["saturated_plants"] = int(np.sum(np.asarray(per_plant["saturated_fraction"]) > 0))
+    doc["diverged_plants"] = int(np.sum(per_plant["diverged"]))
+    return doc
+
+
+@dataclass
+class PlantEvaluation:
+    """Outcome of :func:`evaluate_over_plants`: per-plant arrays (N,) and their summary."""
+
+    n_plants: int
+    seed: int
+    mass_spread: float
+    friction_spread: float
+    iae: np.ndarray  #: [rad s] trapezoid integral of sum_j |e_j| over 10 s
+    overshoot: np.ndarray  #: [%] worst joint
+    settling_time: np.ndarray  #: [s] worst joint, 2 % band, one step after the last sample outside
+    peak_torque: np.ndarray  #: [N m] largest applied |tau|
+    final_error: np.ndarray  #: (N, 3) [rad] e(10 s)
+    saturated_fraction: np.ndarray  #: share of samples commanding beyond the limit (policy: 0 or 1)
+    diverged: np.ndarray  #: bool
+    meets_spec: np.ndarray  #: bool, spec v1
+    draws: np.ndarray  #: (N, 6) the plants' factors (:data:`arm3dof.robust.plants.DRAW_COLUMNS`)
+    backend: dict[str, Any] = field(default_factory=dict)
+
+    def summary(self) -> dict[str, Any]:
+        """The ``--json`` document: n_plants, seed, spec, pass_rate, iae, overshoot, settling_time,
+        peak_torque ({p5, median, p95, max} each), saturated_plants, diverged_plants."""
+        return summarize(self.__dict__, self.n_plants, self.seed)
+
+
+def _with_nominal(controller: Any) -> Any:
+    import dataclasses
+
+    return controller if controller.model is not None else dataclasses.replace(controller, model=ThesisModel())
+
+
+def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_CHUNK) -> tuple[Any, list]:
+    """The task function and chunks that run ``controller`` on plants 0..n_plants-1."""
+    if hasattr(controller, "kernel_vector"):
+        c = _with_nominal(controller)
+        chunks = kernel_chunks(c.kernel_vector()[None], c.model.params.to_array()[None], n_plants, chunk_size)
+        return run_kernel_chunk, chunks
+    blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
+    if hasattr(controller, "kernel_arguments"):  # an RL policy, compiled
+        args = controller.kernel_arguments()
+        return run_policy_chunk, [{"policy": args, "period": controller.control_period, "plant": b} for b in blocks]
+    describe = getattr(controller, "describe", None)
+    if callable(describe) and describe().get("kind") == "cmpc":
+        d = describe()
+        kw = {
+            "horizon": d["horizon"],
+            "control_period": d["control_period"],
+            "model": d["model"],
+            "torque_limit": d["torque_limit"],
+            "position_weight": d["position_weight"],
+            "velocity_weight": d["velocity_weight"],
+            "move_weight": d["move_weight"],
+            "observer_gain": d["observer_gain"],
+            "q_min": d["q_min"],
+            "q_max": d["q_max"],
+        }
+        return run_sampled_chunk, [{"cmpc": kw, "plant": b} for b in blocks]
+    raise TypeError(f"cannot evaluate {controller!r} over plants: a kernel controller, an RL policy or cmpc")
+
+
+def evaluate_over_plants(
+    controller: Any,
+    n_plants: int = 1000,
+    seed: int = 2022,
+    mass_spread: float = DEFAULT_MASS_SPREAD,
+    friction_spread: float = DEFAULT_FRICTION_SPREAD,
+    *,
+    backend: str = "local",
+    ray_address: str | None = None,
+    executor: LocalExecutor | RayExecutor | None = None,
+    chunk_size: int = DEFAULT_CHUNK,
+) -> PlantEvaluation:
+    """Run ``controller`` on ``n_plants`` plants drawn from ``seed`` (disturbance on, 10 s step).
+
+    Parameters
+    ----------
+    controller
+        A kernel controller (``MPCController``, ``PIDController``; a nominal model of None
+        means the thesis's default), an RL policy (``PolicyController``) or ``ConstrainedMPC``.
+    n_plants, seed, mass_spread, friction_spread
+        The plant distribution (:func:`arm3dof.robust.plants.draw_plants`).
+    backend, ray_address
+        ``"local"`` or ``"ray"`` (a cluster at ``"HOST:PORT"``, else a Ray instance started
+        here and stopped afterwards); ignored when ``executor`` is given.
+    executor
+        An executor of :mod:`arm3dof.distributed` to reuse (left open).
+    chunk_size
+        Runs per task; the result does not depend on it.
+
+    Returns
+    -------
+    PlantEvaluation
+    """
+    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+        raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
+    sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
+    fn, chunks = controller_chunks(controller, n_plants, int(chunk_size))
+    own = executor is None
+    ex = make_executor(backend, address=ray_address) if own else executor
+    try:
+        raw = gather(ex.map(fn, ex.put(shared_plants(sample)), chunks))
+        info = ex.describe()
+    finally:
+        if own:
+            ex.close()
+    o = outcomes(raw)
+    return PlantEvaluation(
+        n_plants=int(n_plants),
+        seed=int(seed),
+        mass_spread=float(mass_spread),
+        friction_spread=float(friction_spread),
+        draws=sample.draws,
+        backend=info,
+        **o,
+    )
