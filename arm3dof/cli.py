@@ -12,6 +12,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "tune-mpc": ("arm3dof.commands.tune_mpc", "search the MPC natural frequency under the torque constraint"),
     "train-rl": ("arm3dof.agents.train", "train a stable-baselines3 agent on Arm3DOF-v0"),
     "evaluate": ("arm3dof.agents.evaluate", "evaluate a trained policy on the thesis experiments"),
+    "robustness": ("arm3dof.commands.robustness", "evaluate a controller over sampled plants (spec v1)"),
     "report": ("arm3dof.commands.report", "regenerate reports/"),
     "export": ("arm3dof.commands.export", "write the arm as URDF or MJCF (Pinocchio, MuJoCo, PyBullet)"),
 }
@@ -19,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
 
 def _usage() -> str:
     lines = ["usage: arm3dof COMMAND [options]", "", "commands:"]
-    lines += [f"  {name:<10} {help_}" for name, (_, help_) in COMMANDS.items()]
+    lines += [f"  {name:<11} {help_}" for name, (_, help_) in COMMANDS.items()]
     lines += ["", "arm3dof COMMAND --help shows a command's options."]
     return "\n".join(lines)
 

@@ -84,7 +84,7 @@ def build_parser() -> ArgumentParser:
 
 
 def _controller(args):
-    from arm3dof.control import load_pid_gains, make_controller
+    from arm3dof.control import load_pid_design, make_controller, pid_from_design
 
     def given(*names: str) -> list[str]:
         return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
@@ -120,7 +120,11 @@ def _controller(args):
         if args.gains is not None:
             if given("kp", "ki", "kd"):
                 raise CommandError(f"--gains cannot be combined with {', '.join(given('kp', 'ki', 'kd'))}")
-            gains = load_pid_gains(args.gains)
+            # a robust result (tune-pid --plants) also carries its clamp and friction fraction
+            design = load_pid_design(args.gains)
+            if args.integrator_limit is not None:
+                design["integrator_limit"] = args.integrator_limit
+            return pid_from_design(design, model=args.model)
         limit = math.inf if args.integrator_limit is None else args.integrator_limit
         return make_controller("pid", **gains, integrator_limit=limit, model=args.model)
     return make_controller("none", torque=(0.0, 0.0, 0.0) if args.torque is None else args.torque)

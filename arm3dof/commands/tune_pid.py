@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -46,12 +47,14 @@ from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
+    finite_float,
     integer,
     non_negative_float,
     positive_float,
     positive_int,
     run_command,
 )
+from arm3dof.tuning._pid_config import ROBUST_OBJECTIVES
 from arm3dof.tuning._pid_ga import CONSTRAINT_MODES, OBJECTIVES, THESIS_BOUNDS
 from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, TunePIDResult, tune_pid_outputs
 
@@ -75,6 +78,13 @@ def _seed(text: str) -> int:
     value = integer(text)
     if not 0 <= value <= 2**32 - 1:
         raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
+    return value
+
+
+def _spread(text: str) -> float:
+    value = finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
     return value
 
 
@@ -119,6 +129,26 @@ def build_parser() -> ArgumentParser:
     co.add_argument("--max-settling", type=positive_float, metavar="S", help="2 %% settling-time bound [s]")
     co.add_argument("--constraint", choices=CONSTRAINT_MODES, help="how a violation is handled (default penalize)")
     co.add_argument("--penalty-weight", type=positive_float, help="penalty per unit of violation, in C0 (default 10)")
+    rb = p.add_argument_group("robust tuning (over sampled plants, spec v1's disturbed 10 s step)")
+    rb.add_argument("--plants", type=positive_int, metavar="N", help="score every candidate over N sampled plants")
+    rb.add_argument("--plant-seed", type=_seed, default=1, help="seed of the tuning plants and their noise (1)")
+    rb.add_argument("--mass-spread", type=_spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
+    rb.add_argument("--friction-spread", type=_spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
+    rb.add_argument(
+        "--robust-objective", choices=ROBUST_OBJECTIVES, default="mean", help="score over the plants (default mean)"
+    )
+    rb.add_argument(
+        "--friction-bounds",
+        type=non_negative_float,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="gene: fraction of the nominal viscous friction the linearization cancels, in [0, 1]",
+    )
+    rb.add_argument(
+        "--clamp-bounds", type=positive_float, nargs=2, metavar=("LO", "HI"), help="gene: integrator clamp [rad s]"
+    )
+    rb.add_argument("--backend", choices=("local", "ray"), default="local", help="where the runs go (local)")
+    rb.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start one here)")
     run = p.add_argument_group("run")
     run.add_argument("--workers", type=positive_int, help="threads of the batch simulator (default: all cores)")
     run.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
@@ -145,6 +175,17 @@ def config_from_args(args: argparse.Namespace) -> TunePIDConfig:
     kw: dict[str, Any] = {}
     if args.penalty_weight is not None:
         kw["penalty_weight"] = args.penalty_weight
+    robust_only = ("plant_seed", "mass_spread", "friction_spread", "robust_objective")
+    if args.plants is None:
+        defaults = {"plant_seed": 1, "mass_spread": 0.3, "friction_spread": 0.5, "robust_objective": "mean"}
+        wrong = [f"--{n.replace('_', '-')}" for n in robust_only if getattr(args, n) != defaults[n]]
+        if wrong:
+            raise CommandError(f"{', '.join(wrong)} need --plants N")
+    kw.update({n: getattr(args, n) for n in robust_only})
+    if args.friction_bounds is not None:
+        kw["friction_bounds"] = tuple(args.friction_bounds)
+    if args.clamp_bounds is not None:
+        kw["clamp_bounds"] = tuple(args.clamp_bounds)
     try:
         return TunePIDConfig(
             population=args.population,
@@ -163,6 +204,7 @@ def config_from_args(args: argparse.Namespace) -> TunePIDConfig:
             max_overshoot=args.max_overshoot,
             max_settling=args.max_settling,
             constraint=args.constraint or "penalize",
+            plants=args.plants,
             **kw,
         )
     except ValueError as exc:
@@ -221,12 +263,19 @@ def write_outputs(out: str | os.PathLike, files: dict[str, bytes]) -> list[Path]
 def _summary(result: TunePIDResult, timing: dict[str, Any], written: list[Path] | None) -> str:
     cfg = result.config
     lines = [
-        f"{PROG}: {cfg.objective.upper()} {result.fitness:.6g} after {cfg.generations} generations of "
+        f"{PROG}: {f'{cfg.robust_objective} cost' if cfg.robust else cfg.objective.upper()} {result.fitness:.6g} after {cfg.generations} generations of "
         f"{cfg.population} ({result.simulations} simulations; GA {timing['ga_seconds']:.2f} s, "
         f"total {timing['total_seconds']:.2f} s)"
     ]
     for gain in ("kp", "ki", "kd"):
         lines.append(f"  {gain} = " + "  ".join(f"{v:.6g}" for v in result.gains[gain]))
+    if result.robust is not None:
+        r, d = result.robust, result.design
+        lines.append(
+            f"  over {r['plants']} tuning plants: spec v1 met on {100 * r['tuning_pass_rate']:.1f} %, mean IAE "
+            f"{r['tuning_mean_iae']:.5g}; friction fraction {d['friction_fraction']:.4g}, "
+            f"integrator clamp {d['integrator_limit']:.4g}"
+        )
     if cfg.has_constraints:
         lines.append("  constraints: " + ("met" if result.violation == 0 else f"violated ({result.violation:.4g})"))
     if written:
@@ -242,12 +291,27 @@ def _run(argv: list[str] | None, t0: float) -> int:
 
     workers = _num_threads(args.workers)
     out = check_writable_dir(args.out)
+    if args.ray_address is not None and args.backend != "ray":
+        raise CommandError("--ray-address needs --backend ray")
+    if args.backend == "ray" and not config.robust:
+        raise CommandError("--backend ray distributes the runs over plants: it needs --plants N")
+    from arm3dof.distributed import make_executor
 
+    executor = make_executor(args.backend, address=args.ray_address)  # an unreachable address fails here
+    command = shlex.join([PROG, *(sys.argv[1:] if argv is None else argv)])
     progress = _Progress(config.generations, args.quiet)
     try:
-        result, files, timing = tune_pid_outputs(config, progress=progress, workers=workers, started=t0)
+        result, files, timing = tune_pid_outputs(
+            config,
+            progress=progress,
+            workers=workers,
+            started=t0,
+            executor=executor if config.robust else None,
+            command=command if config.robust or config.design_genes else None,
+        )
     finally:
         progress.close()
+        executor.close()
     try:
         written = write_outputs(out, files)
     except OSError as exc:

@@ -13,8 +13,10 @@ from arm3dof.control.base import (
     SampledLaw,
     check_controller,
     describe_controller,
+    load_pid_design,
     load_pid_gains,
     make_controller,
+    pid_from_design,
 )
 from arm3dof.control.cmpc import ConstrainedMPC
 from arm3dof.control.laws import (
@@ -45,8 +47,10 @@ __all__ = [
     "check_controller",
     "describe_controller",
     "linear_loop",
+    "load_pid_design",
     "load_pid_gains",
     "make_controller",
     "mpc_parameters",
     "mpc_parameters_from_horizon",
+    "pid_from_design",
 ]

@@ -38,8 +38,10 @@ __all__ = [
     "SampledLaw",
     "check_controller",
     "describe_controller",
+    "load_pid_design",
     "load_pid_gains",
     "make_controller",
+    "pid_from_design",
 ]
 
 #: names accepted by :func:`make_controller` (and ``arm3dof simulate --controller``)
@@ -110,6 +112,58 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
                 str(exc) if "three values" in str(exc) else f"gains.{key} in {str(path)!r}: {exc}"
             ) from None
     return out
+
+
+def _design_value(path: Path, doc: dict, key: str, default: float, lo: float, hi: float) -> float:
+    design = doc.get("design")
+    if design is None:
+        return default
+    if not isinstance(design, dict):
+        raise ValueError(f"gains file {str(path)!r}: 'design' must be an object")
+    value = design.get(key, None)
+    if value is None:
+        return default
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (lo <= value <= hi) or value != value:
+        raise ValueError(f"gains file {str(path)!r}: design.{key} must be a number in [{lo:g}, {hi:g}], got {value!r}")
+    return float(value)
+
+
+def load_pid_design(path: str | Path) -> dict[str, Any]:
+    """PID gains and design variables from a ``tune-pid`` result, nominal or robust.
+
+    Returns ``{"kp", "ki", "kd", "integrator_limit", "friction_fraction"}``: the gains as
+    :func:`load_pid_gains`, and from the optional ``design`` object of a robust result
+    (``tune-pid --plants``) the integrator clamp [rad s] (``null`` or absent: none, inf) and
+    the fraction of the nominal viscous friction the feedback linearization cancels (absent: 1).
+    """
+    path = Path(path)
+    out: dict[str, Any] = dict(load_pid_gains(path))
+    doc = json.loads(path.read_text(encoding="utf-8"))
+    doc = doc if isinstance(doc, dict) else {}
+    out["integrator_limit"] = _design_value(path, doc, "integrator_limit", math.inf, 1e-12, math.inf)
+    out["friction_fraction"] = _design_value(path, doc, "friction_fraction", 1.0, 0.0, 1e6)
+    return out
+
+
+def pid_from_design(design: dict[str, Any], model: str | ArmModel | None = None) -> PIDController:
+    """The :class:`PIDController` of a design (:func:`load_pid_design`).
+
+    ``model`` is the nominal model before the friction fraction (None: the thesis's default
+    when the fraction is not 1, else the plant's own); its viscous coefficient is scaled by
+    ``friction_fraction`` (Coulomb friction is left as it is).
+    """
+    fraction = float(design.get("friction_fraction", 1.0))
+    nominal = None if model is None else make_model(model)
+    if fraction != 1.0:
+        base = nominal if nominal is not None else make_model("thesis")
+        nominal = type(base)(base.params.replace(viscous=base.params.viscous * fraction))
+    return PIDController(
+        kp=_three("kp", design["kp"]),
+        ki=_three("ki", design["ki"]),
+        kd=_three("kd", design["kd"]),
+        model=nominal,
+        integrator_limit=float(design.get("integrator_limit", math.inf)),
+    )
 
 
 def make_controller(

@@ -28,6 +28,7 @@ __all__ = [
     "GA_SETTINGS",
     "OBJECTIVES",
     "REJECTED_FACTOR",
+    "ROBUST_OBJECTIVES",
     "THESIS_BOUNDS",
     "TunePIDConfig",
 ]
@@ -36,6 +37,19 @@ __all__ = [
 THESIS_BOUNDS = {"kp": (0.0, 60.0), "ki": (0.0, 3.0), "kd": (0.0, 15.0)}
 OBJECTIVES = ("iae", "ise", "itae")
 CONSTRAINT_MODES = ("penalize", "reject")
+#: scores of a candidate over N plants (``tune-pid --robust-objective``, see :mod:`arm3dof.tuning._pid_robust`)
+ROBUST_OBJECTIVES = ("mean", "cvar", "pass")
+#: the fields that only a robust or extended-design run sets; left out of ``config`` otherwise,
+#: so that a nominal run's result.json is what it has always been
+_ROBUST_FIELDS = (
+    "plants",
+    "plant_seed",
+    "mass_spread",
+    "friction_spread",
+    "robust_objective",
+    "friction_bounds",
+    "clamp_bounds",
+)
 #: cost of a diverged / non-finite run, in units of C0 (the cost of not moving at all)
 DIVERGED_FACTOR = 100.0
 #: base cost of a rejected (constraint-violating) run, in units of C0
@@ -130,6 +144,16 @@ class TunePIDConfig:
     constraint: str = "penalize"  #: how a violated constraint is handled: penalize | reject
     penalty_weight: float = 10.0  #: weight of the normalised violation, in units of C0
     noise_seed: int | None = None  #: seed of the one noise realisation; None: ``seed``
+    #: robust tuning: score every candidate over this many sampled plants (None: the one nominal plant)
+    plants: int | None = None
+    plant_seed: int = 1  #: seed of the tuning plants and their noise (common random numbers)
+    mass_spread: float = 0.3  #: s_m of the plant distribution (:mod:`arm3dof.robust.plants`)
+    friction_spread: float = 0.5  #: s_f of the plant distribution
+    robust_objective: str = "mean"  #: mean | cvar | pass (see :mod:`arm3dof.tuning._pid_robust`)
+    #: gene: fraction of the nominal viscous friction the linearization cancels, in these bounds (None: 1)
+    friction_bounds: tuple[float, float] | None = None
+    #: gene: integrator clamp |int e| <= limit [rad s], in these bounds (None: no clamp)
+    clamp_bounds: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
         for name, lowest in (("population", 2), ("generations", 1)):
@@ -154,7 +178,9 @@ class TunePIDConfig:
         _choice("objective", self.objective, OBJECTIVES)
         _choice("constraint mode", self.constraint, CONSTRAINT_MODES)
         object.__setattr__(self, "dt", check_dt(self.dt))
-        if self.horizon is None:
+        if self.horizon is None and self.plants is not None:
+            object.__setattr__(self, "horizon", 10.0)  # spec v1 reads e(10 s)
+        elif self.horizon is None:
             from arm3dof.experiments import default_seconds
 
             object.__setattr__(self, "horizon", float(default_seconds(self.reference, self.disturbance)))
@@ -178,16 +204,81 @@ class TunePIDConfig:
             raise ValueError(f"overshoot and settling-time bounds need the step reference, not {self.reference!r}")
         weight = _optional_positive("penalty_weight", self.penalty_weight)
         object.__setattr__(self, "penalty_weight", weight)
+        self._check_design()
+
+    def _check_design(self) -> None:
+        from arm3dof.robust.plants import SECONDS, check_spread
+
+        if self.friction_bounds is not None:
+            lo, hi = _bounds("friction fraction", self.friction_bounds)
+            if hi > 1.0:
+                raise ValueError(f"friction fraction bounds must lie in [0, 1], got ({lo!r}, {hi!r})")
+            object.__setattr__(self, "friction_bounds", (lo, hi))
+        if self.clamp_bounds is not None:
+            lo, hi = _bounds("integrator clamp", self.clamp_bounds)
+            if lo <= 0:
+                raise ValueError(f"integrator clamp bounds must be positive [rad s], got ({lo!r}, {hi!r})")
+            object.__setattr__(self, "clamp_bounds", (lo, hi))
+        object.__setattr__(self, "mass_spread", check_spread("mass_spread", self.mass_spread))
+        object.__setattr__(self, "friction_spread", check_spread("friction_spread", self.friction_spread))
+        _choice("robust objective", self.robust_objective, ROBUST_OBJECTIVES)
+        value = self.plant_seed
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value <= _SEED_MAX:
+            raise ValueError(f"plant_seed must be an integer in [0, 2**32 - 1], got {value!r}")
+        object.__setattr__(self, "plant_seed", int(value))
+        if self.plants is None:
+            return
+        n = self.plants
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"plants must be a positive integer, got {n!r}")
+        object.__setattr__(self, "plants", int(n))
+        # The plants' experiment is spec v1's: the disturbed 10 s step on the thesis model.
+        if self.model != "thesis" or self.reference != "step" or self.disturbance != "none":
+            raise ValueError(
+                "plants: robust tuning runs spec v1's experiment (thesis model, step, the plants' own "
+                f"pulse and noise), not model {self.model!r}, reference {self.reference!r}, "
+                f"disturbance {self.disturbance!r}"
+            )
+        if self.objective != "iae" or self.has_constraints:
+            raise ValueError("plants: robust tuning scores the IAE and spec v1; drop --objective and the constraints")
+        if self.horizon != SECONDS:
+            raise ValueError(f"plants: the horizon is spec v1's {SECONDS:g} s, got {self.horizon!r}")
+        if self.dt != 1e-3:
+            raise ValueError(f"plants: dt is the plants' 1 ms disturbance step, got {self.dt!r}")
+
+    @property
+    def robust(self) -> bool:
+        """Scored over sampled plants (``plants`` set)."""
+        return self.plants is not None
+
+    @property
+    def design_genes(self) -> tuple[str, ...]:
+        """The genes after the nine gains: ``friction_fraction`` and/or ``integrator_limit``."""
+        return tuple(
+            name
+            for name, bounds in (("friction_fraction", self.friction_bounds), ("integrator_limit", self.clamp_bounds))
+            if bounds is not None
+        )
+
+    @property
+    def n_genes(self) -> int:
+        return 9 + len(self.design_genes)
+
+    def _extra(self, k: int) -> list[float]:
+        bounds = {"friction_fraction": self.friction_bounds, "integrator_limit": self.clamp_bounds}
+        return [bounds[name][k] for name in self.design_genes]  # type: ignore[index]
 
     @property
     def lower(self) -> np.ndarray:
-        """Lower bounds of the nine genes (Kp1..3, Ki1..3, Kd1..3)."""
-        return np.repeat([self.kp_bounds[0], self.ki_bounds[0], self.kd_bounds[0]], 3).astype(np.float64)
+        """Lower bounds of the genes (Kp1..3, Ki1..3, Kd1..3, then the design genes)."""
+        gains = np.repeat([self.kp_bounds[0], self.ki_bounds[0], self.kd_bounds[0]], 3)
+        return np.concatenate([gains, self._extra(0)]).astype(np.float64)
 
     @property
     def upper(self) -> np.ndarray:
-        """Upper bounds of the nine genes."""
-        return np.repeat([self.kp_bounds[1], self.ki_bounds[1], self.kd_bounds[1]], 3).astype(np.float64)
+        """Upper bounds of the genes."""
+        gains = np.repeat([self.kp_bounds[1], self.ki_bounds[1], self.kd_bounds[1]], 3)
+        return np.concatenate([gains, self._extra(1)]).astype(np.float64)
 
     @property
     def has_constraints(self) -> bool:
@@ -205,8 +296,11 @@ class TunePIDConfig:
     def to_dict(self) -> dict[str, Any]:
         """The settings, plus the GA operators, for ``result.json``."""
         doc = asdict(self)
+        if not self.robust and not self.design_genes:
+            for name in _ROBUST_FIELDS:
+                del doc[name]
         doc.update(
-            genes=["kp1", "kp2", "kp3", "ki1", "ki2", "ki3", "kd1", "kd2", "kd3"],
+            genes=["kp1", "kp2", "kp3", "ki1", "ki2", "ki3", "kd1", "kd2", "kd3", *self.design_genes],
             ga={
                 **GA_SETTINGS,
                 "keep_elitism": self.elitism,
@@ -223,6 +317,6 @@ class TunePIDConfig:
                 "penalized": "objective + penalty_weight * C0 * violation",
                 "C0": "objective of q = q0 over the horizon",
             },
-            common_random_numbers=make_disturbance(self.disturbance).is_random,
+            common_random_numbers=make_disturbance(self.disturbance).is_random or self.robust,
         )
         return doc

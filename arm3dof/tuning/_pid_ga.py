@@ -34,7 +34,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -50,7 +51,7 @@ from arm3dof.tuning._pid_config import (
     THESIS_BOUNDS,
     TunePIDConfig,
 )
-from arm3dof.tuning._pid_objective import PIDObjective, genes_to_gains
+from arm3dof.tuning._pid_objective import PIDObjective, genes_to_design, genes_to_gains
 
 __all__ = [
     "CONSTRAINT_MODES",
@@ -83,6 +84,10 @@ class TunePIDResult:
     warmup_seconds: float  #: loading (or compiling) the batch kernel before the GA
     best: BatchResult  #: kernel metrics of the best candidate (one run)
     violation: float  #: its normalised constraint violation (0: feasible)
+    #: the best candidate's design variables (friction_fraction: 1, integrator_limit: inf without their genes)
+    design: dict[str, float] = field(default_factory=dict)
+    #: robust tuning: the best design's outcome on the tuning plants (None for nominal tuning)
+    robust: dict[str, Any] | None = None
 
 
 ProgressCallback = Callable[[int, float, float, float], None]
@@ -105,6 +110,7 @@ def tune_pid(
     progress: ProgressCallback | None = None,
     workers: int | None = None,
     objective: PIDObjective | None = None,
+    executor: Any = None,
 ) -> TunePIDResult:
     """Tune the nine PID gains with pygad (see the module documentation).
 
@@ -119,8 +125,12 @@ def tune_pid(
     workers
         Threads of the batch kernel (numba); None: all. The result does not depend on it.
     objective
-        The cost function (default ``PIDObjective(config)``); the benchmark passes one that
-        simulates in plain Python.
+        The cost function (default ``PIDObjective(config)``, or
+        :class:`~arm3dof.tuning._pid_robust.RobustPIDObjective` when ``config.plants`` is set);
+        the benchmark passes one that simulates in plain Python.
+    executor
+        Where a robust objective runs its chunks (:mod:`arm3dof.distributed`; default local).
+        The result does not depend on it.
 
     Returns
     -------
@@ -131,7 +141,11 @@ def tune_pid(
 
     config = TunePIDConfig() if config is None else config
     n_threads = _num_threads(workers)
-    if objective is None:
+    if objective is None and config.robust:
+        from arm3dof.tuning._pid_robust import RobustPIDObjective
+
+        objective = RobustPIDObjective(config, executor=executor)
+    elif objective is None:
         objective = PIDObjective(config)
     elif objective.config != config:
         raise ValueError("objective was built for another configuration")
@@ -171,7 +185,7 @@ def tune_pid(
         num_generations=config.generations,
         num_parents_mating=config.parents_mating,
         sol_per_pop=config.population,
-        num_genes=9,
+        num_genes=config.n_genes,
         fitness_func=fitness_func,
         fitness_batch_size=config.population,
         gene_type=float,
@@ -206,6 +220,7 @@ def tune_pid(
     genes = np.asarray(ga.population[k], dtype=np.float64)
     sims = objective.simulations
     best = objective.simulate(genes[None])
+    robust = objective.summary(genes) if config.robust else None  # type: ignore[union-attr]
     objective.simulations = sims
     return TunePIDResult(
         config=config,
@@ -218,4 +233,6 @@ def tune_pid(
         warmup_seconds=warmup_seconds,
         best=best,
         violation=float(objective.violation(best)[0]),
+        design=genes_to_design(config, genes),
+        robust=robust,
     )

@@ -34,16 +34,49 @@ from arm3dof.model.reference import make_reference
 from arm3dof.simulation import BatchResult, simulate_batch
 from arm3dof.tuning._pid_config import DIVERGED_FACTOR, REJECTED_FACTOR, TunePIDConfig
 
-__all__ = ["Q0", "PIDObjective", "genes_to_gains"]
+__all__ = [
+    "Q0",
+    "PIDObjective",
+    "candidate_controller",
+    "genes_to_design",
+    "genes_to_gains",
+    "nominal_with_friction",
+]
 
 #: [rad] initial joint angles of every run (the thesis's rest pose)
 Q0 = np.zeros(3)
 
 
 def genes_to_gains(genes) -> dict[str, tuple[float, float, float]]:
-    """``{"kp", "ki", "kd"}`` of one gene vector (Kp1..3, Ki1..3, Kd1..3)."""
-    g = [float(v) for v in np.asarray(genes, dtype=np.float64).reshape(9)]
+    """``{"kp", "ki", "kd"}`` of one gene vector (Kp1..3, Ki1..3, Kd1..3, then any design genes)."""
+    g = [float(v) for v in np.asarray(genes, dtype=np.float64).reshape(-1)[:9]]
     return {"kp": tuple(g[0:3]), "ki": tuple(g[3:6]), "kd": tuple(g[6:9])}  # type: ignore[dict-item]
+
+
+def genes_to_design(config: TunePIDConfig, genes) -> dict[str, float]:
+    """The design variables of one gene vector: ``friction_fraction`` (1 without its gene) and
+    ``integrator_limit`` [rad s] (inf without its gene)."""
+    g = np.asarray(genes, dtype=np.float64).reshape(-1)
+    design = {"friction_fraction": 1.0, "integrator_limit": math.inf}
+    for k, name in enumerate(config.design_genes):
+        design[name] = float(g[9 + k])
+    return design
+
+
+def nominal_with_friction(model, fraction: float):
+    """``model`` with its viscous friction scaled by ``fraction`` (what the linearization cancels);
+    Coulomb friction, 0.04 N m and sign-switching, is left as it is."""
+    return type(model)(model.params.replace(viscous=model.params.viscous * fraction))
+
+
+def candidate_controller(config: TunePIDConfig, genes, nominal=None) -> PIDController:
+    """The PID controller of one gene vector; ``nominal`` is the linearizing model before the friction
+    fraction (None: the plant's own, unless a friction gene needs the configuration's model)."""
+    design = genes_to_design(config, genes)
+    if "friction_fraction" in config.design_genes:
+        nominal = nominal_with_friction(nominal if nominal is not None else make_model(config.model),
+                                        design["friction_fraction"])  # fmt: skip
+    return PIDController(**genes_to_gains(genes), model=nominal, integrator_limit=design["integrator_limit"])
 
 
 class PIDObjective:
@@ -80,8 +113,8 @@ class PIDObjective:
 
     def simulate(self, genes: np.ndarray) -> BatchResult:
         """One batch simulation of the candidates ``genes`` (N, 9)."""
-        genes = np.asarray(genes, dtype=np.float64).reshape(-1, 9)
-        controllers = [PIDController(kp=g[0:3], ki=g[3:6], kd=g[6:9]) for g in genes]
+        genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
+        controllers = [candidate_controller(self.config, g) for g in genes]
         self.simulations += len(controllers)
         return simulate_batch(
             controllers,

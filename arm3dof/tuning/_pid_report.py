@@ -31,8 +31,11 @@ FIGURES = {
 }
 
 
-def response_runs(config: TunePIDConfig, gains: dict[str, Any]) -> dict[str, SimulationResult]:
-    """Recorded runs of the tuned and the Table 5.1 gains on the tuning experiment."""
+def response_runs(
+    config: TunePIDConfig, gains: dict[str, Any], design: dict[str, float] | None = None
+) -> dict[str, SimulationResult]:
+    """Recorded runs of the tuned design and the Table 5.1 gains on the tuning (nominal) experiment."""
+    from arm3dof.control import pid_from_design
     from arm3dof.model.disturbance import make_disturbance
 
     dist = make_disturbance(config.disturbance)
@@ -45,7 +48,7 @@ def response_runs(config: TunePIDConfig, gains: dict[str, Any]) -> dict[str, Sim
         "seed": config.noise_seed if dist.is_random else None,
     }
     return {
-        "tuned": simulate(PIDController(**gains), **kw),
+        "tuned": simulate(pid_from_design({**gains, **(design or {})}), **kw),
         "thesis": simulate(PIDController(**THESIS_PID_GAINS), **kw),
     }
 
@@ -70,7 +73,7 @@ def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[s
     gens = np.arange(len(result.history_best))
     ax.semilogy(gens, result.history_best, "-", lw=1.5, label="best")
     ax.semilogy(gens, result.history_mean, ":", lw=1.2, label="mean")
-    if result.config.objective == "iae":
+    if result.config.objective == "iae" and not result.config.robust:
         ax.axhline(TV.PIDGA_FITNESS, color="0.5", ls="--", lw=0.8, label="thesis 0.5607")
     ax.set_xlabel("generation")
     ax.set_ylabel(f"cost ({result.config.objective.upper()})")
@@ -249,7 +252,7 @@ def build_report(
     from arm3dof.model.disturbance import make_disturbance
 
     cfg = result.config
-    runs = response_runs(cfg, result.gains)
+    runs = response_runs(cfg, result.gains, result.design)
     m_tuned = compute_metrics(runs["tuned"])
     m_thesis = compute_metrics(runs["thesis"])
     files = _figures(result, runs)
@@ -320,7 +323,34 @@ def build_report(
         "which `stepinfo` misses the peak.",
         "",
     ]
+    if result.robust is not None:
+        lines.append(_robust_section(result))
     if gap is not None:
         lines.append(_gap_section(gap))
     files["report.md"] = ("\n".join(lines)).encode("utf-8")
     return files
+
+
+def _robust_section(result: TunePIDResult) -> str:
+    r = result.robust or {}
+    d = result.design
+    lim = d.get("integrator_limit", float("inf"))
+    return "\n".join(
+        [
+            "## Robust tuning",
+            "",
+            f"Every candidate was scored on the same {r['plants']} sampled plants (plant seed {r['plant_seed']}; "
+            f"masses and pulse x U(1 -/+ {r['mass_spread']:g}), friction x U(1 -/+ {r['friction_spread']:g}); "
+            f"disturbed 10 s step) with the `{r['objective']}` objective (per plant min(IAE, C0) + C0 if it misses "
+            f"spec v1, C0 = {r['penalty_per_failing_plant']:.4g}). The experiment above is the nominal plant's.",
+            "",
+            "| on the tuning plants | value |",
+            "|---|---|",
+            f"| meet spec v1 | {100 * r['tuning_pass_rate']:.1f} % |",
+            f"| mean IAE | {r['tuning_mean_iae']:.5f} |",
+            f"| mean cost, CVaR 10 % cost | {r['tuning_mean_cost']:.5f}, {r['tuning_cvar_cost']:.5f} |",
+            f"| friction fraction (viscous cancelled) | {d.get('friction_fraction', 1.0):.5f} |",
+            f"| integrator clamp [rad s] | {'none' if lim == float('inf') else f'{lim:.5g}'} |",
+            "",
+        ]
+    )

@@ -70,9 +70,17 @@ def versions() -> dict[str, str]:
     return out
 
 
-def result_document(result: TunePIDResult, timing: dict[str, Any], versions: dict[str, str]) -> dict[str, Any]:
-    """The ``result.json`` document (exactly the keys the issue specifies)."""
-    return {
+def result_document(
+    result: TunePIDResult, timing: dict[str, Any], versions: dict[str, str], command: str | None = None
+) -> dict[str, Any]:
+    """The ``result.json`` document (exactly the keys the issue specifies).
+
+    A run with design genes or over plants adds ``design`` (``friction_fraction``,
+    ``integrator_limit``, null for no clamp: what :func:`arm3dof.control.load_pid_design`
+    reads back) and, over plants, ``robust`` (the distribution, the objective and the best
+    design's outcome on the tuning plants); ``command`` records the command line when given.
+    """
+    doc: dict[str, Any] = {
         "gains": {k: list(v) for k, v in result.gains.items()},
         "fitness": result.fitness,
         "history": {"best": list(result.history_best), "mean": list(result.history_mean)},
@@ -81,6 +89,18 @@ def result_document(result: TunePIDResult, timing: dict[str, Any], versions: dic
         "versions": versions,
         "timing": timing,
     }
+    if result.config.robust or result.config.design_genes:
+        lim = result.design.get("integrator_limit", float("inf"))
+        doc["design"] = {
+            "friction_fraction": result.design.get("friction_fraction", 1.0),
+            "integrator_limit": None if lim == float("inf") else lim,
+            "friction_applies_to": "viscous (the nominal model's Fv x friction_fraction; Coulomb stays nominal)",
+        }
+    if result.robust is not None:
+        doc["robust"] = result.robust
+    if command is not None:
+        doc["command"] = command
+    return doc
 
 
 def tune_pid_outputs(
@@ -89,6 +109,8 @@ def tune_pid_outputs(
     progress: ProgressCallback | None = None,
     workers: int | None = None,
     started: float | None = None,
+    executor: Any = None,
+    command: str | None = None,
 ) -> TunePIDOutputs:
     """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
 
@@ -99,6 +121,10 @@ def tune_pid_outputs(
     started
         ``time.perf_counter()`` at which the caller started, for ``timing.total_seconds``
         (default: when this call started).
+    executor
+        Where a robust run's chunks go (:mod:`arm3dof.distributed`; default local).
+    command
+        The command line, recorded as ``command`` in ``result.json``.
 
     Returns
     -------
@@ -113,13 +139,14 @@ def tune_pid_outputs(
 
     t0 = time.perf_counter() if started is None else started
     config = TunePIDConfig() if config is None else config
-    result = tune_pid(config, progress=progress, workers=workers)
+    result = tune_pid(config, progress=progress, workers=workers, executor=executor)
     threads = workers if workers is not None else numba.get_num_threads()
 
     t_report = time.perf_counter()
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
-    gap = thesis_gap(result.gains if default_experiment and config.objective == "iae" else None)
+    plain = default_experiment and config.objective == "iae" and not config.robust and not config.design_genes
+    gap = thesis_gap(result.gains if plain else None)
     timing: dict[str, Any] = {
         "kernel_load_seconds": result.warmup_seconds,
         "ga_seconds": result.ga_seconds,
@@ -127,8 +154,10 @@ def tune_pid_outputs(
         "simulations_per_second": result.simulations / result.ga_seconds if result.ga_seconds > 0 else float("nan"),
         "workers": threads,
     }
+    if executor is not None and hasattr(executor, "describe"):
+        timing["backend"] = executor.describe()
     files = build_report(result, versions=found, timing=timing, gap=gap)
     timing["report_seconds"] = time.perf_counter() - t_report
     timing["total_seconds"] = time.perf_counter() - t0
-    files["result.json"] = dumps_json(result_document(result, timing, found)).encode("utf-8")
+    files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
     return TunePIDOutputs(result, files, timing)

@@ -1,0 +1,165 @@
+"""``arm3dof robustness``: a controller over sampled plants, summarised against spec v1.
+
+Draws ``--plants`` plants from ``--seed`` (link masses and the payload pulse amplitude
+x U(1 - s_m, 1 + s_m), viscous and Coulomb friction x U(1 - s_f, 1 + s_f), each plant its own
+vibration noise; :mod:`arm3dof.robust.plants`), runs the controller on the disturbed 10 s
+step on each (:func:`arm3dof.robust.evaluate_over_plants`), locally or on Ray, and reports
+the pass rate of spec v1 with percentiles of IAE, overshoot, settling time and peak torque.
+
+Examples::
+
+    arm3dof robustness --controller mpc --omega0 7.5 --json
+    arm3dof robustness --controller pid --gains reports/robust-tuning/result.json --out runs/robust
+    arm3dof robustness --controller rl --policy reports/rl/ppo_torque --plants 200
+    arm3dof robustness --controller pid --backend ray --ray-address 10.0.0.1:6379
+
+``--json`` prints ``{n_plants, seed, spec, pass_rate, iae, overshoot, settling_time,
+peak_torque, saturated_plants, diverged_plants}`` (each metric as {p5, median, p95, max});
+``--out DIR`` writes that document as ``robustness.json``, the per-plant values as
+``plants.csv`` and their empirical CDFs as ``cdf.png``. Bad input (N <= 0, a spread outside
+[0, 1), an unreachable Ray address, ...) exits 2 with one line before any work.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from arm3dof.commands._cli import (
+    ArgumentParser,
+    CommandError,
+    check_writable_dir,
+    finite_float,
+    non_negative_float,
+    non_negative_int,
+    positive_float,
+    positive_int,
+    run_command,
+    three_floats,
+)
+
+__all__ = ["CONTROLLERS", "OUTPUT_FILES", "build_parser", "main"]
+
+PROG = "arm3dof robustness"
+CONTROLLERS = ("mpc", "pid", "cmpc", "rl")
+OUTPUT_FILES = ("robustness.json", "plants.csv", "cdf.png")
+
+
+def _spread(text: str) -> float:
+    value = finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
+    return value
+
+
+def build_parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description="Evaluate a controller over sampled plants (spec v1).")
+    c = p.add_argument_group("controller")
+    c.add_argument("--controller", choices=CONTROLLERS, default="mpc", help="which controller (default mpc)")
+    c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
+    c.add_argument("--xi", type=positive_float, help="MPC damping ratio (default 0.74)")
+    for g in ("kp", "ki", "kd"):
+        c.add_argument(f"--{g}", type=non_negative_float, nargs="+", metavar="K", help=f"PID {g} (1 or 3 values)")
+    c.add_argument("--gains", metavar="FILE", help="PID design from a tune-pid result.json (nominal or robust)")
+    c.add_argument("--policy", metavar="DIR", help="RL policy directory (what train-rl wrote; policy.npz)")
+    d = p.add_argument_group("plants")
+    d.add_argument("--plants", type=positive_int, default=1000, metavar="N", help="plants to draw (default 1000)")
+    d.add_argument("--seed", type=non_negative_int, default=2022, help="seed of plants and noise (default 2022)")
+    d.add_argument("--mass-spread", type=_spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
+    d.add_argument("--friction-spread", type=_spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
+    r = p.add_argument_group("run")
+    r.add_argument("--backend", choices=("local", "ray"), default="local", help="where the chunks run (local)")
+    r.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start one here)")
+    o = p.add_argument_group("output")
+    o.add_argument("--json", action="store_true", help="print the summary as one JSON document")
+    o.add_argument("--out", metavar="DIR", help="write robustness.json, plants.csv and cdf.png here")
+    return p
+
+
+def _controller(args: argparse.Namespace) -> Any:
+    def given(*names: str) -> list[str]:
+        return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
+
+    for kind, names in (("mpc", ("omega0", "xi")), ("pid", ("kp", "ki", "kd", "gains")), ("rl", ("policy",))):
+        wrong = given(*names)
+        if args.controller != kind and wrong:
+            raise CommandError(f"{', '.join(wrong)} apply to --controller {kind} only, not {args.controller}")
+    if args.controller == "mpc":
+        from arm3dof.control import MPCController
+
+        return MPCController(7.5 if args.omega0 is None else args.omega0, 0.74 if args.xi is None else args.xi)
+    if args.controller == "pid":
+        from arm3dof.control import THESIS_PID_GAINS, PIDController, load_pid_design, pid_from_design
+
+        if args.gains is not None:
+            if given("kp", "ki", "kd"):
+                raise CommandError(f"--gains cannot be combined with {', '.join(given('kp', 'ki', 'kd'))}")
+            return pid_from_design(load_pid_design(args.gains))
+        gains = {}
+        for g in ("kp", "ki", "kd"):
+            v = getattr(args, g)
+            gains[g] = THESIS_PID_GAINS[g] if v is None else three_floats(v * 3 if len(v) == 1 else v, f"--{g}")
+        return PIDController(**gains)
+    if args.controller == "cmpc":
+        from arm3dof.control import ConstrainedMPC
+
+        return ConstrainedMPC()
+    if args.policy is None:
+        raise CommandError("--controller rl needs --policy DIR")
+    from arm3dof.agents.policy import load_policy
+
+    return load_policy(args.policy)
+
+
+def _run(argv: list[str] | None) -> int:
+    args = build_parser().parse_args(argv)
+    # Everything is checked before any plant is drawn or anything written.
+    if args.ray_address is not None and args.backend != "ray":
+        raise CommandError("--ray-address needs --backend ray")
+    controller = _controller(args)
+    out = check_writable_dir(args.out) if args.out is not None else None
+    from arm3dof.distributed import make_executor
+    from arm3dof.reports.robust_tuning import write_evaluation
+    from arm3dof.robust import evaluate_over_plants
+
+    executor = make_executor(args.backend, address=args.ray_address)  # an unreachable address fails here
+    try:
+        ev = evaluate_over_plants(
+            controller,
+            args.plants,
+            args.seed,
+            args.mass_spread,
+            args.friction_spread,
+            executor=executor,
+        )
+    finally:
+        executor.close()
+    doc = ev.summary()
+    if out is not None:
+        try:
+            write_evaluation(Path(out), ev, title=f"{args.controller}, {args.plants} plants, seed {args.seed}")
+        except OSError as exc:
+            raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
+    if args.json:
+        from arm3dof._io import dumps_json
+
+        sys.stdout.write(dumps_json(doc))
+    else:
+        print(
+            f"{PROG}: {args.controller} meets spec v1 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants "
+            f"(seed {doc['seed']}); IAE median {doc['iae']['median']:.4g}, p95 {doc['iae']['p95']:.4g}; "
+            f"{doc['saturated_plants']} saturated, {doc['diverged_plants']} diverged"
+            + (f"; wrote {out}/{{{', '.join(OUTPUT_FILES)}}}" if out is not None else "")
+        )
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``arm3dof robustness``; returns the exit code (2 for bad input)."""
+    return run_command(PROG, lambda: _run(argv))
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,220 @@
+"""Robust PID tuning, re-evaluated: the shipped robust gains beside the nominal ones, MPC and RL.
+
+The ``robust-tuning`` section of ``arm3dof report`` reads the shipped run
+(``reports/robust-tuning/result.json``, written by the ``tune-pid --plants`` command recorded
+in it, and ``ablation.json``, the design-variable ablation, each with its command) and
+evaluates on the **same held-out plants** (seed :data:`HELD_OUT_SEED`, never used in
+tuning; 1000 plants of the default distribution, disturbance on, 10 s):
+
+* the robust design (its gains, friction fraction and integrator clamp),
+* the nominal GA gains (``reports/tune-pid``) and the thesis's Table 5.1 gains,
+* MPC at omega0 = 7.5 (the thesis's choice) and at the torque edge 10.036 (``tune-mpc``),
+* the shipped RL policies;
+
+and, for every PID design, the nominal thesis step (5 s, no disturbance): IAE and
+saturation. :func:`write_evaluation` is also what ``arm3dof robustness --out`` writes:
+the summary JSON, the per-plant CSV and empirical CDFs (log axes where the values span
+decades).
+"""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from arm3dof._io import atomic_write_bytes, atomic_write_text, dumps_json, write_json
+from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure
+
+__all__ = ["HELD_OUT_SEED", "build_robust_tuning", "cdf_figure", "write_evaluation"]
+
+#: seed of the held-out plants (tuning uses --plant-seed 1 and smaller; the robustness report 2022)
+HELD_OUT_SEED = 7
+_LABELS = {
+    "iae": "IAE [rad s]",
+    "overshoot": "max overshoot [%]",
+    "settling_time": "max settling time [s]",
+    "peak_torque": "peak |tau| [N m]",
+}
+
+
+def _log_scale(values: np.ndarray) -> bool:
+    v = values[np.isfinite(values) & (values > 0)]
+    return v.size > 1 and v.max() / v.min() >= 100.0
+
+
+def cdf_figure(evaluations: dict[str, Any], title: str):
+    """Empirical CDFs of the four metrics, one line per evaluation (log x where they span decades)."""
+    plt = plt_agg()
+    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
+    for ax, (key, label) in zip(axes, _LABELS.items()):
+        everything = np.concatenate([np.asarray(getattr(e, key), dtype=np.float64) for e in evaluations.values()])
+        log = _log_scale(everything)
+        for name, e in evaluations.items():
+            v = np.sort(np.asarray(getattr(e, key), dtype=np.float64))
+            v = v[np.isfinite(v)]
+            if log:
+                v = v[v > 0]  # a log axis cannot show 0 (e.g. no overshoot); the CDF starts above it
+            y = np.arange(1, v.size + 1) / max(len(getattr(e, key)), 1)
+            ax.step(v, y, where="post", label=name, lw=1.2)
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(label + (" (log)" if log else ""))
+        ax.set_ylim(0, 1.01)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("share of plants <= x")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
+
+
+def _csv(ev) -> str:
+    cols = ["iae", "overshoot", "settling_time", "peak_torque", "saturated_fraction", "diverged", "meets_spec"]
+    from arm3dof.robust.plants import DRAW_COLUMNS
+
+    head = ["plant", *cols, "e1_final", "e2_final", "e3_final", *(f"factor_{c}" for c in DRAW_COLUMNS)]
+    lines = [",".join(head)]
+    for i in range(ev.n_plants):
+        row = [str(i)]
+        row += [repr(float(getattr(ev, c)[i])) for c in cols[:5]]
+        row += [str(int(ev.diverged[i])), str(int(ev.meets_spec[i]))]
+        row += [repr(float(x)) for x in ev.final_error[i]] + [repr(float(x)) for x in ev.draws[i]]
+        lines.append(",".join(row))
+    return "\n".join(lines) + "\n"
+
+
+def write_evaluation(out: Path, ev, title: str) -> list[Path]:
+    """``robustness.json`` (the ``--json`` document), ``plants.csv`` and ``cdf.png`` of one evaluation."""
+    out.mkdir(parents=True, exist_ok=True)
+    fig = cdf_figure({title: ev}, f"Empirical CDFs over {ev.n_plants} plants (seed {ev.seed})")
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
+    atomic_write_bytes(out / "cdf.png", buf.getvalue())
+    atomic_write_text(out / "plants.csv", _csv(ev))
+    atomic_write_text(out / "robustness.json", dumps_json(ev.summary()))
+    return [out / "robustness.json", out / "plants.csv", out / "cdf.png"]
+
+
+def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n_plants: int = 1000) -> dict:
+    """Evaluate ``controllers`` and the shipped robust design(s) on the held-out plants; write the section."""
+    from arm3dof._io import read_json
+    from arm3dof.control import PIDController, load_pid_design, pid_from_design
+    from arm3dof.experiments import run_experiment
+    from arm3dof.metrics import compute_metrics
+    from arm3dof.robust import evaluate_over_plants
+
+    out.mkdir(parents=True, exist_ok=True)
+    result_path = shipped / "result.json"
+    if not result_path.exists():
+        raise ValueError(f"section needs {result_path}: the shipped `tune-pid --plants` run")
+    robust_doc = read_json(result_path)
+    designs = {"robust GA (tune-pid --plants)": pid_from_design(load_pid_design(result_path))}
+    ablation_doc = read_json(shipped / "ablation.json") if (shipped / "ablation.json").exists() else None
+    ctrls = {**designs, **controllers}
+    evaluations = {name: evaluate_over_plants(c, n_plants, HELD_OUT_SEED) for name, c in ctrls.items()}
+    results: dict[str, Any] = {
+        "config": {"n_plants": n_plants, "held_out_seed": HELD_OUT_SEED, "mass_spread": 0.3, "friction_spread": 0.5},
+        "held_out": {name: e.summary() for name, e in evaluations.items()},
+        "nominal_step": {},
+        "robust_result": {k: robust_doc[k] for k in ("gains", "design", "robust", "command") if k in robust_doc},
+    }
+    rows = []
+    for name in evaluations:
+        s = results["held_out"][name]
+        nominal = ""
+        sat = ""
+        if isinstance(ctrls[name], PIDController) or name in designs:
+            m = compute_metrics(run_experiment(ctrls[name], "step"))
+            results["nominal_step"][name] = {"iae": m["iae"], "saturated_fraction": m["saturated_fraction"]}
+            nominal, sat = fmt(m["iae"]), fmt(m["saturated_fraction"])
+        rows.append(
+            [
+                name,
+                f"{100 * s['pass_rate']:.1f} %",
+                fmt(s["iae"]["median"]),
+                fmt(s["iae"]["p95"]),
+                fmt(s["overshoot"]["p95"]),
+                fmt(s["peak_torque"]["max"]),
+                str(s["saturated_plants"]),
+                str(s["diverged_plants"]),
+                nominal,
+                sat,
+            ]
+        )
+    save_figure(
+        cdf_figure(evaluations, f"{n_plants} held-out plants (seed {HELD_OUT_SEED}), disturbance on, 10 s"),
+        out / "cdf.png",
+    )
+    ablation_rows = []
+    if ablation_doc is not None:
+        results["ablation"] = ablation_doc
+        for entry in ablation_doc["runs"]:
+            ablation_rows.append(
+                [
+                    entry["name"],
+                    f"{100 * entry['held_out']['pass_rate']:.1f} %",
+                    fmt(entry["held_out"]["iae"]["median"]),
+                    fmt(entry["nominal_step"]["iae"]),
+                    fmt(entry["nominal_step"]["saturated_fraction"]),
+                    fmt(entry["design"]["friction_fraction"]),
+                    fmt(entry["design"]["integrator_limit"]),
+                ]
+            )
+    robust = robust_doc.get("robust", {})
+    text = (
+        "# Robust PID tuning (beyond the thesis)\n\n"
+        "The thesis tuned PID on one plant; the robustness report shows such gains meet spec v1 on about a third "
+        "of sampled plants. `tune-pid --plants N` scores every candidate on N plants from the same distribution "
+        "(common random numbers: the same plants and noise for every candidate and generation), with optional "
+        "design variables: the fraction of the nominal viscous friction the feedback linearization cancels, and "
+        "the integrator clamp.\n\n"
+        f"Shipped run: `{robust_doc.get('command', '?')}` ({robust.get('plants', '?')} tuning plants, "
+        f"plant seed {robust.get('plant_seed', '?')}, objective {robust.get('objective', '?')}).\n\n"
+        f"## Held-out plants: {n_plants}, seed {HELD_OUT_SEED} (never used in tuning)\n\n"
+        "Link masses and payload pulse x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + noise on, "
+        "10 s. 'nominal IAE' is the thesis step (5 s, no disturbance) on the nominal plant.\n\n"
+        + md_table(
+            [
+                "controller",
+                "meets spec v1",
+                "IAE median",
+                "IAE p95",
+                "overshoot p95 [%]",
+                "peak |tau| max [N m]",
+                "saturated",
+                "diverged",
+                "nominal IAE",
+                "nominal saturated",
+            ],
+            rows,
+        )
+        + "\n![Empirical CDFs](cdf.png)\n\n"
+    )
+    if ablation_rows:
+        text += (
+            "## Ablation: what each design variable contributes\n\n"
+            f"{ablation_doc.get('note', '')}\n\n"
+            + md_table(
+                [
+                    "design variables",
+                    "held-out spec v1",
+                    "held-out IAE median",
+                    "nominal IAE",
+                    "nominal saturated",
+                    "friction fraction",
+                    "integrator clamp",
+                ],
+                ablation_rows,
+            )
+            + "\n"
+        )
+    text += "Regenerate with `arm3dof report --only robust-tuning`.\n"
+    atomic_write_text(out / "README.md", text)
+    write_json(out / "results.json", results)
+    return results
