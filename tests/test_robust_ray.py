@@ -1,0 +1,158 @@
+"""``local`` and ``ray`` give the same bits, on a real Ray cluster started on 127.0.0.1 by the test.
+
+The fixture runs ``ray start --head --node-ip-address 127.0.0.1 --port <free> --num-cpus 2
+--include-dashboard false --block`` in its own process group, connects by address, and at
+teardown ends that process group (the processes this test started, by their ids) rather
+than ``ray stop``, which would stop every Ray instance of the user on the machine.
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+# Read by Ray when it is imported: with 0, "127.0.0.1" stays the loopback address instead of
+# being replaced by this machine's network address (the client side of the issue's setting).
+os.environ["RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER"] = "0"
+ray = pytest.importorskip("ray")
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _end_leftovers(gcs: str, wait: float = 10.0) -> None:
+    """Workers of this test's cluster (their command line names its GCS) still alive: end them by pid."""
+    deadline = time.monotonic() + wait
+    while True:
+        pids = []
+        for entry in Path("/proc").iterdir():
+            if entry.name.isdigit():
+                try:
+                    cmdline = (entry / "cmdline").read_bytes().replace(b"\0", b" ")
+                except OSError:
+                    continue
+                if f"--gcs-address={gcs}".encode() in cmdline:
+                    pids.append(int(entry.name))
+        if not pids or time.monotonic() > deadline:
+            break
+        time.sleep(0.5)
+    for pid in pids:
+        try:
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    exe = shutil.which("ray") or str(Path(sys.executable).with_name("ray"))
+    port = _free_port()
+    # Ray >= 2.61 authenticates every cluster with a token: one for this test only, in the
+    # environment of the head and of the client (never the user's default token file).
+    auth = {"RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "0", "RAY_AUTH_MODE": "token", "RAY_AUTH_TOKEN": secrets.token_hex(32)}
+    env = {**os.environ, **auth, "PYTHONPATH": str(ROOT)}
+    saved = {k: os.environ.get(k) for k in auth}
+    os.environ.update(auth)  # the client's side too
+    cmd = [exe, "start", "--head", "--node-ip-address", "127.0.0.1", "--port", str(port)]
+    cmd += ["--num-cpus", "2", "--include-dashboard", "false", "--disable-usage-stats", "--block"]
+    log = subprocess.DEVNULL
+    proc = subprocess.Popen(cmd, env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+    address = f"127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:
+            try:
+                with socket.create_connection(("127.0.0.1", port), timeout=1):
+                    break
+            except OSError:
+                if proc.poll() is not None or time.monotonic() > deadline:
+                    raise RuntimeError(f"ray start did not come up at {address}") from None
+                time.sleep(0.5)
+        yield address
+    finally:
+        if ray.is_initialized():
+            ray.shutdown()
+        try:
+            os.killpg(proc.pid, signal.SIGTERM)
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+        except OSError:  # the group is gone already
+            pass
+        _end_leftovers(f"127.0.0.1:{port}")
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+@pytest.fixture(scope="module")
+def executor(cluster):
+    from arm3dof.distributed import RayExecutor
+
+    ex = RayExecutor(cluster, max_retries=2)
+    yield ex
+    ex.close()
+    if ray.is_initialized():
+        ray.shutdown()
+
+
+def test_connects_by_address_to_the_local_cluster(executor, cluster):
+    assert executor.node_addresses() == ["127.0.0.1"]
+    assert ray.get_runtime_context().gcs_address == cluster
+    assert executor.describe()["cpus"] == 2.0
+
+
+def test_evaluation_local_equals_ray_bit_for_bit(executor):
+    from arm3dof.control import PIDController
+    from arm3dof.robust import evaluate_over_plants
+
+    c = PIDController(kp=(80, 70, 60), ki=(1, 1, 1), kd=(12, 11, 10), integrator_limit=0.3)
+    a = evaluate_over_plants(c, 9, 5, chunk_size=9)
+    b = evaluate_over_plants(c, 9, 5, executor=executor, chunk_size=2)  # five tasks on two workers
+    for key in ("iae", "overshoot", "settling_time", "peak_torque", "final_error", "meets_spec", "diverged"):
+        assert np.array_equal(getattr(a, key), getattr(b, key)), key
+    assert a.summary() == b.summary()
+    assert b.backend["backend"] == "ray" and a.backend["backend"] == "local"
+
+
+def test_robust_tuning_local_equals_ray_bit_for_bit(executor):
+    from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+
+    cfg = TunePIDConfig(population=4, generations=2, plants=3, friction_bounds=(0.0, 1.0), seed=2)
+    a = tune_pid(cfg)
+    b = tune_pid(cfg, executor=executor)
+    assert a.gains == b.gains and a.design == b.design
+    assert a.history_best == b.history_best and a.history_mean == b.history_mean
+    assert a.robust == b.robust
+
+
+def _dies_once(shared, chunk):
+    """A task whose worker process dies the first time it runs a chunk (a marker file remembers)."""
+    marker = Path(shared) / f"chunk{chunk}"
+    if not marker.exists():
+        marker.write_text("died")
+        os._exit(1)
+    return chunk * 10
+
+
+def test_a_dead_worker_is_retried(executor, tmp_path):
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    assert executor.map(_dies_once, str(tmp_path), [1, 2, 3]) == [10, 20, 30]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["chunk1", "chunk2", "chunk3"]
