@@ -175,8 +175,8 @@ class RayExecutor:
                 kw["runtime_env"] = {"env_vars": env}
             if address is not None:
                 ray.init(address=address, **kw)
-            else:
-                ray.init(num_cpus=num_cpus, **kw)
+            else:  # "local": a new instance, never one found in Ray's temp files
+                ray.init(address="local", num_cpus=num_cpus, **kw)
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_task)
 
     def put(self, shared: Any) -> Any:

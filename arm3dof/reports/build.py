@@ -7,6 +7,8 @@ Sections (``--only NAME``, repeatable):
 * ``thesis``     every thesis table, thesis / ours / difference -> ``thesis/``
 * ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine, disturbance -> ``comparison/``
 * ``robustness`` model mismatch and a >= 1000-plant Monte Carlo per controller -> ``robustness/``
+* ``robust-tuning`` the shipped ``tune-pid --plants`` design (``robust-tuning/``) beside nominal PID, MPC and RL
+  on held-out plants -> ``robust-tuning-evaluation/``
 * ``index``      ``README.md`` with the headline table
 
 ``--check`` regenerates into a temporary folder and compares every number of every JSON and
@@ -30,7 +32,7 @@ from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
 from arm3dof.reports.common import git_commit, versions
 
-SECTIONS = ("tune-pid", "tune-mpc", "thesis", "comparison", "rl", "robustness", "index")
+SECTIONS = ("tune-pid", "tune-mpc", "thesis", "comparison", "rl", "robustness", "robust-tuning", "index")
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "reports"
 SKIP_KEYS = {"timing", "versions", "commit", "elapsed", "wall_s", "seconds_wall", "duration"}
 REL_TOL = 1e-9
@@ -85,13 +87,15 @@ def section_thesis(out: Path, ctx: dict) -> dict:
 
 
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
-    from arm3dof.control import MPCController, PIDController
+    from arm3dof.control import MPCController, PIDController, pid_from_design
 
-    ga = _ga_result(ctx)["gains"]
+    doc = _ga_result(ctx)
+    # a robust result (tune-pid --plants) carries its clamp and friction fraction in "design"
+    design = {k: v for k, v in (doc.get("design") or {}).items() if k in ("friction_fraction", "integrator_limit")}
     ctrls: dict[str, Any] = {
         "MPC (omega0 = 7.5)": MPCController(7.5, 0.74),
         "PIDGA (thesis gains)": PIDController(),
-        "PIDGA (our GA gains)": PIDController(kp=ga["kp"], ki=ga["ki"], kd=ga["kd"]),
+        "PIDGA (our GA gains)": pid_from_design({**doc["gains"], **{k: v for k, v in design.items() if v is not None}}),
     }
     if with_rl:
         ctrls.update(_rl_controllers(ctx))
@@ -250,6 +254,21 @@ def section_robustness(out: Path, ctx: dict) -> dict:
     return build_robustness(out, _controllers(ctx), n_plants=ctx.get("n_plants", 1000))
 
 
+def section_robust_tuning(out: Path, ctx: dict) -> dict:
+    from arm3dof.control import MPCController
+    from arm3dof.reports.robust_tuning import build_robust_tuning
+
+    shipped = ctx["committed"] / "robust-tuning"
+    if not (shipped / "result.json").exists():  # a custom --out: use the repository's shipped run
+        shipped = DEFAULT_OUT / "robust-tuning"
+    ctrls = _controllers(ctx)
+    mpc = _mpc_result(ctx)
+    if mpc and mpc.get("omega0"):
+        edge = {f"MPC (omega0 = {fmt(mpc['omega0'])}, torque edge)": MPCController(mpc["omega0"], 0.74)}
+        ctrls = {k: v for k, v in ctrls.items() if k.startswith("MPC")} | edge | ctrls
+    return build_robust_tuning(out, shipped, ctrls, n_plants=ctx.get("n_plants", 1000))
+
+
 def section_index(out: Path, ctx: dict) -> dict:
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
@@ -295,9 +314,10 @@ RUNNERS = {
     "comparison": section_comparison,
     "rl": section_rl,
     "robustness": section_robustness,
+    "robust-tuning": section_robust_tuning,
     "index": section_index,
 }
-SECTION_DIRS = {"rl": "rl-evaluation"}
+SECTION_DIRS = {"rl": "rl-evaluation", "robust-tuning": "robust-tuning-evaluation"}
 
 
 def _stamp(target: Path, name: str) -> None:
