@@ -15,6 +15,7 @@ import signal
 import socket
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -95,6 +96,10 @@ def cluster():
         except OSError:  # the group is gone already
             pass
         _end_leftovers(f"127.0.0.1:{port}")
+        # what `ray stop` would clean: Ray's pointer to the latest cluster, if it is ours
+        current = Path(tempfile.gettempdir()) / "ray" / "ray_current_cluster"
+        if current.exists() and current.read_text().strip() == f"127.0.0.1:{port}":
+            current.unlink()
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
