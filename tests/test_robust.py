@@ -253,3 +253,20 @@ def test_tune_pid_robust_bad_input_exits_2(tmp_path, capsys, argv):
     err = capsys.readouterr().err.strip()
     assert err.startswith("tune-pid") and "\n" not in err
     assert not out.exists()
+
+
+def test_robust_tuning_section_evaluates_the_shipped_design(tmp_path):
+    from arm3dof.reports.robust_tuning import HELD_OUT_SEED, build_robust_tuning
+
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    gains = {"kp": [60, 60, 60], "ki": [0, 0, 0], "kd": [10, 10, 10]}
+    design = {"friction_fraction": 0.5, "integrator_limit": None}
+    (shipped / "result.json").write_text(json.dumps({"gains": gains, "design": design, "command": "tune-pid ..."}))
+    res = build_robust_tuning(tmp_path / "out", shipped, {"MPC (omega0 = 7.5)": MPCController(7.5)}, n_plants=4)
+    robust = res["held_out"]["robust GA (tune-pid --plants)"]
+    assert set(robust) == SUMMARY_KEYS and robust["seed"] == HELD_OUT_SEED
+    expected = evaluate_over_plants(pid_from_design({**gains, "friction_fraction": 0.5}), 4, HELD_OUT_SEED)
+    assert robust["iae"]["max"] == float(expected.iae.max())
+    assert "robust GA (tune-pid --plants)" in res["nominal_step"] and "MPC (omega0 = 7.5)" not in res["nominal_step"]
+    assert "tune-pid ..." in (tmp_path / "out" / "README.md").read_text()
