@@ -20,12 +20,12 @@ import time
 import numpy as np
 
 
-def _evaluate(n: int, executor=None):
+def _evaluate(n: int, executor=None, chunk_size: int = 50):
     from arm3dof.control import PIDController
     from arm3dof.robust import evaluate_over_plants
 
     t0 = time.perf_counter()
-    ev = evaluate_over_plants(PIDController(), n, 2022, executor=executor, chunk_size=50)
+    ev = evaluate_over_plants(PIDController(), n, 2022, executor=executor, chunk_size=chunk_size)
     return ev, time.perf_counter() - t0
 
 
@@ -40,11 +40,13 @@ def main(argv: list[str] | None = None) -> int:
 
     _evaluate(2)  # load the kernels outside the timings
     local, t_local = _evaluate(args.ray_plants, LocalExecutor())
+    local, t_local = _evaluate(args.ray_plants, LocalExecutor())  # the second of two, as for Ray
     t0 = time.perf_counter()
     with RayExecutor(args.ray_address) as ray_ex:
         t_start = time.perf_counter() - t0
-        _evaluate(4, ray_ex)  # the workers load the kernels (once per worker)
-        remote, t_ray = _evaluate(args.ray_plants, ray_ex)
+        _evaluate(16, ray_ex, chunk_size=1)  # every worker loads the kernels (once per worker)
+        _evaluate(args.ray_plants, ray_ex)
+        remote, t_ray = _evaluate(args.ray_plants, ray_ex)  # the second of two
         info = ray_ex.describe()
     same = all(
         np.array_equal(getattr(local, k), getattr(remote, k)) for k in ("iae", "final_error", "meets_spec", "overshoot")
