@@ -270,3 +270,12 @@ def test_robust_tuning_section_evaluates_the_shipped_design(tmp_path):
     assert robust["iae"]["max"] == float(expected.iae.max())
     assert "robust GA (tune-pid --plants)" in res["nominal_step"] and "MPC (omega0 = 7.5)" not in res["nominal_step"]
     assert "tune-pid ..." in (tmp_path / "out" / "README.md").read_text()
+
+
+def test_constrained_mpc_runs_plant_by_plant():
+    from arm3dof.control import ConstrainedMPC
+
+    ev = evaluate_over_plants(ConstrainedMPC(), 2, 3)
+    assert ev.meets_spec.dtype == bool and ev.meets_spec.shape == (2,)
+    assert np.all(ev.peak_torque <= 40.0) and np.all(ev.saturated_fraction == 0)  # the QP keeps |tau| <= limit
+    assert np.all(np.isfinite(ev.iae)) and np.all(ev.iae > 0)
