@@ -30,6 +30,8 @@ LAYERS = {
     "_io": 0,
     "_jit": 0,
     "simulation": 1,
+    "export": 1,  # URDF / MJCF writer: reads model/ only (was missing here after the export merge)
+    "distributed": 1,  # the chunk executors (local, Ray): generic, import nothing of the package
     "control": 2,
     "experiments": 2,
     "metrics": 2,
@@ -38,12 +40,13 @@ LAYERS = {
     "__init__": 2,  # the package root re-exports model, simulation and control
     "tuning": 3,
     "agents": 3,
+    "robust": 3,  # plants, spec v1 and the Monte Carlo over them; runs RL policies too, so beside agents
     "reports": 4,
     "commands": 5,
     "cli": 5,
 }
 #: the packages the issue names: none of them may import reports/ or commands/
-LIBRARY = ("tuning", "agents", "control", "envs", "model", "simulation")
+LIBRARY = ("tuning", "agents", "robust", "distributed", "control", "envs", "model", "simulation")
 
 #: modules allowed to break a rule (none: every command lives in arm3dof/commands/)
 PENDING: dict[str, str] = {}
