@@ -35,7 +35,6 @@ LAYERS = {
     "control": 2,
     "experiments": 2,
     "metrics": 2,
-    "export": 2,  # URDF/MJCF text of the arm (model parameters only)
     "envs": 2,
     "__init__": 2,  # the package root re-exports model, simulation and control
     "tuning": 3,

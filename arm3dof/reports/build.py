@@ -278,17 +278,14 @@ def section_robustness(out: Path, ctx: dict) -> dict:
 
 
 def section_robust_tuning(out: Path, ctx: dict) -> dict:
-    from arm3dof.control import MPCController
     from arm3dof.reports.robust_tuning import build_robust_tuning
 
     shipped = ctx["committed"] / "robust-tuning"
     if not (shipped / "result.json").exists():  # a custom --out: use the repository's shipped run
         shipped = DEFAULT_OUT / "robust-tuning"
-    ctrls = _controllers(ctx)
-    mpc = _mpc_result(ctx)
-    if mpc and mpc.get("omega0"):
-        edge = {f"MPC (omega0 = {fmt(mpc['omega0'])}, torque edge)": MPCController(mpc["omega0"], 0.74)}
-        ctrls = {k: v for k, v in ctrls.items() if k.startswith("MPC")} | edge | ctrls
+    # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, RL), but cmpc:
+    # one QP per 10 ms in Python, about 20 minutes for 1000 plants (arm3dof robustness --controller cmpc).
+    ctrls = {k: v for k, v in _controllers(ctx).items() if k != CMPC_LABEL}
     return build_robust_tuning(out, shipped, ctrls, n_plants=ctx.get("n_plants", 1000))
 
 
