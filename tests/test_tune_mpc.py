@@ -48,9 +48,9 @@ def _batch(omegas, **kw):
 def test_default_is_the_largest_omega0_under_40_nm(default_run):
     rc, out, doc = default_run
     assert rc == 0
-    assert set(doc) == RESULT_KEYS
+    assert set(doc) == RESULT_KEYS | {"online_constraint"}  # the thesis experiment: cmpc beside the edge law
     assert {p.name for p in out.iterdir()} == {"result.json", "report.md", "peak_torque.png"}
-    assert 9.9 < doc["omega0"] < 10.2  # thesis: "the 40 N m limit alone would allow about 10 rad/s"
+    assert 9.9 < doc["omega0"] < 10.2  # our result: the 40 N m limit alone allows about 10 rad/s
     assert doc["budget"] == [40.0, 40.0, 40.0]
     par = arm3dof.mpc_parameters(doc["omega0"], 0.74)
     assert (doc["p"], doc["w"], doc["alpha"], doc["beta"]) == (par.p, par.w, par.alpha, par.beta)
@@ -328,3 +328,16 @@ def test_budget_file_uses_its_gains(tmp_path):
     om = doc["omega0"]
     peaks = _batch([om, om + 0.01]).tau_peak_abs
     assert np.all(peaks[0] <= budget) and np.any(peaks[1] > budget)
+
+
+def test_online_constraint_buys_speed_and_offset_freedom(default_run):
+    """Issue 14's acceptance beside the edge law: same 40 N m, faster rise, no offset under a 20 % mass error."""
+    _, out, doc = default_run
+    c = doc["online_constraint"]
+    a, q = c["nominal"]["analytic"], c["nominal"]["cmpc"]
+    assert q["rise_time_max"] <= 0.8 * a["rise_time_max"]
+    assert max(q["peak_torque"]) <= 40.0 and q["saturated_fraction"] == 0.0 and q["qp_failures"] == 0
+    assert q["overshoot_max"] <= 5.0 and q["final_error_max"] <= 1e-3
+    low = c["masses_low"]
+    assert low["cmpc"]["final_error_max"] <= 1e-3 < low["analytic"]["final_error_max"]
+    assert "What the online constraint buys" in (out / "report.md").read_text()
