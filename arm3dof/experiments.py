@@ -13,9 +13,27 @@ name       reference                                             horizon
 The thesis gives no amplitudes or rates for its ramp and sine tests; ours (see
 :mod:`arm3dof.model.reference`) stay inside the workspace and the torque limit with the MPC
 law at omega0 = 7.5 rad/s. Ramp and sine run 10 s, as the thesis's Figs. 5.20 and 5.21.
-Any experiment may carry the thesis's disturbances (section 5.3: ``"payload"`` 8 N m on
-5 <= t < 5.5 s, ``"noise"`` band-limited white noise, or ``"both"``); a disturbed run lasts
-at least 10 s by default so that the response to the pulse is seen.
+Any experiment may carry the thesis's disturbances (section 6.1: ``"payload"`` 8 u(t - 5) -
+8 u(t - 5.5), ``"noise"`` band-limited white noise, or ``"both"``); a disturbed run lasts
+at least 10 s by default so that the response to the pulse is seen. ``disturbance_at``
+says where it enters (:data:`DISTURBANCE_POINTS`):
+
+* ``"torque"`` (default): on the joints, tau_d of eq. 3.75, in N m, after the torque
+  limit; feedback linearization does not cancel it, so the pulse drives
+  qdd = chi + M^-1 tau_d.
+* ``"chi"``: on the synthetic control, before the feedback linearization, in rad/s^2:
+  the plant receives M_nom(q) (chi + d) + h_nom, so that under exact linearization
+  qdd = chi + d. This is the injection point that reproduces the thesis's section 6.1
+  figures (see ``reports/thesis``). The compiled kernel takes disturbances as joint-torque
+  tables only, so a ``"chi"`` run solves for the equivalent torque table by a fixed point:
+  tau_d,k = M_nom(q_k) d_k along the run's own trajectory (start from q = q0, rerun with
+  the table from the recorded q until it moves less than :data:`CHI_FIXED_POINT_TOL`;
+  M depends on q only and changes little, so a few runs suffice). The controller keeps
+  running continuously inside the kernel, and M_nom(q_k) is held over each step as the
+  Coulomb sign is. The equivalent torque is added after the torque limit, as a
+  ``"torque"`` disturbance is (the two differ from the diagram only while the controller
+  saturates). A controller without feedback linearization (a raw-torque policy) receives
+  the same M_nom(q) d.
 
 :func:`run_experiment` runs one controller, of any kind (the classical controllers of
 :mod:`arm3dof.control` in the compiled kernel, an RL policy or any
@@ -26,7 +44,7 @@ at least 10 s by default so that the response to the pulse is seen.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -37,6 +55,7 @@ from arm3dof.model.reference import THESIS_TARGET, Reference, StepReference, mak
 from arm3dof.simulation import SimulationResult, simulate
 
 __all__ = [
+    "DISTURBANCE_POINTS",
     "DISTURBED_SECONDS",
     "EXPERIMENTS",
     "Experiment",
@@ -48,6 +67,34 @@ __all__ = [
 
 #: [s] default horizon of a run with a disturbance (the payload pulse ends at 5.5 s)
 DISTURBED_SECONDS = 10.0
+
+#: where a disturbance enters: the joint torques (eq. 3.75) or the synthetic control chi
+DISTURBANCE_POINTS = ("torque", "chi")
+
+
+def check_disturbance_at(disturbance_at: str) -> str:
+    if disturbance_at not in DISTURBANCE_POINTS:
+        raise ValueError(f"unknown disturbance_at {disturbance_at!r}; expected one of {list(DISTURBANCE_POINTS)}")
+    return disturbance_at
+
+
+#: fixed-point iterations of the ``"chi"`` injection stop when the torque table moves less than this [N m]
+CHI_FIXED_POINT_TOL = 1e-10
+CHI_FIXED_POINT_MAX_ITER = 30
+
+
+@dataclass(frozen=True)
+class _TableDisturbance(Disturbance):
+    """A precomputed disturbance torque table (n + 1, 3), held over each step."""
+
+    values: np.ndarray | None = field(default=None, compare=False)
+
+    def table(self, times: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+        return np.array(self.values, dtype=np.float64)
+
+    @property
+    def is_random(self) -> bool:
+        return False
 
 
 @dataclass(frozen=True)
@@ -161,6 +208,7 @@ def run_experiment(
     seed: int | None = 0,
     target=None,
     q0=(0.0, 0.0, 0.0),
+    disturbance_at: str = "torque",
 ) -> SimulationResult:
     """Run one of the thesis's experiments with ``controller`` and record it.
 
@@ -189,6 +237,10 @@ def run_experiment(
     q0
         Initial joint angles [rad] (default rest at zero, as the thesis); a tiny offset is
         how the reports measure a figure's sensitivity.
+    disturbance_at
+        ``"torque"`` (joint torques, eq. 3.75) or ``"chi"`` (the synthetic control, before
+        the feedback linearization; see the module docstring). With ``"chi"`` the
+        recorded ``disturbance`` is the acceleration table [rad/s^2].
 
     Returns
     -------
@@ -202,20 +254,48 @@ def run_experiment(
     >>> float(res.t[-1]), [round(float(v), 4) for v in res.tau[0]]
     (5.0, [22.3378, -8.4406, 2.1466])
     """
+    check_disturbance_at(disturbance_at)
     kw = experiment_kwargs(experiment, disturbance=disturbance, seconds=seconds, target=target)
     model = make_model(plant)
     dist = kw["disturbance"]
-    result = simulate(
-        controller,
-        plant=model,
-        reference=kw["reference"],
-        disturbance=dist,
-        seconds=kw["seconds"],
-        dt=dt,
-        q0=q0,
-        seed=seed if dist.is_random else None,
-    )
+    at_chi = disturbance_at == "chi" and (dist.payload is not None or dist.is_random)
+
+    def run(d):
+        return simulate(
+            controller,
+            plant=model,
+            reference=kw["reference"],
+            disturbance=d,
+            seconds=kw["seconds"],
+            dt=dt,
+            q0=q0,
+            seed=seed if d.is_random else None,
+        )
+
+    if at_chi:
+        n = int(round(kw["seconds"] / dt))
+        accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
+        nominal = getattr(controller, "model", None)
+        nominal = model if nominal is None else make_model(nominal)
+        q_traj = np.broadcast_to(np.asarray(q0, dtype=np.float64), (n + 1, 3))
+        torque = np.einsum("kij,kj->ki", nominal.inertia(q_traj), accel)
+        iterations = 0
+        for _ in range(CHI_FIXED_POINT_MAX_ITER):
+            iterations += 1
+            result = run(_TableDisturbance(name=dist.name, values=torque))
+            q_traj = np.where(np.isfinite(result.q), result.q, q_traj)
+            new = np.einsum("kij,kj->ki", nominal.inertia(q_traj), accel)
+            change = float(np.max(np.abs(new - torque)))
+            torque = new
+            if change < CHI_FIXED_POINT_TOL or result.diverged:
+                break
+        result = run(_TableDisturbance(name=dist.name, values=torque))
+        result.disturbance[:] = accel
+        result.info.update(chi_fixed_point_iterations=iterations, chi_fixed_point_change=change)
+    else:
+        result = run(dist)
     result.info.update(
+        disturbance_at=disturbance_at,
         experiment=experiment if isinstance(experiment, str) else getattr(experiment, "name", "custom"),
         plant=model.name,
         disturbance=dist.name,

@@ -72,3 +72,19 @@ FK_POSES = {
     "(pi/2, -pi/6, -pi/4)": {"position": (0.0, 0.5624, -0.5830)},
     "(0, 0, 0)": {"position": (1.0, 0.0, 0.15)},
 }
+
+#: Chapter 5: the rotation rows of the target pose (pi/2, -pi/6, -pi/4), Corke SerialLink
+FK_TARGET_ROTATION = ((0.0, 0.0, 1.0), (0.2588, 0.9659, 0.0), (-0.9659, 0.2588, 0.0))
+#: Chapter 5: the "end effector coordinates at 000" as printed (they repeat the target pose's)
+FK_TEXT_AT_ZERO = (0.0, 0.5624, -0.5830)
+#: Appendix B: ``Rob.ikine(T, [0 0 0], ...)`` of the pose at theta = 0 returns (0, 0, 0) [deg]
+IKINE_AT_ZERO = (0.0, 0.0, 0.0)
+
+#: Section 5.2 (Figs. 5.10-5.12): chi's extreme after t = 0 [rad/s^2], per joint
+CHI_EXTREME_AFTER_START = {"pid": (-28.8723, 9.6662, 14.5588), "mpc": (-23.1317, 7.7106, 11.5658)}
+
+#: Fig. 5.19 (a): tau1 [N m] at qd1 = 3 rad/s, on the way up and on the way down
+TAU1_AT_QD1_3 = {"mpc": (22.1420, 2.6340), "pid": (24.5561, 2.46742)}
+
+#: Eq. 3.76 (text) against Appendix B (code): m11 = c0 + cC2 C2^2 + cC23 C23^2 + cX C2 C23 [kg m^2]
+M11_EQ_3_76 = {"c0": 0.0028, "C2^2": 0.1875, "C23^2": 0.0625, "C2 C23": 0.0625}

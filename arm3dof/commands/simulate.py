@@ -74,6 +74,13 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--reference", choices=REFERENCES, default="step", help="test signal (default step)")
     e.add_argument("--target", type=finite_float, nargs=3, metavar=("Q1", "Q2", "Q3"), help="step target [rad]")
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
+    e.add_argument(
+        "--disturbance-at",
+        choices=("torque", "chi"),
+        default="torque",
+        help="where the disturbance enters: joint torques (eq. 3.75) or the synthetic control chi before the "
+        "feedback linearization, which reproduces the thesis's section 6.1 (default torque)",
+    )
     e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
     e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
     e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
@@ -205,6 +212,7 @@ def _summary(doc: dict[str, Any]) -> str:
     lines = [
         f"{what}; model {run['model']}, plant {run['plant']}",
         f"{run['experiment']} for {run['seconds']:g} s, dt {run['dt']:g} s, disturbance {run['disturbance']}"
+        + (f" at {run['disturbance_at']}" if run["disturbance"] != "none" else "")
         + (f", seed {run['seed']}" if run["seed"] is not None else ""),
         "",
         f"{'joint':<6}{'rise [s]':>10}{'settle [s]':>12}{'overshoot %':>13}{'peak [rad]':>12}{'ss error':>12}"
@@ -255,6 +263,7 @@ def _run(argv: list[str] | None) -> int:
         dt=args.dt,
         seed=args.seed,
         target=target,
+        disturbance_at=args.disturbance_at,
     )
     doc = compute_metrics(result)
     doc["run"] = {
@@ -264,6 +273,7 @@ def _run(argv: list[str] | None) -> int:
         "experiment": experiment,
         "target": result.info["target"],
         "disturbance": args.disturbance,
+        "disturbance_at": args.disturbance_at,
         "seconds": kw["seconds"],
         "dt": args.dt,
         "seed": result.info["seed"],

@@ -209,6 +209,11 @@ class Arm3DOFEnv(gym.Env):
       `"sine"` (see `arm3dof.model.reference`), a `Reference` or a callable `r(t)`.
     * `disturbance`: `"none"` (default), `"payload"` (8 N m on 5 <= t < 5.5 s: needs
       `episode_seconds` > 5), `"noise"`, `"both"`, or a `Disturbance`.
+    * `disturbance_at`: `"torque"` (default: joint torques, eq. 3.75) or `"chi"` (an
+      acceleration added to the synthetic control before the feedback linearization, the
+      point that reproduces the thesis's section 6.1): the plant then receives
+      M_nom(q) d, with `nominal_model`'s M at the state of each control instant, held over
+      the action's integration steps; `info["disturbance"]` is that torque.
     * `dt`: integration step (1e-3 s); `control_period`: hold time of an action (1e-2 s,
       a whole number of `dt`); `episode_seconds`: episode length (5.0 s).
     * `torque_limit`: actuator limit in N m (default: the model's, 40).
@@ -241,6 +246,7 @@ class Arm3DOFEnv(gym.Env):
         model: str | ArmModel = "thesis",
         reference: str | Reference | Callable[[float], Any] = "step",
         disturbance: str | Disturbance = "none",
+        disturbance_at: Literal["torque", "chi"] = "torque",
         dt: float = 1e-3,
         control_period: float = 1e-2,
         episode_seconds: float = 5.0,
@@ -277,6 +283,9 @@ class Arm3DOFEnv(gym.Env):
         if isinstance(disturbance, str) and disturbance not in DISTURBANCE_NAMES:
             raise ValueError(f"unknown disturbance {disturbance!r}; expected one of {list(DISTURBANCE_NAMES)}")
         self.disturbance = make_disturbance(disturbance)
+        if disturbance_at not in ("torque", "chi"):
+            raise ValueError(f"unknown disturbance_at {disturbance_at!r}; expected 'torque' or 'chi'")
+        self.disturbance_at = disturbance_at
 
         n, n_phys = self.max_episode_steps, self.max_episode_steps * self.n_sub
         self._times = (np.arange(n + 1) * self.n_sub) * self.dt  # control instants, as simulate's k dt
@@ -317,6 +326,7 @@ class Arm3DOFEnv(gym.Env):
         self._dist = np.zeros((n_phys + 1, 3))
         if not self.disturbance.is_random:
             self._dist[:] = self.disturbance.table(self._dist_times, None)
+        self._accel = self._dist.copy() if disturbance_at == "chi" else None  # [rad/s^2] at chi
         self._renderer = None
 
     # -- Gymnasium API -------------------------------------------------------------------
@@ -329,6 +339,10 @@ class Arm3DOFEnv(gym.Env):
             a = a.astype(np.float64)
         obs = np.empty(E.OBS_SIZE, np.float32)
         out = np.empty(E.OUT_SIZE)
+        if self._accel is not None:  # disturbance at chi: the torque M_nom(q_k) d over this action's steps
+            j0 = int(self._st[E.S_K]) * self.n_sub
+            window = slice(j0, min(j0 + self.n_sub, self._accel.shape[0]))
+            self._dist[window] = self._accel[window] @ self.nominal_model.inertia(self._st[0:3]).T
         code = E.env_step(self._cfg, self._st, a, self._ref, self._dist, obs, out)
         if code < 0:
             raise self._step_error(code, action)
@@ -484,6 +498,8 @@ class Arm3DOFEnv(gym.Env):
             self._ref[:] = self._ref_template
         if self.disturbance.is_random:
             self._dist[:] = self.disturbance.table(self._dist_times, rng)
+            if getattr(self, "_accel", None) is not None:
+                self._accel[:] = self._dist
         st = self._st
         st[:] = 0.0
         if q0 is not None:

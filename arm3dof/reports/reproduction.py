@@ -34,41 +34,63 @@ def second_order_overshoot(xi: float) -> float:
 def _reason(key: str, ours: float, thesis: float, ctx: dict[str, Any]) -> str:
     """One line explaining a difference above 3 %."""
     xi = ctx["xi"]
+    c = ctx["mpc_check"]
+    lo, hi = c["above_printed_level"]
+    other = (
+        f"another configuration: 0.275 % needs xi = {c['xi_for_printed_overshoot']:.4f} (rise "
+        f"{c['rise_time_at_that_xi']:.4f} s at omega0 = 7.5; the printed rise needs omega0 = "
+        f"{c['omega0_matching_printed_rise']:.3f}, settling {c['settling_time_at_matching_omega0']:.4f} s)"
+    )
+    ps = ctx["pid_settling"]
     reasons = {
         "mpc.overshoot": (
-            f"exact feedback linearization leaves alpha/(s^2+beta s+alpha) with xi = {xi}: overshoot "
-            f"exp(-pi xi/sqrt(1-xi^2)) = {second_order_overshoot(xi):.2f} %, not the printed 0.275 %"
+            f"the exact xi = {xi} loop overshoots {c['overshoot']:.3f} % and stays above 1.00275 from {lo:.3f} s to "
+            f"{hi:.3f} s, so no logging finer than ~{hi - lo:.1f} s misses it; " + other
         ),
         "mpc.settling_time": (
-            "a xi = 0.74 second-order response overshoots 3.1 %, beyond the 2 % band, so it cannot settle "
-            "by the printed time; the printed value is consistent only with the (also unreachable) 0.275 % overshoot"
+            f"the exact loop settles at {c['settling_time']:.4f} s (3.15 % overshoot decays into the 2 % band); "
+            + other
         ),
-        "mpc.rise_time": "stepinfo 10-90 % rise of alpha/(s^2+beta s+alpha) at omega0 = 7.5, xi = 0.74; the thesis logged Simulink's variable-step output",
+        "mpc.rise_time": (
+            f"the exact loop rises in {c['rise_time']:.4f} s, as the thesis's own section 6.1 run prints (0.3006 s); "
+            + other
+        ),
         "pid.overshoot": (
             "with exact cancellation each joint is the linear loop (Kp s + Ki)/(s^3 + Kd s^2 + Kp s + Ki) of the "
             "printed gains; its overshoot is what 'ours' shows"
         ),
         "pid.rise_time": "same linear third-order loop of the printed (4-decimal) gains; the thesis's figure is not what it gives",
-        "pid.settling_time": "same linear third-order loop of the printed gains; slow Ki mode decides when the 2 % band is held",
+        "pid.settling_time": (
+            "set by the decay of the 8-10 % overshoot, not by the integral: with Ki = 0 the settling times are "
+            + " / ".join(fmt(v) for v in ps["ki_zero"]["settling_time"])
+            + " s (with Ki "
+            + " / ".join(fmt(v) for v in ps["with_ki"]["settling_time"])
+            + " s)"
+        ),
         "pid.amplitude": "min/max of the torque over the run of the linear loop; the thesis's traces are from Simulink's variable-step solver",
         "mpc.amplitude": "min/max of the torque over the run; the thesis's traces are from Simulink's variable-step solver",
         "pid.peak": (
-            "the printed joint-1 peak exceeds the printed starting torque by 1.09 N m; on the linearized loop the torque "
-            "after t = 0 is smooth and peaks near its start (likely Simulink zero-crossing spikes of sign() in the "
-            "Coulomb term, which our held-sign integration does not produce)"
+            "the printed joint-1 peak exceeds the printed starting torque by 1.09 N m; not sign() spikes (Coulomb "
+            "friction is +-0.04 N m and the FL cancels it) but consistent with a lagged derivative: a filtered "
+            f"derivative N = {ctx['lag']['n_match']:.1f} (the lag that gives the printed IAE 0.5607) peaks at "
+            + ", ".join(fmt(v) for v in ctx["lag"]["torque_peak"])
+            + " N m (see ../tune-pid/report.md)"
         ),
         "mpc.peak": "signed peak of the torque over the run",
         "pid.final_error": "printed to 4 decimals from a run of unknown length; ours is e(5 s)",
-        "dist.settling_time": (
-            f"the pulse ends at 5.5 s and the response re-enters the 2 % band after it; noise seed {NOISE_SEED} cannot "
-            "replay MATLAB's stream, and stepinfo's band differs from ours once the pulse is in the record"
-        ),
+        "dist.settling_time": "torque injection: see the chi column, which reproduces it",
         "dist.overshoot": (
-            "FL does not cancel tau_d, so the pulse drives qdd = chi + M^-1 tau_d: at the target a steady 8 N m would "
-            f"deflect the loop by M^-1 tau_d / alpha = {ctx['pulse_deflection']} rad (joints 1-3); the printed "
-            "overshoots imply a much smaller effective pulse"
+            "torque injection: FL does not cancel tau_d, so qdd = chi + M^-1 tau_d: a steady 8 N m would deflect the "
+            f"loop by M^-1 tau_d / alpha = {ctx['pulse_deflection']} rad (joints 1-3)"
         ),
         "dist.rise_time": "the rise happens before the pulse: it is the undisturbed MPC rise time",
+        "chi.overshoot": (
+            "joints 2-3 step downwards, so the upward pulse gives undershoot and stepinfo reports the step's own "
+            f"{c['overshoot']:.3f} %; the printed value is what a logged sample {ctx['peak_offset_ms']} ms from the "
+            f"{c['peak_time']:.3f} s peak records (a variable-step log); noise moves joints 2 and 3 apart by "
+            f"{ctx.get('noise_split', '?')} %-points here (thesis: "
+            f"{abs(TV.DISTURBANCE_CASE['overshoot'][1] - TV.DISTURBANCE_CASE['overshoot'][2]):.4f})"
+        ),
         "params.p": "eq. 4.29 gives c/omega0 = 0.13915; the thesis printed 0.13925",
         "table41": "extreme reached after t = 0: depends on the solver and logging of the whole run",
     }
@@ -162,6 +184,151 @@ def _overlay_figures(out: Path, runs: dict[str, Any]) -> list[str]:
     return names
 
 
+def _crossings(x: np.ndarray, y: np.ndarray, level: float) -> list[float]:
+    """y interpolated where x crosses ``level`` (in time order)."""
+    out = []
+    for k in np.nonzero(np.diff(np.sign(x - level)) != 0)[0]:
+        f = (level - x[k]) / (x[k + 1] - x[k])
+        out.append(float(y[k] + f * (y[k + 1] - y[k])))
+    return out
+
+
+def _unreported(runs: dict[str, Any], results: dict[str, Any]) -> str:
+    """Section 5.2's chi extremes, Fig. 5.19, Fig. 5.2, the kinematics checks and eq. 3.76, side by side."""
+    from arm3dof.control import OpenLoop
+    from arm3dof.model import ThesisModel, ik
+
+    parts = ["\n## Results the thesis prints that the tables above do not cover\n"]
+    # chi extremes after t = 0
+    step = np.asarray([math.pi / 2, -math.pi / 6, -math.pi / 4])
+    rows, ratios = [], {}
+    for ctrl, lab in (("pid", "PIDGA"), ("mpc", "MPC")):
+        chi = runs[ctrl].chi[1:]
+        ours = [float(chi[:, 0].min()), float(chi[:, 1].max()), float(chi[:, 2].max())]
+        ratios[ctrl] = [o / t for o, t in zip(ours, TV.CHI_EXTREME_AFTER_START[ctrl])]
+        for j in range(3):
+            t_val = TV.CHI_EXTREME_AFTER_START[ctrl][j]
+            rows.append(
+                [
+                    f"{lab} chi{j + 1} extreme after t = 0",
+                    fmt(t_val),
+                    fmt(ours[j]),
+                    fmt(ratios[ctrl][j]),
+                    fmt(t_val / step[j]),
+                    fmt(ours[j] / step[j]),
+                ]
+            )
+    results["chi_extreme_after_start"] = {"ratio_ours_to_thesis": ratios}
+    spread = {k: max(v) - min(v) for k, v in ratios.items()}
+    parts.append("\n### Section 5.2: chi's extreme after t = 0 [rad/s^2] (Figs. 5.10-5.12)\n\n")
+    parts.append(
+        md_table(
+            ["quantity", "thesis", "ours", "ours / thesis", "thesis per rad of step", "ours per rad of step"], rows
+        )
+    )
+    parts.append(
+        f"\nMPC: the ratio is the same on every joint (spread {spread['mpc']:.1e}), and so is the thesis's extreme per "
+        "radian of step: under exact linearization chi_j = qdd_j = step_j y''(t) with one y for every joint, in the "
+        "thesis's run as in ours. So the thesis's chi traces are also one linear loop for all joints, but not the "
+        f"xi = 0.74, omega0 = 7.5 one (its undershoot is {1 / ratios['mpc'][0]:.3f} times ours), while chi(0) = alpha "
+        "e(0) matches exactly: the same unstated configuration as Tables 5.3-5.5. PIDGA: the ratios differ by joint "
+        f"(spread {spread['pid']:.3f}) because each joint has its own Ki and Kd.\n"
+    )
+    # Fig. 5.19
+    rows = []
+    for ctrl, lab in (("mpc", "MPC"), ("pid", "PIDGA")):
+        vals = _crossings(runs[ctrl].qd[:, 0], runs[ctrl].tau[:, 0], 3.0)
+        for k, t_val in enumerate(TV.TAU1_AT_QD1_3[ctrl]):
+            o_val = vals[k] if k < len(vals) else float("nan")
+            rows.append(
+                [
+                    f"{lab} tau1 at qd1 = 3 rad/s, {('rising', 'falling')[k]}",
+                    fmt(t_val),
+                    fmt(o_val),
+                    f"{rel_diff(o_val, t_val):+.2f} %",
+                    "",
+                ]
+            )
+    parts.append("\n### Fig. 5.19: tau1 against qd1, the values printed at qd1 = 3 rad/s [N m]\n\n")
+    parts.append(md_table(["quantity", "thesis", "ours", "difference", "reason"], rows))
+    # Fig. 5.2
+    ol = run_experiment(OpenLoop(torque=(5.0, 5.0, 5.0)), "step", seconds=2.0)
+    at = [0.5, 1.0, 2.0]
+    rows = [[f"q at t = {t_:g} s", ", ".join(fmt(v) for v in ol.q[int(round(t_ / ol.dt))])] for t_ in at]
+    parts.append("\n### Fig. 5.2: open loop, 5 N m on every joint, no controller\n\n")
+    parts.append(md_table(["quantity", "ours [rad]"], rows))
+    parts.append(
+        "\nThe thesis gives only the figure and calls the arm unstable. Ours does not stay put either: joint 1 has no "
+        "gravity load, so its angle grows without bound while its rate approaches 5 / 2.66 = "
+        f"{5 / 2.66:.3f} rad/s (ours {fmt(ol.qd[-1, 0])} rad/s at 2 s), and links 2-3 swing under gravity and the "
+        "torque. 'Unstable' in the thesis means this: no equilibrium is held, not a growing oscillation.\n"
+    )
+    results["open_loop"] = {"t": at, "q": [ol.q[int(round(t_ / ol.dt))].tolist() for t_ in at]}
+    # Kinematics
+    H = fk((math.pi / 2, -math.pi / 6, -math.pi / 4))
+    rows = []
+    for i, row in enumerate(TV.FK_TARGET_ROTATION):
+        rows.append(
+            [
+                f"(pi/2, -pi/6, -pi/4) rotation row {i + 1}",
+                ", ".join(fmt(v) for v in row),
+                ", ".join(fmt(v) for v in H[i, :3]),
+                fmt(float(np.max(np.abs(H[i, :3] - row)))) + " (abs)",
+                "",
+            ]
+        )
+    q_ik = ik(fk((0.0, 0.0, 0.0))[:3, 3])
+    rows.append(
+        [
+            "ikine of the pose at theta = 0 [deg]",
+            ", ".join(fmt(v) for v in TV.IKINE_AT_ZERO),
+            ", ".join(fmt(v) for v in np.degrees(q_ik)),
+            fmt(float(np.max(np.abs(np.degrees(q_ik))))) + " (abs)",
+            "ours is the algebraic IK of eqs. 3.35-3.43 (position only, elbow up)",
+        ]
+    )
+    zero = fk((0.0, 0.0, 0.0))[:3, 3]
+    rows.append(
+        [
+            "text: 'end effector coordinates at 000'",
+            ", ".join(fmt(v) for v in TV.FK_TEXT_AT_ZERO),
+            ", ".join(fmt(v) for v in zero),
+            fmt(float(np.max(np.abs(zero - TV.FK_TEXT_AT_ZERO)))) + " (abs)",
+            "copy error in the thesis: the list repeats the target pose's position; its own matrix H above it "
+            "gives (1, 0, 0.15), as ours",
+        ]
+    )
+    parts.append("\n### Kinematics: orientation of the target pose, ikine, and the 'at 000' list\n\n")
+    parts.append(md_table(["quantity", "thesis", "ours", "difference", "reason"], rows))
+    results["kinematics"] = {"target_rotation": H[:3, :3].tolist(), "ik_of_zero_pose": q_ik.tolist()}
+    # Eq. 3.76 against the appendix
+    model = ThesisModel()
+    rng = np.random.default_rng(0)
+    qs = rng.uniform(-math.pi, math.pi, size=(64, 3))
+    c2, c23 = np.cos(qs[:, 1]), np.cos(qs[:, 1] + qs[:, 2])
+    basis = np.column_stack([np.ones_like(c2), c2**2, c23**2, c2 * c23])
+    coef = np.linalg.lstsq(basis, model.inertia(qs)[:, 0, 0], rcond=None)[0]
+    eq = TV.M11_EQ_3_76
+    rows = [[k, fmt(eq[k]), fmt(float(v), 5)] for k, v in zip(("c0", "C2^2", "C23^2", "C2 C23"), coef)]
+    m11_eq0 = sum(eq.values())
+    m11_0 = float(model.inertia(np.zeros(3))[0, 0])
+    tau_over_chi = TV.TORQUES["mpc"]["start"][0] / TV.CHI_START["mpc"][0]
+    parts.append("\n### Eq. 3.76 against the appendix code: m11 = c0 + a C2^2 + b C23^2 + c C2 C23 [kg m^2]\n\n")
+    parts.append(md_table(["coefficient", "eq. 3.76", "ours (fitted to our M11, = appendix fcn1)"], rows))
+    parts.append(
+        f"\nThe model uses the appendix code (m2 a2^2/4 + m3 a2^2 = 0.15625 and m3 a3^2/4 = 0.03125). The thesis's own "
+        f"numbers decide it: at rest G1 = 0 and h1 = 0, so m11(0) = tau1(0) / chi1(0) = {TV.TORQUES['mpc']['start'][0]} "
+        f"/ {TV.CHI_START['mpc'][0]} = {tau_over_chi:.4f}; the appendix gives {m11_0:.4f}, eq. 3.76 {m11_eq0:.4f}.\n"
+    )
+    results["m11"] = {
+        "fitted": coef.tolist(),
+        "m11_at_zero": m11_0,
+        "eq_3_76_at_zero": m11_eq0,
+        "thesis_tau_over_chi": tau_over_chi,
+    }
+    return "".join(parts)
+
+
 def build_thesis(
     out: Path, ga_gains: dict | None = None, ga_fitness: float | None = None, sweep: list | None = None
 ) -> dict:
@@ -174,6 +341,8 @@ def build_thesis(
         "mpc": run_experiment(mpc, "step"),
         "pid": run_experiment(pid, "step"),
         "mpc_dist": run_experiment(mpc, "step", disturbance="both", seed=NOISE_SEED),
+        "mpc_dist_chi": run_experiment(mpc, "step", disturbance="both", seed=NOISE_SEED, disturbance_at="chi"),
+        "pid_dist_chi": run_experiment(pid, "step", disturbance="both", seed=NOISE_SEED, disturbance_at="chi"),
         "pid_dist": run_experiment(pid, "step", disturbance="both", seed=NOISE_SEED),
         "mpc_sine": run_experiment(mpc, "sine"),
         "mpc_ramp": run_experiment(mpc, "ramp"),
@@ -184,7 +353,32 @@ def build_thesis(
 
     M_t = ThesisModel().inertia(THESIS_TARGET)
     deflection = np.linalg.solve(M_t, np.full(3, 8.0)) / mpc.alpha
-    ctx = {"xi": xi, "pulse_deflection": ", ".join(f"{v:.3f}" for v in deflection)}
+    from arm3dof.tuning._pid_gap import derivative_lag_peaks
+    from arm3dof.tuning._printed_checks import mpc_printed_check, pid_settling_without_integral, second_order_step
+
+    mpc_check = mpc_printed_check()
+    # offset from the exact peak at which the response reads the printed joint-2/3 overshoots
+    peak_offset = []
+    for printed in TV.DISTURBANCE_CASE["overshoot"][1:]:
+        from scipy.optimize import brentq
+
+        tp = mpc_check["peak_time"]
+        peak_offset.append(
+            brentq(
+                lambda dt_, tp=tp, printed=printed: float(second_order_step(tp + dt_, xi, 7.5)) - 1 - printed / 100,
+                0.0,
+                0.3,
+            )
+            * 1e3
+        )
+    ctx = {
+        "xi": xi,
+        "pulse_deflection": ", ".join(f"{v:.3f}" for v in deflection),
+        "mpc_check": mpc_check,
+        "pid_settling": pid_settling_without_integral(),
+        "lag": derivative_lag_peaks(),
+        "peak_offset_ms": " / ".join(f"{v:.0f}" for v in peak_offset),
+    }
     par = mpc_parameters(7.5, xi)
     sections: list[str] = []
     results: dict[str, Any] = {
@@ -373,15 +567,50 @@ def build_thesis(
         )
     sections.append(md_table(["quantity", "thesis", "ours", "difference", "reason"], rows))
 
-    # Disturbance case
+    # Disturbance case (section 6.1), both injection points
+    ctx["noise_split"] = fmt(
+        abs(m["mpc_dist_chi"]["joints"][1]["overshoot"] - m["mpc_dist_chi"]["joints"][2]["overshoot"])
+    )
     sections.append(
-        f"\n## Section 5.3: MPC with payload pulse (8 N m, 5-5.5 s) and vibration noise (seed {NOISE_SEED}), 10 s\n"
+        f"\n## Section 6.1: MPC with payload pulse (8 u(t-5) - 8 u(t-5.5)) and vibration noise (seed {NOISE_SEED}), 10 s\n\n"
+        "These values appear only in section 6.1 (conclusions), not in chapter 5. The thesis does not say where its "
+        "diagram adds the disturbance. Added to the joint torques (eq. 3.75, `--disturbance-at torque`) the 8 N m "
+        "pulse is far too strong; added to the synthetic control chi before the feedback linearization "
+        "(`--disturbance-at chi`: qdd = chi + d, an 8 rad/s^2 pulse) it reproduces the printed rise and settling "
+        "times and the joint-1 overshoot. Regenerate one run with `arm3dof simulate --controller mpc --disturbance "
+        f"both --disturbance-at chi --seed {NOISE_SEED}`.\n\n"
     )
     rows = []
     for q in ("rise_time", "settling_time", "overshoot"):
-        ours = [m["mpc_dist"]["joints"][j][q] for j in range(3)]
-        rows += _rows(f"MPC disturbed {q}", f"dist.{q}", TV.DISTURBANCE_CASE[q], ours, ctx)
-    sections.append(md_table(["quantity", "thesis", "ours", "difference", "reason"], rows))
+        for j in range(3):
+            t_val = float(TV.DISTURBANCE_CASE[q][j])
+            o_chi = float(m["mpc_dist_chi"]["joints"][j][q])
+            o_tq = float(m["mpc_dist"]["joints"][j][q])
+            d_chi, d_tq = rel_diff(o_chi, t_val), rel_diff(o_tq, t_val)
+            reason = ""
+            if abs(d_chi) > 0.5:
+                reason = _reason(f"chi.{q}", o_chi, t_val, ctx)
+            elif abs(d_tq) > 3:
+                reason = "chi: within 0.5 %; " + _reason(f"dist.{q}", o_tq, t_val, ctx)
+            rows.append(
+                [
+                    f"MPC disturbed {q} joint {j + 1}",
+                    fmt(t_val),
+                    fmt(o_chi),
+                    f"{d_chi:+.2f} %",
+                    fmt(o_tq),
+                    f"{d_tq:+.2f} %",
+                    reason,
+                ]
+            )
+    sections.append(
+        md_table(["quantity", "thesis", "ours, at chi", "difference", "ours, at torque", "difference", "reason"], rows)
+    )
+    results["disturbance_case"] = {
+        "chi": {q: [j[q] for j in m["mpc_dist_chi"]["joints"]] for q in ("rise_time", "settling_time", "overshoot")},
+        "torque": {q: [j[q] for j in m["mpc_dist"]["joints"]] for q in ("rise_time", "settling_time", "overshoot")},
+        "chi_fixed_point_iterations": runs["mpc_dist_chi"].info["chi_fixed_point_iterations"],
+    }
     recovered = [float(np.max(np.abs(runs["mpc_dist"].error[runs["mpc_dist"].t >= 7.0, j]))) for j in range(3)]
     sections.append(
         f"\nAfter the pulse the arm returns to steady operation: max |e| over 7-10 s = "
@@ -389,6 +618,7 @@ def build_thesis(
         f"{fmt(math.pi / 2)}, {fmt(math.pi / 6)}, {fmt(math.pi / 4)} rad.\n"
     )
 
+    sections.append(_unreported(runs, results))
     figs = _overlay_figures(out, runs)
     sections.append("\n## Figures (cf. thesis Figs. 5.4-5.30)\n\n" + "\n".join(f"![{f}]({f})" for f in figs) + "\n")
     results["metrics"] = m

@@ -20,7 +20,12 @@
   backward difference over a step h (as Simulink's Derivative block does at the solver's
   step), here with explicit Euler at step h; it reduces the damping early in the response,
   leaves chi(0) = Kp e(0) and tau(0) unchanged (which we reproduce exactly), and raises the
-  torque peaks.
+  torque peaks;
+* the same lag of the other kind: Simulink's PID block with a filtered derivative
+  Kd N s / (s + N) (here on the exact linear loop, filter state started at e(0) so that
+  chi(0) = Kp e(0) is kept). Its default N = 100 and the N that reaches 0.5607 (time
+  constant 1/N) show that a derivative lag of about 15 ms of either kind lowers the IAE
+  to the printed value: the mechanism is the lag, not specifically a backward difference.
 """
 
 from __future__ import annotations
@@ -110,6 +115,38 @@ def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: boo
     return (iae, np.array(taus)) if torque else iae
 
 
+def _filtered_derivative(kp, ki, kd, n_filter: float, seconds: float = 5.0, dt: float = 1e-3, torque: bool = False):
+    """IAE of the exact linear loop with the derivative Kd N s / (s + N) of e (trapezoid on a dt grid).
+
+    The filter state starts at e(0), so the derivative term is 0 at t = 0 (no derivative
+    kick) and chi(0) = Kp e(0), as the printed chi(0) requires.
+    """
+    from scipy.integrate import solve_ivp
+
+    kp, ki, kd = (np.asarray(v, dtype=np.float64) for v in (kp, ki, kd))
+
+    def rhs(t, x):
+        e = _TARGET - x[:3]
+        d = n_filter * (e - x[9:])
+        return np.concatenate([x[3:6], kp * e + ki * x[6:9] + kd * d, e, d])
+
+    n = int(round(seconds / dt))
+    t = np.arange(n + 1) * dt
+    x0 = np.concatenate([np.zeros(9), _TARGET])
+    sol = solve_ivp(rhs, (0.0, t[-1]), x0, method="DOP853", rtol=1e-10, atol=1e-12, t_eval=t)
+    iae = _trapezoid(np.abs(_TARGET[:, None] - sol.y[:3]).sum(axis=0), sol.t)
+    if not torque:
+        return iae
+    model = ThesisModel()
+    taus = []
+    for k in range(sol.t.size):
+        x = sol.y[:, k]
+        e = _TARGET - x[:3]
+        chi = kp * e + ki * x[6:9] + kd * n_filter * (e - x[9:])
+        taus.append(model.inertia(x[:3]) @ chi + model.bias(x[:3], x[3:6]))
+    return iae, np.array(taus)
+
+
 def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
     """The numbers behind the report's "why not 0.5607" section (see the module doc).
 
@@ -162,8 +199,32 @@ def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
         "torque_peak": [float(taus[np.argmax(np.abs(taus[:, j])), j]) for j in range(3)],
         "torque_amplitude": (taus.max(axis=0) - taus.min(axis=0)).tolist(),
     }
+    n_match = float(brentq(lambda nf: _filtered_derivative(kp, ki, kd, nf) - PRINTED_FITNESS, 20.0, 500.0, xtol=1e-4))
+    iae_n, taus_n = _filtered_derivative(kp, ki, kd, n_match, torque=True)
+    out["filtered_derivative"] = {
+        "n_default": 100.0,
+        "iae_default": _filtered_derivative(kp, ki, kd, 100.0),
+        "n_match": n_match,
+        "tau_match": 1.0 / n_match,
+        "iae_match": iae_n,
+        "torque_peak": [float(taus_n[np.argmax(np.abs(taus_n[:, j])), j]) for j in range(3)],
+    }
     out["ours_torque_peak"] = [float(run.tau[np.argmax(np.abs(run.tau[:, j])), j]) for j in range(3)]
     out["ours_torque_amplitude"] = (run.tau.max(axis=0) - run.tau.min(axis=0)).tolist()
     if tuned is not None:
         out["tuned"] = {f"{T:g}": _iae(tuned["kp"], tuned["ki"], tuned["kd"], seconds=T) for T in (1.0, 5.0, 10.0)}
     return out
+
+
+def derivative_lag_peaks() -> dict[str, Any]:
+    """The filtered-derivative N at which the Table 5.1 gains reach the printed 0.5607, and its torque peaks."""
+    from scipy.optimize import brentq
+
+    kp, ki, kd = (np.asarray(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
+    n_match = float(brentq(lambda nf: _filtered_derivative(kp, ki, kd, nf) - PRINTED_FITNESS, 20.0, 500.0, xtol=1e-4))
+    iae, taus = _filtered_derivative(kp, ki, kd, n_match, torque=True)
+    return {
+        "n_match": n_match,
+        "iae": iae,
+        "torque_peak": [float(taus[np.argmax(np.abs(taus[:, j])), j]) for j in range(3)],
+    }

@@ -160,12 +160,43 @@ def _metrics_table(m_tuned: dict, m_thesis: dict) -> str:
     return md_table(header, rows)
 
 
+def _printed_mpc_text() -> str:
+    """Why the printed MPC step figures (Tables 5.3-5.5) are not the xi = 0.74 loop's, computed."""
+    from arm3dof.tuning._printed_checks import mpc_printed_check, pid_settling_without_integral
+
+    c = mpc_printed_check()
+    p = pid_settling_without_integral()
+    lo, hi = c["above_printed_level"]
+    return (
+        "The printed PIDGA overshoots and settling times are lower than the equations give for the same gains, while "
+        "the rise times agree. The PIDGA settling times are set by the decay of the 8-10 % overshoot, not by the "
+        "integral: with Ki = 0 they are "
+        + " / ".join(fmt(v) for v in p["ki_zero"]["settling_time"])
+        + " s against "
+        + " / ".join(fmt(v) for v in p["with_ki"]["settling_time"])
+        + " s with the Table 5.1 Ki.\n\n"
+        f"The printed MPC figures cannot come from the printed MPC loop, and not because of coarse logging: the exact "
+        f"xi = {c['xi']} response at omega0 = {c['omega0']} overshoots by {c['overshoot']:.3f} % and stays above "
+        f"1 + {c['printed']['overshoot']} % from {lo:.3f} s to {hi:.3f} s, so any logging step finer than about "
+        f"{hi - lo:.2f} s records an overshoot near {c['overshoot']:.1f} %. An overshoot of {c['printed']['overshoot']} % "
+        f"needs xi = {c['xi_for_printed_overshoot']:.4f}, which at omega0 = {c['omega0']} rises in "
+        f"{c['rise_time_at_that_xi']:.4f} s, not the printed {c['printed']['rise_time']} s; that xi gives the printed "
+        f"rise time at omega0 = {c['omega0_matching_printed_rise']:.3f} rad/s, whose settling time is "
+        f"{c['settling_time_at_matching_omega0']:.4f} s (printed {c['printed']['settling_time']} s). The thesis's own "
+        f"disturbed run (section 6.1) prints rise 0.3006 s and overshoot 3.104 / 3.108 % on joints 2 and 3, i.e. the "
+        f"exact xi = {c['xi']} loop (rise {c['rise_time']:.4f} s): Tables 5.3-5.5 come from another configuration, "
+        f"consistent with a xi = {c['xi_for_printed_overshoot']:.2f} loop at {c['omega0_matching_printed_rise']:.1f} rad/s, "
+        "which the thesis does not state."
+    )
+
+
 def _gap_section(gap: dict[str, Any]) -> str:
     h = gap["horizon"]
     bd = gap["backward_difference"]
     match = gap["backward_difference_match"]
     opt = gap["bound_optimum"]
     need = gap["kp_needed"]
+    fd = gap["filtered_derivative"]
     lines = [
         "## Why the thesis's 0.5607 is not reached",
         "",
@@ -202,8 +233,14 @@ def _gap_section(gap: dict[str, Any]) -> str:
         f"{fmt(gap['euler_only']['0.02'])} at 20 ms: the lowering comes from the lagged derivative). It leaves chi(0) and tau(0) unchanged (which we reproduce exactly) and raises the torque "
         f"peaks to {', '.join(fmt(v) for v in match['torque_peak'])} N m (ours: "
         f"{', '.join(fmt(v) for v in gap['ours_torque_peak'])}; thesis: {', '.join(fmt(v) for v in TV.TORQUES['pid']['peak'])}). "
-        "The thesis's peaks lie between the two, so some such discretisation of the derivative is a plausible cause, "
-        "but the thesis gives neither its solver nor its derivative block, so this stays a hypothesis.",
+        "The thesis's peaks lie between the two.",
+        f"- **The same lag, filtered**: Simulink's PID block with a filtered derivative Kd N s/(s + N) (filter state "
+        f"started at e(0), so chi(0) = Kp e(0) is kept) gives {fmt(fd['iae_default'])} at its default N = 100 and "
+        f"{fmt(fd['iae_match'])} at N = {fd['n_match']:.1f} (time constant {1e3 * fd['tau_match']:.1f} ms; torque peaks "
+        f"{', '.join(fmt(v) for v in fd['torque_peak'])} N m). A backward difference over h = {1e3 * match['h']:.1f} ms "
+        "lags the derivative by about h, a filter by 1/N: the mechanism that reaches the printed 0.5607 is a "
+        "derivative lag of about 15 ms of either kind, not specifically a backward difference. The thesis gives "
+        "neither its solver nor its derivative block, so which one it was stays open.",
         "",
         "Conclusion: on the printed equations no gains inside the printed bounds reach 0.5607 (the bounded optimum is "
         f"{opt['iae']:.5f}); the Table 5.1 gains are {100 * (h['5'] / opt['iae'] - 1):.2f} % above that optimum"
@@ -314,10 +351,7 @@ def build_report(
         + ".",
         "",
         _metrics_table(m_tuned, m_thesis),
-        "The printed overshoots and settling times are lower than the equations give for the same gains, while the "
-        "rise times agree. The MPC's printed 0.275 % overshoot, against the 3.1 % that its exact second-order closed "
-        "loop must have, suggests the same cause: responses sampled at a coarse (variable) solver step, between "
-        "which `stepinfo` misses the peak.",
+        _printed_mpc_text(),
         "",
     ]
     if gap is not None:
