@@ -168,6 +168,10 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         "Thesis plant and nominal model, 1 ms RK4; step 5 s, ramp and sine 10 s, disturbance = step + 8 N m pulse "
         "(5-5.5 s) + vibration noise (seed 100), 10 s. Per-joint figures are the worst joint; step metrics of the "
         "ramp and sine runs are not defined (NaN).\n\n",
+        "The ramp (r = target t / 10 s) and the sine ((0.5, 0.25, 0.25) rad at 0.2 Hz) are this project's choices: "
+        "the thesis defines neither. The thesis ran ramp, sine and the disturbance case with MPC only; the PIDGA and "
+        "RL rows on them are ours. The disturbance here enters at the joint torques (`--disturbance-at torque`); the "
+        "thesis's section 6.1 figures are reproduced with it at chi instead (see ../thesis/README.md).\n\n",
     ]
     runs: dict[str, dict[str, Any]] = {}
     for exp_name, exp, dist in EXPERIMENTS:

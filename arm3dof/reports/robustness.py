@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 from typing import Any
 
@@ -33,12 +34,8 @@ SPEC_TEXT = (
 )
 
 
-# Feedback linearization cancels the nominal viscous friction Fv qd. On a plant with less
-# friction the surplus (Fv_nom - Fv) qd acts as negative damping; on joint 3 (inertia
-# m33 = m3 a3^2 / 3, nearly decoupled) the loop qdd = chi + (Fv_nom - Fv)/m33 qd loses its
-# damping when (Fv_nom - Fv)/m33 > beta, i.e. below this viscous factor for MPC at 7.5 rad/s.
-_M33 = ArmParams().m3 * ArmParams().a3 ** 2 / 3
-VISCOUS_CRITICAL = 1.0 - 2.0 * 0.74 * 7.5 * _M33 / ArmParams().viscous
+#: viscous-factor bins of the Monte Carlo pass rates (descriptive quarters of U(0.5, 1.5), not boundaries)
+VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
 def draw_plants(n: int, seed: int) -> tuple[list[ThesisModel], np.ndarray, np.ndarray]:
@@ -201,13 +198,13 @@ def build_robustness(
         s["share_meeting_spec"] = float(np.mean(r["meets_spec"]))
         s["share_saturating"] = float(np.mean(r["saturated_fraction"] > 0))
         s["diverged"] = int(np.sum(r["diverged"]))
-        low = r["viscous_factor"] < VISCOUS_CRITICAL
-        s["share_meeting_spec_viscous_below_critical"] = (
-            float(np.mean(r["meets_spec"][low])) if low.any() else float("nan")
-        )
-        s["share_meeting_spec_viscous_above_critical"] = (
-            float(np.mean(r["meets_spec"][~low])) if (~low).any() else float("nan")
-        )
+        s["share_meeting_spec_by_viscous_bin"] = {}
+        for lo, hi in itertools.pairwise(VISCOUS_BINS):
+            sel = (r["viscous_factor"] >= lo) & (r["viscous_factor"] < hi)
+            s["share_meeting_spec_by_viscous_bin"][f"{lo:g}-{hi:g}"] = [
+                int(np.sum(r["meets_spec"][sel])),
+                int(np.sum(sel)),
+            ]
         rp = mc_perturbed[name]
         s["perturbed"] = {k: summary_stats(rp[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
         s["perturbed"]["share_meeting_spec"] = float(np.mean(rp["meets_spec"]))
@@ -220,12 +217,19 @@ def build_robustness(
                 cells.append(text)
             rows.append([name, k, *cells])
     results["monte_carlo"] = summary
+    import dataclasses
+
+    from arm3dof.reports.viscous_sweep import block_gain, sweep
+
+    kernel_ctrls = {k: v for k, v in controllers.items() if hasattr(v, "kernel_vector") and dataclasses.is_dataclass(v)}
+    sweep_result = sweep(kernel_ctrls, SPEC)
+    gain = block_gain()
+    results["viscous_sweep"] = {"block_gain": gain, **sweep_result}
     share_rows = [
         [
             n,
             f"{100 * s['share_meeting_spec']:.1f} %",
-            f"{100 * s['share_meeting_spec_viscous_above_critical']:.1f} %",
-            f"{100 * s['share_meeting_spec_viscous_below_critical']:.1f} %",
+            *(f"{k} / {n}" for k, n in s["share_meeting_spec_by_viscous_bin"].values()),
             f"{100 * s['share_saturating']:.1f} %",
             str(s["diverged"]),
             f"{100 * s['perturbed']['share_meeting_spec']:.1f} % ({s['verdicts_changed_by_perturbation']})",
@@ -293,29 +297,81 @@ def build_robustness(
             [
                 "controller",
                 "plants meeting the spec",
-                f"... viscous factor >= {VISCOUS_CRITICAL:.3f}",
-                f"... viscous factor < {VISCOUS_CRITICAL:.3f}",
+                *(f"viscous factor [{lo:g}, {hi:g})" for lo, hi in itertools.pairwise(VISCOUS_BINS)),
                 "plants saturating",
                 "diverged",
                 "meeting the spec, perturbed (verdicts changed)",
             ],
             share_rows,
         )
-        + "\n**Finding.** Feedback linearization cancels the *nominal* viscous friction 2.66 qd. On a plant with less "
-        "friction the surplus acts as negative damping; on joint 3 (inertia m33 = m3 a3^2/3 = "
-        f"{_M33:.4f} kg m^2) the MPC loop qdd = chi + (Fv_nom - Fv)/m33 qd loses all damping once "
-        f"(Fv_nom - Fv)/m33 > beta = 11.1 /s, i.e. for a viscous factor below {VISCOUS_CRITICAL:.3f}: those plants "
-        "oscillate into saturation and wander off target. Over-estimating friction is far more dangerous "
-        "than under-estimating it. Neither controller has integral action worth the name (MPC none, "
-        "PIDGA Ki <= 0.3), so mass errors leave steady-state gravity errors; the spec's 0.05 rad allows for that. "
-        "A raw-torque RL policy cancels nothing and is not exposed to this; a policy acting through feedback "
-        "linearization inherits it, and with chi up to 300 rad/s^2 it also commands beyond the limit by design, "
-        "which the spec's no-saturation clause counts against it.\n"
+        + _finding(sweep_result, gain)
         + "\n![Monte Carlo distributions](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
     )
     atomic_write_text(out / "README.md", text)
     write_json(out / "results.json", results)
     return results
+
+
+def _failure_text(entry: dict, factors: list[float]) -> str:
+    fails = [f for f, x in zip(factors, entry["fails"]) if x]
+    if not fails:
+        return "passes everywhere"
+    why = []
+    for key in ("diverged", "saturated", "final_error", "overshoot"):
+        hit = [f for f, x in zip(factors, entry["reasons"][key]) if x]
+        if hit:
+            why.append(f"{key.replace('_', ' ')} at {min(hit):g}-{max(hit):g}")
+    return f"fails up to {entry['largest_failing_factor']:g} ({'; '.join(why)})"
+
+
+def _finding(sw: dict, gain: dict) -> str:
+    factors = sw["factors"]
+    rows = []
+    for name, e in sw.items():
+        if name == "factors":
+            continue
+        rows.append(
+            [
+                name,
+                f"{e['linear_runaway_factor']:.3f}",
+                _failure_text(e["no_pulse"], factors),
+                _failure_text(e["pulse"], factors),
+            ]
+        )
+    step = factors[1] - factors[0]
+    mpc = next((e for k, e in sw.items() if k.startswith("MPC (omega0 = 7.5")), None)
+    text = (
+        "\n**Finding: where the FL-based controllers fail as friction falls, and why.** Feedback linearization "
+        "cancels the *nominal* viscous torque 2.66 qd; on a plant with the factor f of it the surplus (1 - f) 2.66 qd "
+        "is a torque the controller does not see, and it reaches the joints through M^-1: near the target the loop "
+        "is qdd = -Kp e - (Kd - (1 - f) Fv M^-1) qd (+ Ki int e). Joints 2 and 3 are coupled (at the target m23 = "
+        f"{gain['m23']:.4f} > m33 = {gain['m33']:.4f} kg m^2), so the gain that removes damping is not 1/m33 = "
+        f"{gain['inv_m33']:.1f} but the largest eigenvalue of the 2x2 block of M^-1, {gain['block_eig_max']:.2f} "
+        "/(kg m^2). The table gives, per controller, the factor below which that linearised 9-state loop at the target "
+        "is unstable, and a sweep of f (nominal masses and Coulomb friction, 10 s, step "
+        f"{step:g}; `arm3dof.reports.viscous_sweep`) with and without the 8 N m pulse at the joints, judged by the "
+        "spec above:\n\n"
+        + md_table(["controller", "linear runaway below f =", "sweep, no pulse", "sweep, with the pulse"], rows)
+    )
+    if mpc is not None:
+        text += (
+            f"\nWithout the pulse MPC runs away (into saturation, off target) only below about "
+            f"{mpc['no_pulse']['largest_failing_factor']:g}, near its linear runaway factor "
+            f"{mpc['linear_runaway_factor']:.3f} (M^-1 varies along the path). With the pulse it fails up to "
+            f"{mpc['pulse']['largest_failing_factor']:g}: there the loop is stable but less damped, and the pulse "
+            "response, which lower damping amplifies, drives the torque into saturation and the excursion past the "
+            "spec. So no single viscous factor separates passing from failing plants in the Monte Carlo: the pass rates "
+            "above are split into descriptive bins, and the failure band depends on the controller's Kd (the PIDGA "
+            "rows have their own) and on whether the pulse is on. "
+        )
+    text += (
+        "Over-estimating friction is far more dangerous than under-estimating it. Neither controller has integral "
+        "action worth the name (MPC none, PIDGA Ki <= 0.3), so mass errors leave steady-state gravity errors; the "
+        "spec's 0.05 rad allows for that. A raw-torque RL policy cancels nothing and is not exposed to this; a policy "
+        "acting through feedback linearization inherits it, and with chi up to 300 rad/s^2 it also commands beyond "
+        "the limit by design, which the spec's no-saturation clause counts against it.\n"
+    )
+    return text
 
 
 # --------------------------------------------------------------------------- sampled (RL) controllers

@@ -118,8 +118,9 @@ def _start_edge_line(doc: dict[str, Any]) -> list[str]:
     )
     if doc["config"]["budget"] == "limit":
         text += (
-            "; the thesis's 'about 10 rad/s' is the same edge (its Table 4.1 has tau1 max = 39.8488 N m at 10 rad/s, "
-            "ours 39.7117)."
+            ". 'About 10 rad/s' is this project's result, not the thesis's: the thesis never names the torque-limit "
+            "edge; it chose 7.5 rad/s because it 'is bounded by PIDGA output' (section 6.1), although its own Table "
+            f"4.1 has tau1 max = {TV.TABLE_4_1[10.0][1]} N m at 10 rad/s, just inside the 40 N m limit."
         )
     elif _pid_peak_is_start(doc, joint):
         text += (
