@@ -71,10 +71,10 @@ def _reason(key: str, ours: float, thesis: float, ctx: dict[str, Any]) -> str:
         "mpc.amplitude": "min/max of the torque over the run; the thesis's traces are from Simulink's variable-step solver",
         "pid.peak": (
             "the printed joint-1 peak exceeds the printed starting torque by 1.09 N m; not sign() spikes (Coulomb "
-            "friction is +-0.04 N m and the FL cancels it) but consistent with a lagged derivative: a filtered "
-            f"derivative N = {ctx['lag']['n_match']:.1f} (the lag that gives the printed IAE 0.5607) peaks at "
+            "friction is +-0.04 N m and the FL cancels it); a lagged derivative raises the peak above the start: a "
+            f"filtered derivative N = {ctx['lag']['n_match']:.1f} (the lag that gives the printed IAE 0.5607) peaks at "
             + ", ".join(fmt(v) for v in ctx["lag"]["torque_peak"])
-            + " N m (see ../tune-pid/report.md)"
+            + " N m, the printed peaks lie between ours and these (see ../tune-pid/report.md)"
         ),
         "mpc.peak": "signed peak of the torque over the run",
         "pid.final_error": "printed to 4 decimals from a run of unknown length; ours is e(5 s)",
