@@ -220,6 +220,12 @@ def _unreported(runs: dict[str, Any], results: dict[str, Any]) -> str:
             )
     results["chi_extreme_after_start"] = {"ratio_ours_to_thesis": ratios}
     spread = {k: max(v) - min(v) for k, v in ratios.items()}
+    from arm3dof.control import MPCController
+    from arm3dof.tuning._printed_checks import mpc_printed_check
+
+    chk = mpc_printed_check()
+    alt_xi, alt_w = chk["xi_for_printed_overshoot"], chk["omega0_matching_printed_rise"]
+    alt_ext = float(run_experiment(MPCController(alt_w, alt_xi), "step").chi[1:, 0].min()) / step[0]
     parts.append("\n### Section 5.2: chi's extreme after t = 0 [rad/s^2] (Figs. 5.10-5.12)\n\n")
     parts.append(
         md_table(
@@ -231,7 +237,9 @@ def _unreported(runs: dict[str, Any], results: dict[str, Any]) -> str:
         "radian of step: under exact linearization chi_j = qdd_j = step_j y''(t) with one y for every joint, in the "
         "thesis's run as in ours. So the thesis's chi traces are also one linear loop for all joints, but not the "
         f"xi = 0.74, omega0 = 7.5 one (its undershoot is {1 / ratios['mpc'][0]:.3f} times ours), while chi(0) = alpha "
-        "e(0) matches exactly: the same unstated configuration as Tables 5.3-5.5. PIDGA: the ratios differ by joint "
+        "e(0) matches exactly. Which loop it was is not determined here: the xi, omega0 pair that fits Tables "
+        f"5.3-5.5's overshoot and rise (xi = {alt_xi:.4f}, omega0 = {alt_w:.3f}) gives {alt_ext:.3f} rad/s^2 per rad "
+        f"of step, not the thesis's {TV.CHI_EXTREME_AFTER_START['mpc'][0] / step[0]:.3f}. PIDGA: the ratios differ by joint "
         f"(spread {spread['pid']:.3f}) because each joint has its own Ki and Kd.\n"
     )
     # Fig. 5.19
