@@ -24,7 +24,8 @@ name             run                                                     horizon
 
 The JSON document maps each experiment's name to the document ``arm3dof simulate --json``
 prints for that run (:func:`arm3dof.metrics.compute_metrics` plus its ``run`` settings);
-``--out DIR`` writes it as ``metrics.json`` with ``<experiment>_joints.png`` and
+``--out DIR`` (a bare ``--out``: ``arm3dof-out/evaluate`` under the current folder)
+writes it as ``metrics.json`` with ``<experiment>_joints.png`` and
 ``<experiment>_torque.png``. Bad input (a missing policy file, unknown names) exits with
 code 2 and one line on stderr; a run that diverges still reports, and exits with code 1.
 """
@@ -52,6 +53,7 @@ __all__ = ["build_parser", "main"]
 
 PROG = "arm3dof evaluate"
 MODELS = ("thesis", "rigid_body")
+DEFAULT_OUT = "arm3dof-out/evaluate"  # of a bare --out; never reports/: only `arm3dof report` writes there
 
 
 def build_parser() -> ArgumentParser:
@@ -74,7 +76,13 @@ def build_parser() -> ArgumentParser:
         "code: only for files you trust)",
     )
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
-    p.add_argument("--out", metavar="DIR", help="write metrics.json and plots here")
+    p.add_argument(
+        "--out",
+        nargs="?",
+        const=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"write metrics.json and plots here (a bare --out: {DEFAULT_OUT}; without --out nothing is written)",
+    )
     return p
 
 
@@ -146,8 +154,9 @@ def _run(argv: list[str] | None) -> int:
         sys.stdout.write(dumps_json(doc))
     else:
         print(_summary(doc, args.policy))
-        if out is not None:
-            print(f"\nwrote {out}/metrics.json and plots")
+    if out is not None:  # on stderr under --json, so that stdout stays one JSON document
+        wrote = f"wrote {out}/metrics.json and plots"
+        print(wrote if args.json else f"\n{wrote}", file=sys.stderr if args.json else sys.stdout)
     return 1 if any(m["diverged"] for m in doc.values()) else 0
 
 

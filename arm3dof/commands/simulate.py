@@ -11,7 +11,8 @@ Examples::
     arm3dof simulate --controller cmpc --mpc-horizon 25 --control-period 0.01 --json  # constrained MPC
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
-``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
+``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
+under the current folder; nothing is written without it) writes ``trajectory.csv``,
 ``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
 written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
@@ -41,6 +42,7 @@ PROG = "arm3dof simulate"
 REFERENCES = ("step", "ramp", "sine", "custom")
 MODELS = ("thesis", "rigid_body")
 DISTURBANCES = ("none", "payload", "noise", "both")
+DEFAULT_OUT = "arm3dof-out/simulate"  # of a bare --out; never reports/: only `arm3dof report` writes there
 
 __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
 
@@ -79,7 +81,14 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
-    o.add_argument("--out", metavar="DIR", help="write trajectory.csv, metrics.json and plots here")
+    o.add_argument(
+        "--out",
+        nargs="?",
+        const=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"write trajectory.csv, metrics.json and plots here (a bare --out: {DEFAULT_OUT}; "
+        "without --out nothing is written)",
+    )
     return p
 
 
@@ -277,8 +286,9 @@ def _run(argv: list[str] | None) -> int:
         sys.stdout.write(dumps_json(doc))
     else:
         print(_summary(doc))
-        if out is not None:
-            print(f"\nwrote {out}/trajectory.csv, joints.png, torque.png, metrics.json")
+    if out is not None:  # on stderr under --json, so that stdout stays one JSON document
+        wrote = f"wrote {out}/trajectory.csv, joints.png, torque.png, metrics.json"
+        print(wrote if args.json else f"\n{wrote}", file=sys.stderr if args.json else sys.stdout)
     return 1 if result.diverged else 0
 
 

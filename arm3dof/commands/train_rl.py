@@ -14,7 +14,8 @@ threads (``--threads``, default 1), the environments are seeded ``seed, seed + 1
 so the same command on the same machine gives the same parameters (``training.json``
 records their SHA-256).
 
-``--out DIR`` receives, each file written atomically once training has finished:
+``--out DIR`` (default ``arm3dof-out/train-rl/ALGO-seedN`` under the current folder)
+receives, each file written atomically once training has finished:
 
 * ``policy.npz`` (the deterministic actor and the observation statistics as plain
   arrays: what :func:`arm3dof.agents.load_policy` evaluates, without torch and without
@@ -67,6 +68,7 @@ MODELS = ("thesis", "rigid_body")
 REFERENCES = ("random", "step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
 ACTIONS = ("torque", "fl")
+DEFAULT_OUT = "arm3dof-out/train-rl"  # + /ALGO-seedN; never reports/: only `arm3dof report` writes there
 
 
 def _reward_item(text: str) -> tuple[str, float]:
@@ -112,7 +114,11 @@ def build_parser() -> ArgumentParser:
     )
     e.add_argument("--observation", choices=OBSERVATIONS, default="tracking", help="agent input (default tracking)")
     o = p.add_argument_group("output")
-    o.add_argument("--out", metavar="DIR", help="output directory (default runs/rl-ALGO-seedN)")
+    o.add_argument(
+        "--out",
+        metavar="DIR",
+        help="output directory (default arm3dof-out/train-rl/ALGO-seedN, under the current folder)",
+    )
     o.add_argument(
         "--eval-freq", type=non_negative_int, default=0, help="timesteps between evaluations (0: 10 per run)"
     )
@@ -210,7 +216,7 @@ def _run(argv: list[str] | None) -> int:
     build_algo_kwargs(config.algo, config.hyperparams)
     env, _ = check_env(config)
     env.close()
-    out = check_writable_dir(args.out or f"runs/rl-{config.algo}-seed{config.seed}")
+    out = check_writable_dir(args.out or f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}")
     command = "arm3dof train-rl " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     log = (lambda *a, **k: None) if args.quiet else print

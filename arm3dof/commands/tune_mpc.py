@@ -10,7 +10,7 @@ Examples::
 The method is :mod:`arm3dof.tuning.mpc`'s (a sweep, the bound, a bracketing search of the
 edge). This command checks the options (``--xi`` >= 1/sqrt(2), the grid, the budget file)
 before any work, runs :func:`arm3dof.tuning.mpc.tune_mpc_outputs` and writes its files into
-``--out`` (default ``reports/tune-mpc``): ``peak_torque.png``, ``report.md`` and
+``--out`` (default ``arm3dof-out/tune-mpc`` under the current folder): ``peak_torque.png``, ``report.md`` and
 ``result.json`` (last), each atomically. Bad input exits with code 2 and one line on stderr;
 a search that finds no edge still writes its report and exits with code 1.
 """
@@ -43,7 +43,7 @@ from arm3dof.tuning.mpc import DEFAULT_GRID, OUTPUT_FILES, TuneConfig, tune_mpc_
 __all__ = ["DEFAULT_OUT", "main"]
 
 PROG = "arm3dof tune-mpc"
-DEFAULT_OUT = "reports/tune-mpc"
+DEFAULT_OUT = "arm3dof-out/tune-mpc"  # never reports/: only `arm3dof report` writes there
 
 
 def _print_human(doc: dict[str, Any]) -> None:
@@ -95,7 +95,9 @@ def _parser() -> ArgumentParser:
     )
     p.add_argument("--dt", type=positive_float, default=1e-3, help="integration step [s] (default 1e-3)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    p.add_argument(
+        "--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}, under the current folder)"
+    )
     p.add_argument("--json", action="store_true", help="print result.json on stdout instead of the table")
     return p
 
@@ -134,7 +136,8 @@ def _run(argv: list[str] | None) -> int:
         sys.stdout.write(files["result.json"].decode("utf-8"))
     else:
         _print_human(doc)
-        print(f"wrote {out / 'result.json'}, {out / 'report.md'}, {out / 'peak_torque.png'}")
+    wrote = f"wrote {out / 'result.json'}, {out / 'report.md'}, {out / 'peak_torque.png'}"
+    print(wrote, file=sys.stderr if args.json else sys.stdout)  # stdout stays one JSON document
     if doc["omega0"] is None:
         msg = doc["metrics"]["search"]["message"]
         print(f"{PROG}: no edge: {msg}", file=sys.stderr)

@@ -15,9 +15,11 @@ Examples::
     tune-pid --objective itae --kp-bounds 0 100 --torque-limit 30 --constraint reject
     tune-pid --max-overshoot 2 --max-settling 0.8   # stepinfo-like requirements, penalised
     tune-pid --disturbance noise --horizon 5        # one noise realisation for every run
-    arm3dof simulate --controller pid --gains reports/tune-pid/result.json
+    arm3dof simulate --controller pid --gains arm3dof-out/tune-pid/result.json
 
-Outputs, in ``--out`` (default ``reports/tune-pid``), written when the GA has finished and
+Outputs, in ``--out`` (default ``arm3dof-out/tune-pid`` under the current folder: every
+command writes into ``arm3dof-out/<command>`` unless told otherwise, and only
+``arm3dof report`` writes ``reports/``), written when the GA has finished and
 all at once (each file atomically, ``result.json`` last; Ctrl-C before that leaves the
 directory as it was):
 
@@ -58,7 +60,7 @@ from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, TunePIDResult, tune_
 __all__ = ["DEFAULT_OUT", "OUTPUT_FILES", "build_parser", "config_from_args", "main", "write_outputs"]
 
 PROG = "tune-pid"
-DEFAULT_OUT = "reports/tune-pid"
+DEFAULT_OUT = "arm3dof-out/tune-pid"  # never reports/: only `arm3dof report` writes there
 MODELS = ("thesis", "rigid_body")
 REFERENCES = ("step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
@@ -121,7 +123,12 @@ def build_parser() -> ArgumentParser:
     co.add_argument("--penalty-weight", type=positive_float, help="penalty per unit of violation, in C0 (default 10)")
     run = p.add_argument_group("run")
     run.add_argument("--workers", type=positive_int, help="threads of the batch simulator (default: all cores)")
-    run.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help=f"output directory (default {DEFAULT_OUT})")
+    run.add_argument(
+        "--out",
+        default=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"output directory (default {DEFAULT_OUT}, under the current folder)",
+    )
     run.add_argument("--quiet", action="store_true", help="print nothing but the final summary")
     return p
 
