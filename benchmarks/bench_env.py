@@ -5,8 +5,9 @@
 Prints env steps per second of
 
 * ``gym.make("Pendulum-v1")`` and ``gym.make("Arm3DOF-v0")`` (10 ms control, 1 ms physics,
-  so 10 RK4 steps per env step), both with ``gym.make``'s default wrappers (TimeLimit,
-  OrderEnforcing, PassiveEnvChecker), and their ratio (target: >= 1, i.e. at most
+  so 10 RK4 steps per env step), both with ``gym.make``'s default wrappers (TimeLimit for
+  Pendulum-v1, which Arm3DOF-v0 does not need as it truncates itself; OrderEnforcing,
+  PassiveEnvChecker), and their ratio (target: >= 1, i.e. at most
   Pendulum-v1's cost per step);
 * ``gym.make("Reacher-v5")``, Gymnasium's MuJoCo two-link arm (the closest arm in
   Gymnasium; 2 MuJoCo steps of 10 ms per env step), and the ratio Arm3DOF-v0 / Reacher-v5

@@ -60,10 +60,36 @@ def test_registered_by_string_entry_points():
     spec = gym.spec(ENV_ID)
     assert spec.entry_point == "arm3dof.envs.arm:Arm3DOFEnv"
     assert spec.vector_entry_point == "arm3dof.envs.vector:Arm3DOFVectorEnv"
-    assert spec.max_episode_steps == 500
+    assert spec.max_episode_steps is None  # the environment truncates itself after episode_seconds
     env = gym.make(ENV_ID)
     assert isinstance(env.unwrapped, Arm3DOFEnv)
-    assert isinstance(env, gym.wrappers.TimeLimit)
+    assert not isinstance(env, gym.wrappers.TimeLimit)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "steps"),
+    [
+        ({}, 500),
+        ({"episode_seconds": 10.0}, 1000),
+        ({"episode_seconds": 2.0, "control_period": 0.02}, 100),
+        ({"episode_seconds": 10.0, "max_episode_steps": 30}, 30),
+    ],
+)
+def test_episode_length_follows_episode_seconds(kwargs, steps):
+    env = gym.make(ENV_ID, **kwargs)
+    env.reset(seed=0)
+    ends = [env.step(np.zeros(3, np.float32))[3] for _ in range(steps)]
+    assert ends[-1] and not any(ends[:-1])
+
+
+@pytest.mark.parametrize("seconds", [5.0, 5.2])
+def test_payload_pulse_outside_the_episode_is_an_error(seconds):
+    with pytest.raises(ValueError, match=rf"5 <= t < 5.5 s.*episode_seconds={seconds:g} s"):
+        gym.make(ENV_ID, disturbance="both", episode_seconds=seconds)
+    with pytest.raises(ValueError, match="payload pulse"):
+        gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point", disturbance="payload")
+    env = gym.make(ENV_ID, disturbance="payload", episode_seconds=5.5)  # the pulse ends with the episode
+    assert env.unwrapped.max_episode_steps == 550
 
 
 def test_make_with_module_prefix_needs_no_import():
@@ -101,7 +127,7 @@ def test_class_docstring_has_gymnasium_sections():
     "kwargs",
     [
         {},
-        {"reference": "random", "disturbance": "both"},
+        {"reference": "random", "disturbance": "both", "episode_seconds": 10.0},
         {"model": "rigid_body", "reference": "sine", "action": "chi", "nominal_model": "thesis"},
     ],
 )
@@ -116,7 +142,7 @@ def test_gymnasium_check_env(kwargs):
 def test_sb3_check_env(wrap):
     from stable_baselines3.common.env_checker import check_env
 
-    env = gym.make(ENV_ID, reference="random", disturbance="both")
+    env = gym.make(ENV_ID, reference="random", disturbance="both", episode_seconds=10.0)
     if wrap:
         env = FeedbackLinearizationWrapper(env, nominal_model="rigid_body")
     with _Strict():
@@ -146,7 +172,7 @@ def _rollout(env, seed: int, actions: np.ndarray):
 
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_seeded_rollouts_are_bit_identical(seed):
-    kwargs = {"disturbance": "both", "reference": "random"}
+    kwargs = {"disturbance": "noise", "reference": "random"}
     actions = _actions(500, seed + 100)
     first = _rollout(gym.make(ENV_ID, **kwargs), seed, actions)
     second = _rollout(gym.make(ENV_ID, **kwargs), seed, actions)
@@ -167,7 +193,7 @@ def test_reset_without_seed_continues_the_generator():
 
 @pytest.mark.parametrize("how", ["pickle", "deepcopy"])
 def test_pickle_and_deepcopy_round_trip(how):
-    env = gym.make(ENV_ID, disturbance="both", reference="random", render_mode="rgb_array")
+    env = gym.make(ENV_ID, disturbance="noise", reference="random", render_mode="rgb_array")
     env.reset(seed=11)
     env.render()  # a live figure must not get in the way
     for a in _actions(20, 0):
@@ -255,7 +281,7 @@ def test_returned_data_not_aliased_between_steps():
 
 def test_reward_is_the_sum_of_its_terms():
     weights = {"tracking": 1.5, "tracking_abs": 0.3, "velocity": 0.02, "effort": 0.05}
-    env = gym.make(ENV_ID, reference="sine", disturbance="both", reward_weights=weights)
+    env = gym.make(ENV_ID, reference="sine", disturbance="noise", reward_weights=weights)
     env.reset(seed=0)
     seen = set()
     for a in _actions(300, 2):
@@ -342,8 +368,8 @@ def test_model_mismatch_in_the_wrapper_lets_the_arm_move():
 
 def test_wrapper_equals_the_chi_action_mode():
     plant, nominal = "thesis", arm3dof.ThesisModel(arm3dof.ArmParams(m3=0.6))
-    wrapped = FeedbackLinearizationWrapper(gym.make(ENV_ID, model=plant, disturbance="both"), nominal, chi_limit=80.0)
-    native = gym.make(ENV_ID, model=plant, disturbance="both", action="chi", nominal_model=nominal, chi_limit=80.0)
+    wrapped = FeedbackLinearizationWrapper(gym.make(ENV_ID, model=plant, disturbance="noise"), nominal, chi_limit=80.0)
+    native = gym.make(ENV_ID, model=plant, disturbance="noise", action="chi", nominal_model=nominal, chi_limit=80.0)
     assert _same(wrapped.reset(seed=4), native.reset(seed=4))
     for a in _actions(200, 5, scale=1.2):
         assert _same(wrapped.step(a), native.step(a))
@@ -382,9 +408,9 @@ class _OpenLoopSequence:
 def test_environment_equals_simulate_with_a_sampled_controller(model):
     actions = np.random.default_rng(1).uniform(-1.2, 1.2, (100, 3))
     result = arm3dof.simulate(
-        _OpenLoopSequence(np.clip(actions, -1, 1) * 40.0), plant=model, disturbance="both", seconds=1.0, seed=7
+        _OpenLoopSequence(np.clip(actions, -1, 1) * 40.0), plant=model, disturbance="noise", seconds=1.0, seed=7
     )
-    env = gym.make(ENV_ID, model=model, disturbance="both", episode_seconds=1.0, max_episode_steps=100)
+    env = gym.make(ENV_ID, model=model, disturbance="noise", episode_seconds=1.0, max_episode_steps=100)
     env.reset(seed=7)
     for k, a in enumerate(actions, start=1):
         _, _, _, truncated, info = env.step(a)
@@ -403,7 +429,7 @@ def _pd_policy(obs):
 
 @pytest.mark.parametrize("wrap", [False, True])
 def test_sampled_policy_in_simulate_reproduces_the_rollout(wrap):
-    kwargs = {"model": "thesis", "disturbance": "both", "episode_seconds": 1.0, "max_episode_steps": 100}
+    kwargs = {"model": "thesis", "disturbance": "noise", "episode_seconds": 1.0, "max_episode_steps": 100}
     env = gym.make(ENV_ID, **kwargs)
     if wrap:
         env = FeedbackLinearizationWrapper(env, nominal_model="rigid_body", chi_limit=60.0)
@@ -412,7 +438,7 @@ def test_sampled_policy_in_simulate_reproduces_the_rollout(wrap):
     for _ in range(100):
         obs, *_ = env.step(_pd_policy(obs))
         qs.append(env.unwrapped.q)
-    result = arm3dof.simulate(SampledPolicy(_pd_policy, env), plant="thesis", disturbance="both", seconds=1.0, seed=5)
+    result = arm3dof.simulate(SampledPolicy(_pd_policy, env), plant="thesis", disturbance="noise", seconds=1.0, seed=5)
     assert np.array_equal(np.array(qs), result.q[10::10])
 
 
@@ -559,7 +585,7 @@ def test_rendering_without_matplotlib_raises_a_clear_error(monkeypatch):
 
 @pytest.mark.parametrize("parallel", [False, True])
 def test_native_vector_env_equals_sync_vector_env(parallel):
-    kwargs = {"disturbance": "both", "reference": "random", "episode_seconds": 0.2, "max_episode_steps": 20}
+    kwargs = {"disturbance": "noise", "reference": "random", "episode_seconds": 0.2, "max_episode_steps": 20}
     n = 4
     native = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", parallel=parallel, **kwargs)
     sync = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="sync", **kwargs)
@@ -603,7 +629,7 @@ def test_sb3_vec_envs(tmp_path):
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
-    kwargs = {"disturbance": "both", "reference": "random"}
+    kwargs = {"disturbance": "noise", "reference": "random"}
     actions = _actions(30, 9).reshape(15, 2, 3)
     results = []
     for cls in (DummyVecEnv, SubprocVecEnv):

@@ -1,7 +1,10 @@
 """Gymnasium environments (registered by string entry point; importing this is cheap).
 
 * ``Arm3DOF-v0``: :class:`arm3dof.envs.arm.Arm3DOFEnv` (its docstring documents the
-  spaces, the reward and every argument), ``max_episode_steps=500`` (5 s of 10 ms steps).
+  spaces, the reward and every argument). Registered without ``max_episode_steps``: the
+  environment truncates itself after ``episode_seconds`` (500 steps of the default 5 s of
+  10 ms), so the episode length follows that argument (Gymnasium's ``TimeLimit`` is only
+  added when ``gym.make`` is given ``max_episode_steps``).
 * Native vector environment: :class:`arm3dof.envs.vector.Arm3DOFVectorEnv`, through
   ``gym.make_vec("Arm3DOF-v0", num_envs, vectorization_mode="vector_entry_point")``.
 * :class:`arm3dof.envs.wrappers.FeedbackLinearizationWrapper`: actions as the synthetic
@@ -18,7 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 ENV_ID = "Arm3DOF-v0"
-MAX_EPISODE_STEPS = 500  # the default episode: 5 s of 10 ms control steps
+MAX_EPISODE_STEPS = 500  # the default episode (5 s of 10 ms control steps); not registered, see register_envs
 
 _LAZY = {
     "Arm3DOFEnv": "arm3dof.envs.arm",
@@ -41,7 +44,8 @@ def register_envs() -> None:
         id=ENV_ID,
         entry_point="arm3dof.envs.arm:Arm3DOFEnv",
         vector_entry_point="arm3dof.envs.vector:Arm3DOFVectorEnv",
-        max_episode_steps=MAX_EPISODE_STEPS,
+        # No max_episode_steps: the env truncates itself after episode_seconds (a fixed
+        # TimeLimit of 500 would cut gym.make(..., episode_seconds=10) at 5 s).
     )
 
 

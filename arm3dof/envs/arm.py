@@ -183,12 +183,13 @@ class Arm3DOFEnv(gym.Env):
 
     * Termination: the state is not finite, a joint angle leaves [-Q, Q] or a joint rate
       leaves [-V, V] (`info["runaway"]`).
-    * Truncation: after ``episode_seconds`` (5 s, 500 steps). `gym.make` adds a
-      `TimeLimit` of the registered `max_episode_steps=500`; if you change
-      ``episode_seconds`` or ``control_period``, pass the matching `max_episode_steps`
-      to `gym.make` too. The environment also truncates by itself at the end of its
-      episode (its reference and disturbance tables end there), which is what the native
-      vector environment relies on.
+    * Truncation: after ``episode_seconds`` (5 s: 500 steps of 10 ms;
+      `gym.make("Arm3DOF-v0", episode_seconds=10)` truncates after 1000). The
+      environment truncates by itself at the end of its episode (its reference and
+      disturbance tables end there): `Arm3DOF-v0` is registered without
+      `max_episode_steps`, so `gym.make` adds no `TimeLimit` unless it is given one
+      (`max_episode_steps=N` can only shorten the episode). The native vector
+      environment relies on the same truncation.
 
     ## Arguments
 
@@ -206,8 +207,11 @@ class Arm3DOFEnv(gym.Env):
     * `model`: plant, `"thesis"` (default), `"rigid_body"` or an `arm3dof.model.ArmModel`.
     * `reference`: `"step"` (default, to `THESIS_TARGET`), `"random"`, `"ramp"`,
       `"sine"` (see `arm3dof.model.reference`), a `Reference` or a callable `r(t)`.
-    * `disturbance`: `"none"` (default), `"payload"` (8 N m on 5 <= t < 5.5 s: needs
-      `episode_seconds` > 5), `"noise"`, `"both"`, or a `Disturbance`.
+    * `disturbance`: `"none"` (default), `"payload"` (8 N m on 5 <= t < 5.5 s),
+      `"noise"`, `"both"`, or a `Disturbance`. A payload pulse must lie inside the
+      episode: one that ends after ``episode_seconds`` (e.g. `"both"` with the default
+      5 s) raises `ValueError` naming both times; it is not moved, since its timing is
+      the experiment's (thesis section 5.3). Use `episode_seconds=10` as the thesis does.
     * `dt`: integration step (1e-3 s); `control_period`: hold time of an action (1e-2 s,
       a whole number of `dt`); `episode_seconds`: episode length (5.0 s).
     * `torque_limit`: actuator limit in N m (default: the model's, 40).
@@ -276,6 +280,13 @@ class Arm3DOFEnv(gym.Env):
         if isinstance(disturbance, str) and disturbance not in DISTURBANCE_NAMES:
             raise ValueError(f"unknown disturbance {disturbance!r}; expected one of {list(DISTURBANCE_NAMES)}")
         self.disturbance = make_disturbance(disturbance)
+        pulse = self.disturbance.payload
+        if pulse is not None and (pulse.start < 0 or pulse.stop > self.episode_seconds * (1 + 1e-12)):
+            raise ValueError(
+                f"disturbance {self.disturbance.name!r}: the payload pulse acts on {pulse.start:g} <= t < {pulse.stop:g} s, "
+                f"outside the episode of episode_seconds={self.episode_seconds:g} s; give episode_seconds >= "
+                f"{pulse.stop:g} (the thesis uses 10) or a disturbance without the pulse ('noise')"
+            )
 
         n, n_phys = self.max_episode_steps, self.max_episode_steps * self.n_sub
         self._times = (np.arange(n + 1) * self.n_sub) * self.dt  # control instants, as simulate's k dt

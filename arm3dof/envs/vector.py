@@ -31,8 +31,9 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
 
     ``gym.make_vec("Arm3DOF-v0", num_envs=64, vectorization_mode="vector_entry_point",
     **kwargs)`` builds it; ``kwargs`` are those of :class:`Arm3DOFEnv` (``render_mode``
-    ``"rgb_array"`` only), and ``max_episode_steps`` (which ``make_vec`` passes from the
-    registration, 500) truncates episodes as ``TimeLimit`` does for a single environment.
+    ``"rgb_array"`` only); episodes end after ``episode_seconds``, as a single environment's,
+    and an optional ``max_episode_steps`` (``make_vec`` passes it when given) shortens them as
+    ``TimeLimit`` does for a single environment.
     ``parallel=True`` spreads the sub-environments over numba's threads: faster on idle
     cores, but on an oversubscribed machine numba's OpenMP layer can be many times slower
     than one thread (``OMP_WAIT_POLICY=passive`` avoids that), hence the serial default.
