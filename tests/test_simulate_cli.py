@@ -140,11 +140,12 @@ def test_dispatch_through_arm3dof_cli(capsys):
         (["--omega0", "abc"], "--omega0: not a number"),
         (["--controller", "lqr"], "invalid choice: 'lqr'"),
         (["--controller", "pid", "--omega0", "5"], "--omega0 applies to --controller mpc only"),
-        (["--kp", "1", "2", "3"], "--kp applies to --controller pid only"),
+        (["--controller", "mpc", "--kp", "1", "2", "3"], "--kp applies to --controller pid only"),
+        (["--omega0", "5", "--kp", "1", "2", "3"], "--kp applies to --controller pid only, not mpc"),
         (["--controller", "pid", "--kp", "1", "2"], "--kp: expected 3 arguments"),
         (["--controller", "pid", "--kp", "-1", "2", "3"], "must be non-negative"),
         (["--controller", "pid", "--gains", "/nonexistent/result.json"], "cannot read gains file"),
-        (["--torque", "1", "1", "1"], "--torque applies to --controller none only"),
+        (["--controller", "pid", "--torque", "1", "1", "1"], "--torque applies to --controller none only"),
         (["--model", "urdf"], "invalid choice: 'urdf'"),
         (["--plant", "pinocchio"], "invalid choice: 'pinocchio'"),
         (["--reference", "square"], "invalid choice: 'square'"),
@@ -200,3 +201,21 @@ def test_nan_written_as_null(capsys):
     doc = run_json(capsys, "--reference", "ramp", "--seconds", "1")
     assert doc["joints"][1]["settling_time"] is None
     assert math.isfinite(doc["iae"])
+
+
+def test_options_of_one_law_imply_its_controller(tmp_path, capsys):
+    gains = {"kp": [50.123456789, 51.0, 52.0], "ki": [0.5, 0.25, 0.125], "kd": [9.87654321, 9.0, 8.0]}
+    path = tmp_path / "result.json"
+    path.write_text(json.dumps({"gains": gains}))
+    assert simulate.main(["--gains", str(path), "--seconds", "0.1"]) == 0  # no --controller pid needed
+    first = capsys.readouterr().out.splitlines()[0]
+    assert first.startswith("PID kp=[50.1235, 51.0, 52.0] ki=[0.5, 0.25, 0.125] kd=[9.8765, 9.0, 8.0];"), first
+    for argv, kind in (
+        (["--kp", "1", "2", "3"], "pid"),
+        (["--torque", "1", "1", "1"], "none"),
+        (["--mpc-horizon", "10"], "cmpc"),
+        (["--omega0", "8"], "mpc"),
+        ([], "mpc"),
+    ):
+        doc = run_json(capsys, *argv, "--seconds", "0.05")
+        assert doc["run"]["controller"]["kind"] == kind, argv

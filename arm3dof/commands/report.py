@@ -29,13 +29,21 @@ PROG = "arm3dof report"
 
 
 def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(
+        prog=PROG,
+        description="Regenerate the reports/ folder from one command, or check (--check) that its numbers still "
+        "come out.",
+    )
     p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
     p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
     p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
     p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
     p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument(
+        "--quiet",
+        action="store_true",
+        help="print no per-section progress nor the final line (--check still prints its differences and their count)",
+    )
     return p
 
 

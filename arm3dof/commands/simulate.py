@@ -40,6 +40,7 @@ from arm3dof.commands._cli import (
 
 PROG = "arm3dof simulate"
 REFERENCES = ("step", "ramp", "sine", "custom")
+CONTROLLERS = ("mpc", "pid", "none", "cmpc")
 MODELS = ("thesis", "rigid_body")
 DISTURBANCES = ("none", "payload", "noise", "both")
 DEFAULT_OUT = "arm3dof-out/simulate"  # of a bare --out; never reports/: only `arm3dof report` writes there
@@ -51,7 +52,10 @@ def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
     c = p.add_argument_group("controller")
     c.add_argument(
-        "--controller", choices=("mpc", "pid", "none", "cmpc"), default="mpc", help="control law (default mpc)"
+        "--controller",
+        choices=CONTROLLERS,
+        help="control law (default mpc, or the law whose options are given: --gains, --kp, --ki, --kd, "
+        "--integrator-limit imply pid, --torque none, --mpc-horizon, --control-period cmpc)",
     )
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
@@ -73,8 +77,20 @@ def build_parser() -> ArgumentParser:
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
-    e.add_argument("--reference", choices=REFERENCES, default="step", help="test signal (default step)")
-    e.add_argument("--target", type=finite_float, nargs=3, metavar=("Q1", "Q2", "Q3"), help="step target [rad]")
+    e.add_argument(
+        "--reference",
+        choices=REFERENCES,
+        default="step",
+        help="test signal (default step: the thesis's, from rest at 0 to (pi/2, -pi/6, -pi/4) rad; ramp, sine: "
+        "thesis Figs. 5.20, 5.21; custom: a step from rest at 0 to --target, which it needs)",
+    )
+    e.add_argument(
+        "--target",
+        type=finite_float,
+        nargs=3,
+        metavar=("Q1", "Q2", "Q3"),
+        help="step target [rad] of --reference custom (or step)",
+    )
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
     e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
     e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
@@ -102,8 +118,12 @@ def _controller(args):
         ("mpc", ("omega0", "xi")),
         ("pid", ("kp", "ki", "kd", "gains", "integrator_limit")),
         ("cmpc", ("mpc_horizon", "control_period")),
+        ("none", ("torque",)),
     )
-    for kind, names in kinds:
+    if args.controller is None:  # the law whose options are given (--gains FILE alone means pid), else mpc
+        implied = [kind for kind, names in kinds if given(*names)]
+        args.controller = implied[0] if len(implied) == 1 else "mpc"
+    for kind, names in kinds[:3]:
         wrong = given(*names)
         if args.controller != kind and wrong:
             verb = "applies" if len(wrong) == 1 else "apply"
@@ -208,7 +228,7 @@ def _summary(doc: dict[str, Any]) -> str:
     elif ctrl["kind"] == "cmpc":
         what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
     elif ctrl["kind"] == "pid":
-        what = f"PID kp={ctrl['kp']} ki={ctrl['ki']} kd={ctrl['kd']}"
+        what = "PID " + " ".join(f"{g}={[round(v, 4) for v in ctrl[g]]}" for g in ("kp", "ki", "kd"))
     else:
         what = f"open loop, torque {ctrl['torque']} N m"
     lines = [
@@ -229,7 +249,8 @@ def _summary(doc: dict[str, Any]) -> str:
     lines += [
         "",
         f"IAE {_fmt(doc['iae'])}  ISE {_fmt(doc['ise'])}  ITAE {_fmt(doc['itae'])}  "
-        f"saturated {100 * doc['saturated_fraction']:.2f} % of samples" + ("  DIVERGED" if doc["diverged"] else ""),
+        f"commanded > limit {100 * doc['saturated_fraction']:.2f} %, at limit {100 * doc['time_at_limit_fraction']:.2f} %"
+        " of samples" + ("  DIVERGED" if doc["diverged"] else ""),
     ]
     return "\n".join(lines)
 

@@ -77,7 +77,11 @@ def _grid(text: str) -> list[float]:
 
 
 def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(
+        prog=PROG,
+        description="Search the MPC law's natural frequency omega0 under a torque bound: the Table 4.1 sweep and "
+        "the largest omega0 whose torques stay within the bound (--budget).",
+    )
     p.add_argument("--xi", type=float, default=0.74, help="damping ratio, >= 1/sqrt(2) (default 0.74)")
     p.add_argument("--torque-limit", type=positive_float, default=40.0, help="plant torque limit [N m] (default 40)")
     p.add_argument("--budget", default="limit", help="limit | pidga | FILE (a tune-pid result.json); default limit")
@@ -87,9 +91,18 @@ def _parser() -> ArgumentParser:
         default=None,
         help=f"omega0 values of the sweep [rad/s] (space or comma separated; default {' '.join(f'{g:g}' for g in DEFAULT_GRID)})",
     )
-    p.add_argument("--model", choices=sorted(MODEL_NAMES), default="thesis", help="plant and nominal model")
-    p.add_argument("--reference", choices=("step", "ramp", "sine"), default="step")
-    p.add_argument("--disturbance", choices=list(DISTURBANCE_NAMES), default="none")
+    p.add_argument(
+        "--model", choices=sorted(MODEL_NAMES), default="thesis", help="plant and nominal model (default thesis)"
+    )
+    p.add_argument(
+        "--reference",
+        choices=("step", "ramp", "sine"),
+        default="step",
+        help="test signal of the sweep (default step, the thesis's; ramp, sine: thesis Figs. 5.20, 5.21)",
+    )
+    p.add_argument(
+        "--disturbance", choices=list(DISTURBANCE_NAMES), default="none", help="thesis section 5.3 (default none)"
+    )
     p.add_argument(
         "--horizon", type=positive_float, default=None, help="simulated time [s] (default: the experiment's)"
     )
