@@ -87,6 +87,21 @@ def tiny_policy(tmp_path_factory) -> Path:
     return _train(tmp_path_factory.mktemp("rl"), "ppo", "--seed", "3")
 
 
+def test_short_run_prints_no_nan_and_its_bar_stops_at_the_request(tmp_path, capsys, monkeypatch):
+    # PPO collects whole rollouts (2 envs x 64 steps): 200 requested steps run 256, and no
+    # 500-step episode finishes, so there is no training return to print yet.
+    import sys
+
+    monkeypatch.setattr(sys.stderr, "isatty", lambda: True)  # the progress bar is drawn on a terminal only
+    argv = ["--config", str(_tiny_config(tmp_path)), "--timesteps", "200", "--out", str(tmp_path / "run")]
+    assert train_cmd.main([*argv, "--eval-episodes", "0", "--eval-freq", "128"]) == 0
+    captured = capsys.readouterr()
+    printed = captured.out.replace(str(tmp_path), "TMP")  # the test's folder name has "nan" in it
+    assert "nan" not in printed.lower() and "return         -" in printed, printed
+    assert "200/200" in captured.err and "256/200" not in captured.err, captured.err
+    assert "done: 256 steps" in captured.out
+
+
 # --------------------------------------------------------------------------- config files
 
 

@@ -12,6 +12,7 @@ machine gives the same parameters (:func:`parameters_sha256`). The files a run w
 from __future__ import annotations
 
 import hashlib
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -137,6 +138,13 @@ def evaluate_during_training(controller: PolicyController, config: TrainConfig) 
     }
 
 
+def _shown(value: float | None, spec: str) -> str:
+    """``value`` formatted with ``spec``, or ``-`` (as wide) when there is none or it is not finite."""
+    if value is None or not math.isfinite(value):
+        return f"{'-':>{spec.split('.')[0] or 1}}"
+    return format(value, spec)
+
+
 def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -161,8 +169,8 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
                 ep = info.get("episode")
                 if ep is not None:
                     self.episodes.append((self.num_timesteps, len(self.episodes) + 1, float(ep["r"]), int(ep["l"])))
-            if self.bar is not None:
-                self.bar.update(self.num_timesteps - self.bar.n)
+            if self.bar is not None:  # SB3 finishes its last rollout past the request: the bar stops at 100 %
+                self.bar.update(min(self.num_timesteps, config.timesteps) - self.bar.n)
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += config.eval_every
                 self.evaluate()
@@ -178,10 +186,12 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
             row = {"timesteps": self.num_timesteps, **evaluate_during_training(controller, config)}
             self.evaluations.append(row)
             recent = [e[2] for e in self.episodes[-20:]]
-            text = (
-                f"{self.num_timesteps:>9d} steps  return {np.mean(recent) if recent else float('nan'):9.2f}  "
-                f"step IAE {row['step_iae']:.4f} |e(T)| <= {max(abs(v) for v in row['step_final_error']):.4f}  "
-                f"random IAE {row['random_iae_mean']:.3f} |e(T)| {row['random_final_error_max_mean']:.4f}"
+            text = (  # "-" where nothing is measured yet (no finished episode, no random pairs)
+                f"{self.num_timesteps:>9d} steps  return {_shown(np.mean(recent) if recent else None, '9.2f')}  "
+                f"step IAE {_shown(row['step_iae'], '.4f')} |e(T)| <= "
+                f"{_shown(max(abs(v) for v in row['step_final_error']), '.4f')}  "
+                f"random IAE {_shown(row['random_iae_mean'], '.3f')} |e(T)| "
+                f"{_shown(row['random_final_error_max_mean'], '.4f')}"
             )
             if self.bar is not None:
                 self.bar.write(text)

@@ -232,7 +232,8 @@ def _run(argv: list[str] | None) -> int:
         raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     final = record["evaluations"][-1]
     log(
-        f"done in {record['wall_seconds']:.1f} s; thesis step: IAE {final['step_iae']:.4f}, final error "
+        f"done: {record['timesteps_done']} steps (the last rollout completed) in {record['wall_seconds']:.1f} s; "
+        f"thesis step: IAE {final['step_iae']:.4f}, final error "
         f"{[round(v, 4) for v in final['step_final_error']]} rad; parameters sha256 {record['parameters_sha256'][:16]}"
     )
     log(f"wrote {', '.join(p.name for p in written)} in {out}")
