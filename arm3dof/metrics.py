@@ -8,7 +8,7 @@
       "iae", "ise", "itae",
       "torque": {"start", "min", "max", "peak", "amplitude", "rms"}   (each a list of 3),
       "chi_start", "final_error", "max_abs_error"                    (each a list of 3),
-      "saturated_fraction", "diverged",
+      "saturated_fraction", "time_at_limit_fraction", "diverged",
       "qp_failures"                       (only for a controller that reports them, e.g. cmpc)
     }
 
@@ -32,8 +32,14 @@ NaN into ``null``.
 IAE, ISE, ITAE are trapezoid integrals over the run of sum_j |e_j|, sum_j e_j^2 and
 t sum_j |e_j| (eq. 4.31; the thesis's GA fitness is the IAE), with e = r - q; they equal
 :class:`arm3dof.simulation.BatchResult`'s ``iae``, ``ise``, ``itae`` of the same run.
-Torque statistics are of the *applied* (saturated) torque; ``saturated_fraction`` is the
-share of samples at which any commanded |tau_i| exceeds the limit.
+Torque statistics are of the *applied* (saturated) torque. Two shares of the samples
+measure the limit, as fractions in [0, 1] (commands print them as percentages):
+
+* ``saturated_fraction``: any *commanded* |tau_i| exceeds the limit (the plant clips it);
+* ``time_at_limit_fraction``: any *applied* |tau_i| is at the limit, i.e.
+  ``|tau_i| >= limit * (1 - AT_LIMIT_RTOL)`` with ``AT_LIMIT_RTOL = 1e-6`` (40 uN m at
+  40 N m). A bang-bang law commanding exactly +-limit is at the limit all the time while
+  its commanded excess is 0; a law that saturates is at the limit whenever it exceeds it.
 """
 
 from __future__ import annotations
@@ -46,12 +52,15 @@ import numpy as np
 
 from arm3dof.simulation import SimulationResult
 
-__all__ = ["JOINT_KEYS", "TORQUE_KEYS", "compute_metrics", "is_step", "step_metrics", "torque_metrics"]
+__all__ = ["AT_LIMIT_RTOL", "JOINT_KEYS", "TORQUE_KEYS", "compute_metrics", "is_step", "step_metrics", "torque_metrics"]
 
 #: per-joint keys of the ``joints`` entries that ``simulate --json`` promises
 JOINT_KEYS = ("rise_time", "settling_time", "overshoot", "peak", "steady_state_error")
 #: keys of the ``torque`` entry (each a list of three values, one per joint)
 TORQUE_KEYS = ("start", "min", "max", "peak", "amplitude", "rms")
+
+#: relative tolerance of ``time_at_limit_fraction``: |tau_i| >= limit * (1 - AT_LIMIT_RTOL) is at the limit
+AT_LIMIT_RTOL = 1e-6
 
 _NAN = float("nan")
 
@@ -214,6 +223,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
     limit = float(result.torque_limit)
     cmd = np.asarray(result.tau_command, dtype=np.float64)
     saturated = np.any(np.abs(cmd) > limit, axis=1)
+    at_limit = np.any(np.abs(np.asarray(result.tau, dtype=np.float64)) >= limit * (1 - AT_LIMIT_RTOL), axis=1)
     doc = {
         "joints": joints,
         "iae": iae,
@@ -222,6 +232,7 @@ def compute_metrics(result: SimulationResult) -> dict[str, Any]:
         "torque": torque_metrics(result.tau),
         "chi_start": np.asarray(result.chi[0], dtype=np.float64).tolist(),
         "saturated_fraction": float(np.count_nonzero(saturated)) / len(t),
+        "time_at_limit_fraction": float(np.count_nonzero(at_limit)) / len(t),
         "final_error": e[-1].tolist(),
         "max_abs_error": np.nanmax(np.abs(e), axis=0).tolist() if np.isfinite(e).any() else [_NAN] * 3,
         "torque_limit": limit,

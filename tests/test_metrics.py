@@ -163,6 +163,19 @@ def test_metrics_equal_batch_kernel(controller, disturbance):
     np.testing.assert_allclose(m["final_error"], batch.final_error[0], rtol=1e-12, atol=1e-15)
 
 
+def test_commanded_excess_and_time_at_the_limit_are_both_reported():
+    # A bang-bang law at exactly +-40 N m commands no excess but sits at the limit all the time.
+    from arm3dof import simulate
+
+    bang = compute_metrics(simulate(OpenLoop(torque=(40.0, -40.0, 0.0)), seconds=0.2))
+    assert bang["saturated_fraction"] == 0.0 and bang["time_at_limit_fraction"] == 1.0
+    inside = compute_metrics(simulate(OpenLoop(torque=(39.9, -39.9, 0.0)), seconds=0.2))
+    assert inside["saturated_fraction"] == 0.0 and inside["time_at_limit_fraction"] == 0.0
+    # Saturating: the plant clips every excess command to the limit, so it is at the limit at least as often.
+    sat = compute_metrics(run_experiment(MPCController(omega0=15.0), "step", seconds=1.0))
+    assert 0.0 < sat["saturated_fraction"] <= sat["time_at_limit_fraction"] < 1.0
+
+
 def test_torque_metrics_definitions():
     tau = np.array([[1.0, -2.0, 0.0], [3.0, 1.0, -5.0], [-4.0, 0.5, 2.0]])
     tm = torque_metrics(tau)

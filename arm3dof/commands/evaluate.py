@@ -113,7 +113,8 @@ def _summary(doc: dict[str, Any], policy: str) -> str:
                 f"{_fmt(m['torque']['min'][j]):>10}{_fmt(m['torque']['max'][j]):>10}"
             )
         lines.append(
-            f"{'':<12}IAE {_fmt(m['iae'])}  ISE {_fmt(m['ise'])}  saturated {100 * m['saturated_fraction']:.1f} %"
+            f"{'':<12}IAE {_fmt(m['iae'])}  ISE {_fmt(m['ise'])}  commanded > limit "
+            f"{100 * m['saturated_fraction']:.2f} %, at limit {100 * m['time_at_limit_fraction']:.2f} % of samples"
             + ("  DIVERGED" if m["diverged"] else "")
         )
     return "\n".join(lines)

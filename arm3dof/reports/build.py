@@ -136,8 +136,14 @@ COMPARE_KEYS = (
     ("iae", "IAE [rad s]"),
     ("peak_torque", "peak |tau| [N m]"),
     ("rms_torque", "mean RMS tau [N m]"),
-    ("saturated_fraction", "saturated"),
+    ("saturated_fraction", "commanded > limit [%]"),
+    ("time_at_limit_fraction", "at limit [%]"),
 )
+_PERCENT = {"saturated_fraction", "time_at_limit_fraction"}  # fractions in results.json, percentages in text
+
+
+def _shown(key: str, value: float) -> str:
+    return fmt(100 * value if key in _PERCENT else value)
 
 
 def _summary(m: dict) -> dict[str, float]:
@@ -153,6 +159,7 @@ def _summary(m: dict) -> dict[str, float]:
         "peak_torque": max(abs(v) for v in m["torque"]["peak"]),
         "rms_torque": sum(m["torque"]["rms"]) / 3.0,
         "saturated_fraction": m["saturated_fraction"],
+        "time_at_limit_fraction": m["time_at_limit_fraction"],
     }
 
 
@@ -179,7 +186,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
             m = compute_metrics(run)
             s = _summary(m)
             results[exp_name][name] = {"summary": s, "metrics": m}
-            rows.append([name] + [fmt(s[k]) for k, _ in COMPARE_KEYS])
+            rows.append([name] + [_shown(k, s[k]) for k, _ in COMPARE_KEYS])
         parts.append(f"## {exp_name}\n\n" + md_table(["controller"] + [lab for _, lab in COMPARE_KEYS], rows) + "\n")
     # "MPC outperforms PIDGA", metric by metric (lower is better for all of them)
     verdict_rows = []
@@ -198,8 +205,8 @@ def section_comparison(out: Path, ctx: dict) -> dict:
                         exp_name,
                         ref_name,
                         lab,
-                        fmt(a[k]),
-                        fmt(b[k]),
+                        _shown(k, a[k]),
+                        _shown(k, b[k]),
                         "yes" if holds else ("tie" if holds is None else "no"),
                     ]
                 )
@@ -252,7 +259,7 @@ def section_rl(out: Path, ctx: dict) -> dict:
             results[label][exp_name] = m
             s_ = _summary(m)
             final = max(abs(j["steady_state_error"]) for j in m["joints"])
-            rows.append([exp_name] + [fmt(s_[k]) for k, _ in COMPARE_KEYS] + [fmt(final)])
+            rows.append([exp_name] + [_shown(k, s_[k]) for k, _ in COMPARE_KEYS] + [fmt(final)])
         parts.append(
             f"## {label}\n\n"
             + md_table(["experiment"] + [lab for _, lab in COMPARE_KEYS] + ["max |e(T)| [rad]"], rows)
@@ -304,7 +311,7 @@ def section_index(out: Path, ctx: dict) -> dict:
             "\n| step | " + " | ".join(lab for _, lab in COMPARE_KEYS) + " |\n|---|" + "---|" * len(COMPARE_KEYS) + "\n"
         )
         for name, r in comp["step"].items():
-            lines.append(f"| {name} | " + " | ".join(fmt(r["summary"][k]) for k, _ in COMPARE_KEYS) + " |\n")
+            lines.append(f"| {name} | " + " | ".join(_shown(k, r["summary"][k]) for k, _ in COMPARE_KEYS) + " |\n")
     atomic_write_text(root / "README.md", "".join(lines))
     return {}
 

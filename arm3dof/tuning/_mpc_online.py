@@ -32,7 +32,7 @@ def _figures(result) -> dict[str, Any]:
         "overshoot_max": max(j["overshoot"] for j in m["joints"]),
         "iae": m["iae"],
         "peak_torque": [float(v) for v in tau.max(axis=0)],
-        "time_at_limit_fraction": float(np.mean(np.any(tau >= limit * (1 - 1e-6), axis=1))),
+        "time_at_limit_fraction": m["time_at_limit_fraction"],
         "mean_abs_torque_over_limit": float(tau.mean() / limit),
         "final_error_max": max(abs(v) for v in m["final_error"]),
         "saturated_fraction": m["saturated_fraction"],

@@ -206,7 +206,12 @@ def _report(doc: dict[str, Any], table41: list[dict[str, Any]]) -> str:
                 f"| {j + 1} | {_fmt(jm['rise_time'])} | {_fmt(jm['settling_time'])} | {_fmt(jm['overshoot'], 3)} | "
                 f"{jm['steady_state_error']:.2e} | {pk:.4f} |"
             )
-        out += ["", f"IAE = {m['iae']:.4f}; saturated fraction = {m['saturated_fraction']:.4f}.", ""]
+        out += [
+            "",
+            f"IAE = {m['iae']:.4f}; commanded torque beyond the limit {100 * m['saturated_fraction']:.2f} % and "
+            f"applied torque at the limit {100 * m['time_at_limit_fraction']:.2f} % of the samples.",
+            "",
+        ]
     if cfg["budget"] == "pidga":
         out += [*_why_not_7_5(doc), ""]
     elif _start_edge_line(doc):

@@ -153,9 +153,11 @@ def _metrics_table(m_tuned: dict, m_thesis: dict) -> str:
             ]
         )
     rows.append(["IAE", "all", m_tuned["iae"], m_thesis["iae"], TV.PIDGA_FITNESS])
-    rows.append(
-        ["saturated samples [%]", "all", 100 * m_tuned["saturated_fraction"], 100 * m_thesis["saturated_fraction"], "-"]
-    )
+    for key, label in (
+        ("saturated_fraction", "commanded > limit [% of samples]"),
+        ("time_at_limit_fraction", "applied at limit [% of samples]"),
+    ):
+        rows.append([label, "all", 100 * m_tuned[key], 100 * m_thesis[key], "-"])
     header = ["metric", "joint", "tuned gains (ours)", "Table 5.1 gains (ours)", "thesis (Tables 5.1, 5.3-5.9)"]
     return md_table(header, rows)
 
