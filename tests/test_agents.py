@@ -102,6 +102,17 @@ def test_short_run_prints_no_nan_and_its_bar_stops_at_the_request(tmp_path, caps
     assert "done: 256 steps" in captured.out
 
 
+def test_environment_default_reward_is_the_one_train_rl_uses():
+    from dataclasses import asdict
+
+    from arm3dof.envs import RewardWeights
+
+    env = gym.make("Arm3DOF-v0")
+    assert env.unwrapped.reward_weights == RewardWeights()
+    assert asdict(RewardWeights()) == {**asdict(RewardWeights()), **DEFAULT_REWARD}  # same weights where given
+    assert RewardWeights(**DEFAULT_REWARD) == RewardWeights()  # and nothing else differs (termination 10)
+
+
 # --------------------------------------------------------------------------- config files
 
 

@@ -41,10 +41,11 @@ __all__ = [
     "train",
 ]
 
-#: reward weights of ``train-rl`` (``--reward NAME=VALUE`` overrides one): the per-step IAE
-#: of eq. 4.31 (the thesis's PIDGA fitness) and a small effort term; the environment's own
-#: default, a squared error, gives almost no gradient near the target and left final errors of
-#: ~0.07 rad after 1M PPO steps, against ~0.002 rad with this one (reports/rl/README.md).
+#: reward weights of ``train-rl`` (``--reward NAME=VALUE`` overrides one), also the
+#: environment's defaults (``RewardWeights()``, termination 10): the per-step IAE of eq. 4.31
+#: (the thesis's PIDGA fitness) and a small effort term; a squared error (``tracking``) gives
+#: almost no gradient near the target and left final errors of ~0.07 rad after 1M PPO steps,
+#: against ~0.002 rad with this one (reports/rl/README.md).
 DEFAULT_REWARD = {"tracking": 0.0, "tracking_abs": 1.0, "velocity": 0.0, "effort": 0.01}
 #: seed of the fixed random start/target pairs of the periodic evaluation
 EVAL_RANDOM_SEED = 20220

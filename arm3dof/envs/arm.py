@@ -42,11 +42,19 @@ _OPTION_KEYS = ("q0", "qd0", "target")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the reward terms of :class:`Arm3DOFEnv` (all non-negative)."""
+    """Weights of the reward terms of :class:`Arm3DOFEnv` (all non-negative).
 
-    tracking: float = 1.0  #: [1/rad^2] on sum_i (r_i - q_i)^2 (ISE-like)
-    tracking_abs: float = 0.0  #: [1/rad] on sum_i |r_i - q_i| (IAE-like, eq. 4.31)
-    velocity: float = 0.01  #: [s^2/rad^2] on sum_i (rd_i - qd_i)^2
+    The defaults are ``arm3dof train-rl``'s (:data:`arm3dof.agents.train.DEFAULT_REWARD`):
+    the per-step IAE of eq. 4.31 and a small effort term, so that an agent trained on
+    ``gym.make("Arm3DOF-v0")`` directly (Stable-Baselines3, rl-zoo3) optimises the same
+    objective. The squared error (``tracking``) gives almost no gradient near the target:
+    with it PPO left ~0.07 rad final errors after 1M steps, against ~0.002 rad
+    (reports/rl/README.md).
+    """
+
+    tracking: float = 0.0  #: [1/rad^2] on sum_i (r_i - q_i)^2 (ISE-like)
+    tracking_abs: float = 1.0  #: [1/rad] on sum_i |r_i - q_i| (IAE-like, eq. 4.31)
+    velocity: float = 0.0  #: [s^2/rad^2] on sum_i (rd_i - qd_i)^2
     effort: float = 0.01  #: on sum_i (tau_i / torque_limit)^2, applied torque
     termination: float = 10.0  #: per control step left in the episode, on a runaway
 
@@ -162,8 +170,9 @@ class Arm3DOFEnv(gym.Env):
 
     where `n_left` counts the control steps from this one to the end of the episode
     (so that running away never pays better than staying). The defaults are
-    `RewardWeights(tracking=1, tracking_abs=0, velocity=0.01, effort=0.01,
-    termination=10)`. `info` holds each term (`reward_tracking`, `reward_tracking_abs`,
+    `RewardWeights(tracking=0, tracking_abs=1, velocity=0, effort=0.01,
+    termination=10)`, the reward `arm3dof train-rl` trains with: an IAE-like per-step
+    error (eq. 4.31) and a small effort term. `info` holds each term (`reward_tracking`, `reward_tracking_abs`,
     `reward_velocity`, `reward_effort`, `reward_termination`, in that order; their sum
     is the reward exactly) and `tau` (applied torque, N m), `disturbance` (disturbance
     torque averaged over the control period, N m), `ee_position` (end-effector x, y, z,
@@ -233,7 +242,9 @@ class Arm3DOFEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. Before the first release (0.1.0) its default reward changed
+      from `tracking=1, velocity=0.01` to `tracking_abs=1` (train-rl's, which trains well);
+      the shipped policies were trained with explicit weights (their `config.json`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
