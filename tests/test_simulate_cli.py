@@ -98,12 +98,18 @@ def test_out_writes_csv_plots_and_metrics(tmp_path, capsys):
     rc = simulate.main(["--json", "--seconds", "1", "--out", str(out)])
     printed = json.loads(capsys.readouterr().out)
     assert rc == 0
-    assert sorted(p.name for p in out.iterdir()) == ["joints.png", "metrics.json", "torque.png", "trajectory.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "errors.png",
+        "joints.png",
+        "metrics.json",
+        "torques.png",
+        "trajectory.csv",
+    ]
     assert json.loads((out / "metrics.json").read_text()) == printed
     lines = (out / "trajectory.csv").read_text().splitlines()
     assert lines[0].startswith("t,q_1,q_2,q_3,") and "tau_3" in lines[0]
     assert len(lines) == 1 + 1001
-    for png in ("joints.png", "torque.png"):
+    for png in ("joints.png", "errors.png", "torques.png"):
         assert (out / png).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary left
 

@@ -25,8 +25,8 @@ name             run                                                     horizon
 The JSON document maps each experiment's name to the document ``arm3dof simulate --json``
 prints for that run (:func:`arm3dof.metrics.compute_metrics` plus its ``run`` settings);
 ``--out DIR`` (a bare ``--out``: ``arm3dof-out/evaluate`` under the current folder)
-writes it as ``metrics.json`` with ``<experiment>_joints.png`` and
-``<experiment>_torque.png``. Bad input (a missing policy file, unknown names) exits with
+writes it as ``metrics.json`` with ``<experiment>_joints.png``, ``<experiment>_errors.png``
+and ``<experiment>_torques.png``. Bad input (a missing policy file, unknown names) exits with
 code 2 and one line on stderr; a run that diverges still reports, and exits with code 1.
 """
 

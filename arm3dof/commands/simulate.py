@@ -13,7 +13,8 @@ Examples::
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
 under the current folder; nothing is written without it) writes ``trajectory.csv``,
-``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
+``metrics.json`` (the same document), ``joints.png``, ``errors.png`` and ``torques.png``, each
+atomically.
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
 written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
 """
@@ -164,34 +165,49 @@ def _experiment(args) -> tuple[str, Any]:
 
 
 def plot_result(result, title: str = "") -> dict[str, bytes]:
-    """PNG images of a run: ``joints.png`` (q and r) and ``torque.png`` (applied, commanded)."""
+    """PNG images of a run: ``joints.png`` (q and r), ``errors.png`` (r - q) and ``torques.png``.
+
+    ``torques.png`` shows the applied and the commanded torque, the +-limit lines (labelled)
+    and the disturbance torque when there is one. The names are ``tune-pid``'s. The title
+    is wrapped to the figure's width rather than clipped.
+    """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     images = {}
     t = result.t
     lim = result.torque_limit
+    error = result.reference - result.q
+    disturbed = bool(np.any(result.disturbance != 0.0))
     panels = (
-        ("joints.png", "joint angle [rad]", (("q", "q", "-"), ("reference", "r", "--"))),
-        ("torque.png", "torque [N m]", (("tau", "applied", "-"), ("tau_command", "commanded", ":"))),
+        ("joints.png", "angle [rad]", ((result.q, "q", "-"), (result.reference, "r", "--"))),
+        ("errors.png", "error r - q [rad]", ((error, "r - q", "-"),)),
+        (
+            "torques.png",
+            "torque [N m]",
+            ((result.tau, "applied", "-"), (result.tau_command, "commanded", ":"))
+            + (((result.disturbance, "disturbance", "-."),) if disturbed else ()),
+        ),
     )
     for name, ylabel, series in panels:
-        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5), layout="constrained")
         for j, ax in enumerate(axes):
-            for attr, label, style in series:
-                ax.plot(t, getattr(result, attr)[:, j], style, lw=1.2, label=label)
-            if name == "torque.png":
-                for s in (-1, 1):
-                    ax.axhline(s * lim, color="0.6", lw=0.8, ls="--")
+            for values, label, style in series:
+                ax.plot(t, values[:, j], style, lw=1.2, label=label)
+            if name == "torques.png":
+                ax.axhline(lim, color="0.5", lw=0.8, ls="--", label=f"+-{lim:g} N m limit")
+                ax.axhline(-lim, color="0.5", lw=0.8, ls="--")
             ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
             ax.grid(True, alpha=0.3)
-        axes[0].legend(loc="best", fontsize="small")
+        axes[0].legend(loc="best", fontsize="small", ncol=len(axes[0].get_legend_handles_labels()[1]))
         axes[-1].set_xlabel("t [s]")
         if title:
-            axes[0].set_title(title, fontsize="small")
-        fig.tight_layout()
+            fig.suptitle(textwrap.fill(title, 90), fontsize="small")
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
         plt.close(fig)
@@ -308,7 +324,7 @@ def _run(argv: list[str] | None) -> int:
     else:
         print(_summary(doc))
     if out is not None:  # on stderr under --json, so that stdout stays one JSON document
-        wrote = f"wrote {out}/trajectory.csv, joints.png, torque.png, metrics.json"
+        wrote = f"wrote {out}/trajectory.csv, joints.png, errors.png, torques.png, metrics.json"
         print(wrote if args.json else f"\n{wrote}", file=sys.stderr if args.json else sys.stdout)
     return 1 if result.diverged else 0
 
