@@ -164,7 +164,7 @@ def test_simulate_command(capsys, tmp_path):
         (["--controller", "cmpc", "--mpc-horizon", "0"], "--mpc-horizon.*'0'"),
         (["--controller", "cmpc", "--control-period", "0.0105"], "--control-period 0.0105"),
         (["--controller", "cmpc", "--omega0", "9"], "--omega0 applies"),
-        (["--mpc-horizon", "10"], "--mpc-horizon applies"),
+        (["--controller", "mpc", "--mpc-horizon", "10"], "--mpc-horizon applies"),
     ],
 )
 def test_simulate_command_bad_values_exit_2_before_work(capsys, tmp_path, argv, match):
