@@ -12,6 +12,7 @@ machine gives the same parameters (:func:`parameters_sha256`). The files a run w
 from __future__ import annotations
 
 import hashlib
+import math
 import sys
 import time
 from dataclasses import dataclass, field
@@ -40,10 +41,11 @@ __all__ = [
     "train",
 ]
 
-#: reward weights of ``train-rl`` (``--reward NAME=VALUE`` overrides one): the per-step IAE
-#: of eq. 4.31 (the thesis's PIDGA fitness) and a small effort term; the environment's own
-#: default, a squared error, gives almost no gradient near the target and left final errors of
-#: ~0.07 rad after 1M PPO steps, against ~0.002 rad with this one (reports/rl/README.md).
+#: reward weights of ``train-rl`` (``--reward NAME=VALUE`` overrides one), also the
+#: environment's defaults (``RewardWeights()``, termination 10): the per-step IAE of eq. 4.31
+#: (the thesis's PIDGA fitness) and a small effort term; a squared error (``tracking``) gives
+#: almost no gradient near the target and left final errors of ~0.07 rad after 1M PPO steps,
+#: against ~0.002 rad with this one (reports/rl/README.md).
 DEFAULT_REWARD = {"tracking": 0.0, "tracking_abs": 1.0, "velocity": 0.0, "effort": 0.01}
 #: seed of the fixed random start/target pairs of the periodic evaluation
 EVAL_RANDOM_SEED = 20220
@@ -137,6 +139,13 @@ def evaluate_during_training(controller: PolicyController, config: TrainConfig) 
     }
 
 
+def _shown(value: float | None, spec: str) -> str:
+    """``value`` formatted with ``spec``, or ``-`` (as wide) when there is none or it is not finite."""
+    if value is None or not math.isfinite(value):
+        return f"{'-':>{spec.split('.')[0] or 1}}"
+    return format(value, spec)
+
+
 def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -161,8 +170,8 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
                 ep = info.get("episode")
                 if ep is not None:
                     self.episodes.append((self.num_timesteps, len(self.episodes) + 1, float(ep["r"]), int(ep["l"])))
-            if self.bar is not None:
-                self.bar.update(self.num_timesteps - self.bar.n)
+            if self.bar is not None:  # SB3 finishes its last rollout past the request: the bar stops at 100 %
+                self.bar.update(min(self.num_timesteps, config.timesteps) - self.bar.n)
             if self.num_timesteps >= self.next_eval:
                 self.next_eval += config.eval_every
                 self.evaluate()
@@ -178,10 +187,12 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
             row = {"timesteps": self.num_timesteps, **evaluate_during_training(controller, config)}
             self.evaluations.append(row)
             recent = [e[2] for e in self.episodes[-20:]]
-            text = (
-                f"{self.num_timesteps:>9d} steps  return {np.mean(recent) if recent else float('nan'):9.2f}  "
-                f"step IAE {row['step_iae']:.4f} |e(T)| <= {max(abs(v) for v in row['step_final_error']):.4f}  "
-                f"random IAE {row['random_iae_mean']:.3f} |e(T)| {row['random_final_error_max_mean']:.4f}"
+            text = (  # "-" where nothing is measured yet (no finished episode, no random pairs)
+                f"{self.num_timesteps:>9d} steps  return {_shown(np.mean(recent) if recent else None, '9.2f')}  "
+                f"step IAE {_shown(row['step_iae'], '.4f')} |e(T)| <= "
+                f"{_shown(max(abs(v) for v in row['step_final_error']), '.4f')}  "
+                f"random IAE {_shown(row['random_iae_mean'], '.3f')} |e(T)| "
+                f"{_shown(row['random_final_error_max_mean'], '.4f')}"
             )
             if self.bar is not None:
                 self.bar.write(text)

@@ -11,8 +11,10 @@ Examples::
     arm3dof simulate --controller cmpc --mpc-horizon 25 --control-period 0.01 --json  # constrained MPC
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
-``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
-``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
+``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
+under the current folder; nothing is written without it) writes ``trajectory.csv``,
+``metrics.json`` (the same document), ``joints.png``, ``errors.png`` and ``torques.png``, each
+atomically.
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
 written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
 """
@@ -39,8 +41,10 @@ from arm3dof.commands._cli import (
 
 PROG = "arm3dof simulate"
 REFERENCES = ("step", "ramp", "sine", "custom")
+CONTROLLERS = ("mpc", "pid", "none", "cmpc")
 MODELS = ("thesis", "rigid_body")
 DISTURBANCES = ("none", "payload", "noise", "both")
+DEFAULT_OUT = "arm3dof-out/simulate"  # of a bare --out; never reports/: only `arm3dof report` writes there
 
 __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
 
@@ -49,7 +53,10 @@ def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
     c = p.add_argument_group("controller")
     c.add_argument(
-        "--controller", choices=("mpc", "pid", "none", "cmpc"), default="mpc", help="control law (default mpc)"
+        "--controller",
+        choices=CONTROLLERS,
+        help="control law (default mpc, or the law whose options are given: --gains, --kp, --ki, --kd, "
+        "--integrator-limit imply pid, --torque none, --mpc-horizon, --control-period cmpc)",
     )
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
@@ -71,8 +78,20 @@ def build_parser() -> ArgumentParser:
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
-    e.add_argument("--reference", choices=REFERENCES, default="step", help="test signal (default step)")
-    e.add_argument("--target", type=finite_float, nargs=3, metavar=("Q1", "Q2", "Q3"), help="step target [rad]")
+    e.add_argument(
+        "--reference",
+        choices=REFERENCES,
+        default="step",
+        help="test signal (default step: the thesis's, from rest at 0 to (pi/2, -pi/6, -pi/4) rad; ramp, sine: "
+        "thesis Figs. 5.20, 5.21; custom: a step from rest at 0 to --target, which it needs)",
+    )
+    e.add_argument(
+        "--target",
+        type=finite_float,
+        nargs=3,
+        metavar=("Q1", "Q2", "Q3"),
+        help="step target [rad] of --reference custom (or step)",
+    )
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
     e.add_argument(
         "--disturbance-at",
@@ -86,7 +105,14 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
-    o.add_argument("--out", metavar="DIR", help="write trajectory.csv, metrics.json and plots here")
+    o.add_argument(
+        "--out",
+        nargs="?",
+        const=DEFAULT_OUT,
+        metavar="DIR",
+        help=f"write trajectory.csv, metrics.json and plots here (a bare --out: {DEFAULT_OUT}; "
+        "without --out nothing is written)",
+    )
     return p
 
 
@@ -100,8 +126,12 @@ def _controller(args):
         ("mpc", ("omega0", "xi")),
         ("pid", ("kp", "ki", "kd", "gains", "integrator_limit")),
         ("cmpc", ("mpc_horizon", "control_period")),
+        ("none", ("torque",)),
     )
-    for kind, names in kinds:
+    if args.controller is None:  # the law whose options are given (--gains FILE alone means pid), else mpc
+        implied = [kind for kind, names in kinds if given(*names)]
+        args.controller = implied[0] if len(implied) == 1 else "mpc"
+    for kind, names in kinds[:3]:
         wrong = given(*names)
         if args.controller != kind and wrong:
             verb = "applies" if len(wrong) == 1 else "apply"
@@ -146,34 +176,49 @@ def _experiment(args) -> tuple[str, Any]:
 
 
 def plot_result(result, title: str = "") -> dict[str, bytes]:
-    """PNG images of a run: ``joints.png`` (q and r) and ``torque.png`` (applied, commanded)."""
+    """PNG images of a run: ``joints.png`` (q and r), ``errors.png`` (r - q) and ``torques.png``.
+
+    ``torques.png`` shows the applied and the commanded torque, the +-limit lines (labelled)
+    and the disturbance torque when there is one. The names are ``tune-pid``'s. The title
+    is wrapped to the figure's width rather than clipped.
+    """
+    import textwrap
+
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    import numpy as np
 
     images = {}
     t = result.t
     lim = result.torque_limit
+    error = result.reference - result.q
+    disturbed = bool(np.any(result.disturbance != 0.0))
     panels = (
-        ("joints.png", "joint angle [rad]", (("q", "q", "-"), ("reference", "r", "--"))),
-        ("torque.png", "torque [N m]", (("tau", "applied", "-"), ("tau_command", "commanded", ":"))),
+        ("joints.png", "angle [rad]", ((result.q, "q", "-"), (result.reference, "r", "--"))),
+        ("errors.png", "error r - q [rad]", ((error, "r - q", "-"),)),
+        (
+            "torques.png",
+            "torque [N m]",
+            ((result.tau, "applied", "-"), (result.tau_command, "commanded", ":"))
+            + (((result.disturbance, "disturbance", "-."),) if disturbed else ()),
+        ),
     )
     for name, ylabel, series in panels:
-        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5), layout="constrained")
         for j, ax in enumerate(axes):
-            for attr, label, style in series:
-                ax.plot(t, getattr(result, attr)[:, j], style, lw=1.2, label=label)
-            if name == "torque.png":
-                for s in (-1, 1):
-                    ax.axhline(s * lim, color="0.6", lw=0.8, ls="--")
+            for values, label, style in series:
+                ax.plot(t, values[:, j], style, lw=1.2, label=label)
+            if name == "torques.png":
+                ax.axhline(lim, color="0.5", lw=0.8, ls="--", label=f"+-{lim:g} N m limit")
+                ax.axhline(-lim, color="0.5", lw=0.8, ls="--")
             ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
             ax.grid(True, alpha=0.3)
-        axes[0].legend(loc="best", fontsize="small")
+        axes[0].legend(loc="best", fontsize="small", ncol=len(axes[0].get_legend_handles_labels()[1]))
         axes[-1].set_xlabel("t [s]")
         if title:
-            axes[0].set_title(title, fontsize="small")
-        fig.tight_layout()
+            fig.suptitle(textwrap.fill(title, 90), fontsize="small")
         buf = io.BytesIO()
         fig.savefig(buf, format="png", dpi=100, metadata={"Software": None})
         plt.close(fig)
@@ -210,7 +255,7 @@ def _summary(doc: dict[str, Any]) -> str:
     elif ctrl["kind"] == "cmpc":
         what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
     elif ctrl["kind"] == "pid":
-        what = f"PID kp={ctrl['kp']} ki={ctrl['ki']} kd={ctrl['kd']}"
+        what = "PID " + " ".join(f"{g}={[round(v, 4) for v in ctrl[g]]}" for g in ("kp", "ki", "kd"))
     else:
         what = f"open loop, torque {ctrl['torque']} N m"
     lines = [
@@ -232,7 +277,8 @@ def _summary(doc: dict[str, Any]) -> str:
     lines += [
         "",
         f"IAE {_fmt(doc['iae'])}  ISE {_fmt(doc['ise'])}  ITAE {_fmt(doc['itae'])}  "
-        f"saturated {100 * doc['saturated_fraction']:.2f} % of samples" + ("  DIVERGED" if doc["diverged"] else ""),
+        f"commanded > limit {100 * doc['saturated_fraction']:.2f} %, at limit {100 * doc['time_at_limit_fraction']:.2f} %"
+        " of samples" + ("  DIVERGED" if doc["diverged"] else ""),
     ]
     return "\n".join(lines)
 
@@ -291,8 +337,9 @@ def _run(argv: list[str] | None) -> int:
         sys.stdout.write(dumps_json(doc))
     else:
         print(_summary(doc))
-        if out is not None:
-            print(f"\nwrote {out}/trajectory.csv, joints.png, torque.png, metrics.json")
+    if out is not None:  # on stderr under --json, so that stdout stays one JSON document
+        wrote = f"wrote {out}/trajectory.csv, joints.png, errors.png, torques.png, metrics.json"
+        print(wrote if args.json else f"\n{wrote}", file=sys.stderr if args.json else sys.stdout)
     return 1 if result.diverged else 0
 
 

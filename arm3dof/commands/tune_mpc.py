@@ -10,7 +10,7 @@ Examples::
 The method is :mod:`arm3dof.tuning.mpc`'s (a sweep, the bound, a bracketing search of the
 edge). This command checks the options (``--xi`` >= 1/sqrt(2), the grid, the budget file)
 before any work, runs :func:`arm3dof.tuning.mpc.tune_mpc_outputs` and writes its files into
-``--out`` (default ``reports/tune-mpc``): ``peak_torque.png``, ``report.md`` and
+``--out`` (default ``arm3dof-out/tune-mpc`` under the current folder): ``peak_torque.png``, ``report.md`` and
 ``result.json`` (last), each atomically. Bad input exits with code 2 and one line on stderr;
 a search that finds no edge still writes its report and exits with code 1.
 """
@@ -43,7 +43,7 @@ from arm3dof.tuning.mpc import DEFAULT_GRID, OUTPUT_FILES, TuneConfig, tune_mpc_
 __all__ = ["DEFAULT_OUT", "main"]
 
 PROG = "arm3dof tune-mpc"
-DEFAULT_OUT = "reports/tune-mpc"
+DEFAULT_OUT = "arm3dof-out/tune-mpc"  # never reports/: only `arm3dof report` writes there
 
 
 def _print_human(doc: dict[str, Any]) -> None:
@@ -77,7 +77,11 @@ def _grid(text: str) -> list[float]:
 
 
 def _parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    p = ArgumentParser(
+        prog=PROG,
+        description="Search the MPC law's natural frequency omega0 under a torque bound: the Table 4.1 sweep and "
+        "the largest omega0 whose torques stay within the bound (--budget).",
+    )
     p.add_argument("--xi", type=float, default=0.74, help="damping ratio, >= 1/sqrt(2) (default 0.74)")
     p.add_argument("--torque-limit", type=positive_float, default=40.0, help="plant torque limit [N m] (default 40)")
     p.add_argument("--budget", default="limit", help="limit | pidga | FILE (a tune-pid result.json); default limit")
@@ -87,15 +91,26 @@ def _parser() -> ArgumentParser:
         default=None,
         help=f"omega0 values of the sweep [rad/s] (space or comma separated; default {' '.join(f'{g:g}' for g in DEFAULT_GRID)})",
     )
-    p.add_argument("--model", choices=sorted(MODEL_NAMES), default="thesis", help="plant and nominal model")
-    p.add_argument("--reference", choices=("step", "ramp", "sine"), default="step")
-    p.add_argument("--disturbance", choices=list(DISTURBANCE_NAMES), default="none")
+    p.add_argument(
+        "--model", choices=sorted(MODEL_NAMES), default="thesis", help="plant and nominal model (default thesis)"
+    )
+    p.add_argument(
+        "--reference",
+        choices=("step", "ramp", "sine"),
+        default="step",
+        help="test signal of the sweep (default step, the thesis's; ramp, sine: thesis Figs. 5.20, 5.21)",
+    )
+    p.add_argument(
+        "--disturbance", choices=list(DISTURBANCE_NAMES), default="none", help="thesis section 5.3 (default none)"
+    )
     p.add_argument(
         "--horizon", type=positive_float, default=None, help="simulated time [s] (default: the experiment's)"
     )
     p.add_argument("--dt", type=positive_float, default=1e-3, help="integration step [s] (default 1e-3)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
-    p.add_argument("--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT})")
+    p.add_argument(
+        "--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}, under the current folder)"
+    )
     p.add_argument("--json", action="store_true", help="print result.json on stdout instead of the table")
     return p
 
@@ -134,7 +149,8 @@ def _run(argv: list[str] | None) -> int:
         sys.stdout.write(files["result.json"].decode("utf-8"))
     else:
         _print_human(doc)
-        print(f"wrote {out / 'result.json'}, {out / 'report.md'}, {out / 'peak_torque.png'}")
+    wrote = f"wrote {out / 'result.json'}, {out / 'report.md'}, {out / 'peak_torque.png'}"
+    print(wrote, file=sys.stderr if args.json else sys.stdout)  # stdout stays one JSON document
     if doc["omega0"] is None:
         msg = doc["metrics"]["search"]["message"]
         print(f"{PROG}: no edge: {msg}", file=sys.stderr)

@@ -42,11 +42,19 @@ _OPTION_KEYS = ("q0", "qd0", "target")
 
 @dataclass(frozen=True)
 class RewardWeights:
-    """Weights of the reward terms of :class:`Arm3DOFEnv` (all non-negative)."""
+    """Weights of the reward terms of :class:`Arm3DOFEnv` (all non-negative).
 
-    tracking: float = 1.0  #: [1/rad^2] on sum_i (r_i - q_i)^2 (ISE-like)
-    tracking_abs: float = 0.0  #: [1/rad] on sum_i |r_i - q_i| (IAE-like, eq. 4.31)
-    velocity: float = 0.01  #: [s^2/rad^2] on sum_i (rd_i - qd_i)^2
+    The defaults are ``arm3dof train-rl``'s (:data:`arm3dof.agents.train.DEFAULT_REWARD`):
+    the per-step IAE of eq. 4.31 and a small effort term, so that an agent trained on
+    ``gym.make("Arm3DOF-v0")`` directly (Stable-Baselines3, rl-zoo3) optimises the same
+    objective. The squared error (``tracking``) gives almost no gradient near the target:
+    with it PPO left ~0.07 rad final errors after 1M steps, against ~0.002 rad
+    (reports/rl/README.md).
+    """
+
+    tracking: float = 0.0  #: [1/rad^2] on sum_i (r_i - q_i)^2 (ISE-like)
+    tracking_abs: float = 1.0  #: [1/rad] on sum_i |r_i - q_i| (IAE-like, eq. 4.31)
+    velocity: float = 0.0  #: [s^2/rad^2] on sum_i (rd_i - qd_i)^2
     effort: float = 0.01  #: on sum_i (tau_i / torque_limit)^2, applied torque
     termination: float = 10.0  #: per control step left in the episode, on a runaway
 
@@ -162,8 +170,9 @@ class Arm3DOFEnv(gym.Env):
 
     where `n_left` counts the control steps from this one to the end of the episode
     (so that running away never pays better than staying). The defaults are
-    `RewardWeights(tracking=1, tracking_abs=0, velocity=0.01, effort=0.01,
-    termination=10)`. `info` holds each term (`reward_tracking`, `reward_tracking_abs`,
+    `RewardWeights(tracking=0, tracking_abs=1, velocity=0, effort=0.01,
+    termination=10)`, the reward `arm3dof train-rl` trains with: an IAE-like per-step
+    error (eq. 4.31) and a small effort term. `info` holds each term (`reward_tracking`, `reward_tracking_abs`,
     `reward_velocity`, `reward_effort`, `reward_termination`, in that order; their sum
     is the reward exactly) and `tau` (applied torque, N m), `disturbance` (disturbance
     torque averaged over the control period, N m), `ee_position` (end-effector x, y, z,
@@ -183,12 +192,13 @@ class Arm3DOFEnv(gym.Env):
 
     * Termination: the state is not finite, a joint angle leaves [-Q, Q] or a joint rate
       leaves [-V, V] (`info["runaway"]`).
-    * Truncation: after ``episode_seconds`` (5 s, 500 steps). `gym.make` adds a
-      `TimeLimit` of the registered `max_episode_steps=500`; if you change
-      ``episode_seconds`` or ``control_period``, pass the matching `max_episode_steps`
-      to `gym.make` too. The environment also truncates by itself at the end of its
-      episode (its reference and disturbance tables end there), which is what the native
-      vector environment relies on.
+    * Truncation: after ``episode_seconds`` (5 s: 500 steps of 10 ms;
+      `gym.make("Arm3DOF-v0", episode_seconds=10)` truncates after 1000). The
+      environment truncates by itself at the end of its episode (its reference and
+      disturbance tables end there): `Arm3DOF-v0` is registered without
+      `max_episode_steps`, so `gym.make` adds no `TimeLimit` unless it is given one
+      (`max_episode_steps=N` can only shorten the episode). The native vector
+      environment relies on the same truncation.
 
     ## Arguments
 
@@ -206,8 +216,11 @@ class Arm3DOFEnv(gym.Env):
     * `model`: plant, `"thesis"` (default), `"rigid_body"` or an `arm3dof.model.ArmModel`.
     * `reference`: `"step"` (default, to `THESIS_TARGET`), `"random"`, `"ramp"`,
       `"sine"` (see `arm3dof.model.reference`), a `Reference` or a callable `r(t)`.
-    * `disturbance`: `"none"` (default), `"payload"` (8 N m on 5 <= t < 5.5 s: needs
-      `episode_seconds` > 5), `"noise"`, `"both"`, or a `Disturbance`.
+    * `disturbance`: `"none"` (default), `"payload"` (8 N m on 5 <= t < 5.5 s),
+      `"noise"`, `"both"`, or a `Disturbance`. A payload pulse must lie inside the
+      episode: one that ends after ``episode_seconds`` (e.g. `"both"` with the default
+      5 s) raises `ValueError` naming both times; it is not moved, since its timing is
+      the experiment's (thesis section 5.3). Use `episode_seconds=10` as the thesis does.
     * `disturbance_at`: `"torque"` (default: joint torques, eq. 3.75) or `"chi"` (an
       acceleration added to the synthetic control before the feedback linearization, the
       point that reproduces the thesis's section 6.1): the plant then receives
@@ -234,7 +247,9 @@ class Arm3DOFEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial version.
+    * v0: initial version. Before the first release (0.1.0) its default reward changed
+      from `tracking=1, velocity=0.01` to `tracking_abs=1` (train-rl's, which trains well);
+      the shipped policies were trained with explicit weights (their `config.json`).
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -285,6 +300,13 @@ class Arm3DOFEnv(gym.Env):
         if disturbance_at not in ("torque", "chi"):
             raise ValueError(f"unknown disturbance_at {disturbance_at!r}; expected 'torque' or 'chi'")
         self.disturbance_at = disturbance_at
+        pulse = self.disturbance.payload
+        if pulse is not None and (pulse.start < 0 or pulse.stop > self.episode_seconds * (1 + 1e-12)):
+            raise ValueError(
+                f"disturbance {self.disturbance.name!r}: the payload pulse acts on {pulse.start:g} <= t < {pulse.stop:g} s, "
+                f"outside the episode of episode_seconds={self.episode_seconds:g} s; give episode_seconds >= "
+                f"{pulse.stop:g} (the thesis uses 10) or a disturbance without the pulse ('noise')"
+            )
 
         n, n_phys = self.max_episode_steps, self.max_episode_steps * self.n_sub
         self._times = (np.arange(n + 1) * self.n_sub) * self.dt  # control instants, as simulate's k dt
