@@ -146,12 +146,16 @@ class SimulationResult:
     def to_csv(self, path: str | Path) -> None:
         from arm3dof._io import atomic_write_text
 
+        atomic_write_text(path, self.csv_text())
+
+    def csv_text(self) -> str:
+        """The trajectory as CSV text (what :meth:`to_csv` writes)."""
         cols = self.columns()
         names = list(cols)
         data = np.column_stack([cols[n] for n in names])
         lines = [",".join(names)]
         lines += [",".join(repr(float(v)) for v in row) for row in data]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        return "\n".join(lines) + "\n"
 
     def to_pandas(self):
         try:

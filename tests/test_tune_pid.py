@@ -191,10 +191,12 @@ def test_interrupt_while_staging_leaves_the_directory_as_it_was(tmp_path, monkey
     assert (out / "result.json").read_text() == "old"
     monkeypatch.setattr(os, "fsync", real_fsync)
     fresh = tmp_path / "fresh"
-    monkeypatch.setattr(os, "replace", lambda a, b: (_ for _ in ()).throw(OSError("disk full")))
+    for name in ("replace", "rename"):
+        monkeypatch.setattr(os, name, lambda a, b: (_ for _ in ()).throw(OSError("disk full")))
     with pytest.raises(OSError):
         pid.write_outputs(fresh, files)
     assert not fresh.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]  # no staging folder left
 
 
 # --------------------------------------------------------------------------- cost function

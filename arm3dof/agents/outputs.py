@@ -29,7 +29,16 @@ from arm3dof.agents.network import POLICY_FILE, network_from_sb3
 from arm3dof.agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE
 from arm3dof.agents.train import TrainConfig
 
-__all__ = ["CURVE_FILE", "EVAL_FILE", "PLOT_FILE", "SUMMARY_FILE", "full_config", "plot_training", "write_outputs"]
+__all__ = [
+    "CURVE_FILE",
+    "EVAL_FILE",
+    "OUTPUT_FILES",
+    "PLOT_FILE",
+    "SUMMARY_FILE",
+    "full_config",
+    "plot_training",
+    "write_outputs",
+]
 
 CURVE_FILE = "training_curve.csv"
 EVAL_FILE = "evaluations.csv"
@@ -135,47 +144,56 @@ def plot_training(record: dict[str, Any], title: str = "") -> bytes:
     return buf.getvalue()
 
 
+#: Every file name ``train-rl`` writes into a policy folder (its result set).
+OUTPUT_FILES = (MODEL_FILE, POLICY_FILE, NORMALIZE_FILE, CURVE_FILE, EVAL_FILE, PLOT_FILE, SUMMARY_FILE, CONFIG_FILE)
+
+
 def write_outputs(
     out: Path, model, normalizer, config: TrainConfig, record: dict[str, Any], command: str
 ) -> list[Path]:
-    """Write every output file of a run into ``out``, each atomically (``config.json`` last)."""
-    from arm3dof._io import atomic_write_bytes, atomic_write_text, write_json
+    """Write every output file of a run as ``out``'s result set, swapped in whole (:mod:`arm3dof._io`).
 
-    out.mkdir(parents=True, exist_ok=True)
-    written = []
-    buf = io.BytesIO()
-    model.save(buf)
-    atomic_write_bytes(out / MODEL_FILE, buf.getvalue())
-    written.append(out / MODEL_FILE)
-    network_from_sb3(model, normalizer).save(out / POLICY_FILE)  # what evaluation reads (no pickle)
-    written.append(out / POLICY_FILE)
-    if normalizer is not None:
-        atomic_write_bytes(out / NORMALIZE_FILE, pickle.dumps(normalizer))
-        written.append(out / NORMALIZE_FILE)
-    elif (out / NORMALIZE_FILE).exists():
-        (out / NORMALIZE_FILE).unlink()  # a stale file from an earlier run would be loaded
-    atomic_write_text(
-        out / CURVE_FILE, _csv([list(e) for e in record["episodes"]], ["timesteps", "episode", "return", "length"])
-    )
-    header, rows = _evaluation_rows(record["evaluations"])
-    atomic_write_text(out / EVAL_FILE, _csv(rows, header))
-    title = f"{config.algo.upper()} on {ENV_ID}, {config.env_kwargs.get('action')} actions, seed {config.seed}"
-    atomic_write_bytes(out / PLOT_FILE, plot_training(record, title))
-    final = record["evaluations"][-1] if record["evaluations"] else {}
-    summary = {
-        "wall_seconds": record["wall_seconds"],
-        "timesteps": record["timesteps_done"],
-        "episodes": len(record["episodes"]),
-        "parameters_sha256": record["parameters_sha256"],
-        "normalization_sha256": record["normalization_sha256"],
-        "final_evaluation": final,
-        "machine": {"processor": platform.machine(), "cpu_count": _cpu_count(), "torch_threads": config.threads},
-    }
-    write_json(out / SUMMARY_FILE, summary)
-    written += [out / CURVE_FILE, out / EVAL_FILE, out / PLOT_FILE, out / SUMMARY_FILE]
-    write_json(out / CONFIG_FILE, full_config(config, record, command, out.name))
-    written.append(out / CONFIG_FILE)
-    return written
+    The files are staged beside ``out`` and exchanged with the old policy folder in one
+    rename, so ``evaluate`` never sees new weights with an old ``config.json``; files in
+    ``out`` that ``train-rl`` does not write (``evaluate``'s plots) are kept.
+    """
+    from arm3dof._io import atomic_write_bytes, atomic_write_text, staged_result, write_json
+
+    out = Path(out)
+    with staged_result(out, OUTPUT_FILES, command="train-rl") as stage:
+        written = []
+        buf = io.BytesIO()
+        model.save(buf)
+        atomic_write_bytes(stage / MODEL_FILE, buf.getvalue())
+        written.append(MODEL_FILE)
+        network_from_sb3(model, normalizer).save(stage / POLICY_FILE)  # what evaluation reads (no pickle)
+        written.append(POLICY_FILE)
+        if normalizer is not None:
+            atomic_write_bytes(stage / NORMALIZE_FILE, pickle.dumps(normalizer))
+            written.append(NORMALIZE_FILE)
+        atomic_write_text(
+            stage / CURVE_FILE,
+            _csv([list(e) for e in record["episodes"]], ["timesteps", "episode", "return", "length"]),
+        )
+        header, rows = _evaluation_rows(record["evaluations"])
+        atomic_write_text(stage / EVAL_FILE, _csv(rows, header))
+        title = f"{config.algo.upper()} on {ENV_ID}, {config.env_kwargs.get('action')} actions, seed {config.seed}"
+        atomic_write_bytes(stage / PLOT_FILE, plot_training(record, title))
+        final = record["evaluations"][-1] if record["evaluations"] else {}
+        summary = {
+            "wall_seconds": record["wall_seconds"],
+            "timesteps": record["timesteps_done"],
+            "episodes": len(record["episodes"]),
+            "parameters_sha256": record["parameters_sha256"],
+            "normalization_sha256": record["normalization_sha256"],
+            "final_evaluation": final,
+            "machine": {"processor": platform.machine(), "cpu_count": _cpu_count(), "torch_threads": config.threads},
+        }
+        write_json(stage / SUMMARY_FILE, summary)
+        written += [CURVE_FILE, EVAL_FILE, PLOT_FILE, SUMMARY_FILE]
+        write_json(stage / CONFIG_FILE, full_config(config, record, command, out.name))
+        written.append(CONFIG_FILE)
+    return [out / name for name in written]
 
 
 def _cpu_count() -> int:

@@ -12,7 +12,9 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -35,6 +37,14 @@ class CommandError(ValueError):
     """Bad input detected by a command: printed as one line, exit code 2."""
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that cleanup (``finally``) runs."""
+
+
+def _terminate(signum, frame):
+    raise Terminated
+
+
 class ArgumentParser(argparse.ArgumentParser):
     """argparse that raises :class:`CommandError` instead of printing usage and exiting."""
 
@@ -43,7 +53,14 @@ class ArgumentParser(argparse.ArgumentParser):
 
 
 def run_command(prog: str, fn: Callable[[], int | None]) -> int:
-    """Run ``fn``; turn bad input into one line on stderr and exit code 2."""
+    """Run ``fn``; turn bad input into one line on stderr and exit code 2.
+
+    Ctrl-C exits 130 and SIGTERM 143, each with one line, after the staging folders of an
+    unfinished result are removed (:mod:`arm3dof._io`); the destination keeps the old set.
+    """
+    previous = None
+    if threading.current_thread() is threading.main_thread():
+        previous = signal.signal(signal.SIGTERM, _terminate)
     try:
         rc = fn()
     except CommandError as exc:
@@ -58,6 +75,12 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; no result written", file=sys.stderr)
         return 130
+    except Terminated:
+        print(f"{prog}: terminated; no result written", file=sys.stderr)
+        return 143
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     return 0 if rc is None else int(rc)
 
 
@@ -115,14 +138,20 @@ def three_floats(values: Sequence[float], name: str) -> tuple[float, float, floa
     return tuple(values)  # type: ignore[return-value]
 
 
-def check_writable_dir(path: str | os.PathLike, option: str = "--out") -> Path:
-    """Fail early (before any work) if ``path`` cannot be created or written."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise CommandError(f"{option} {str(p)!r} exists and is not a directory")
-    probe = p
-    while not probe.exists():
-        probe = probe.parent
-    if not os.access(probe, os.W_OK | os.X_OK):
-        raise CommandError(f"{option} {str(p)!r} is not writable")
-    return p
+def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None, command: str = "") -> Path:
+    """The one check of every command's output folder, before any work; creates nothing.
+
+    :func:`arm3dof._io.check_path` (empty, too long, under ``/proc``, ``/sys`` or ``/dev``,
+    a dangling link, not a folder, not writable) and, given ``own`` (the command's output
+    names, or a predicate on a name), :func:`arm3dof._io.check_destination` (other folders
+    or too many other files in an existing ``--out``). Raises :class:`CommandError`.
+    """
+    from arm3dof._io import check_destination, check_path
+
+    try:
+        if own is None:
+            return check_path(path, option)
+        check_destination(path, own, command=command or "this command's", option=option)
+        return Path(path)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None

@@ -124,7 +124,7 @@ def _run(argv: list[str] | None) -> int:
     n_sub = round(period / args.dt)
     if n_sub < 1 or abs(n_sub * args.dt - period) > 1e-9 * period:
         raise CommandError(f"--dt {args.dt:g} must divide the policy's control period ({period:g} s)")
-    out = None if args.out is None else check_writable_dir(args.out)
+    out = None if args.out is None else check_writable_dir(args.out, own=_own, command="evaluate")
     plant = args.plant or config["env_kwargs"].get("model", "thesis")
 
     try:
@@ -151,15 +151,22 @@ def _run(argv: list[str] | None) -> int:
     return 1 if any(m["diverged"] for m in doc.values()) else 0
 
 
+def _own(name: str) -> bool:
+    """The names ``evaluate`` writes (``metrics.json``, ``EXPERIMENT_joints.png``, ``EXPERIMENT_torque.png``)."""
+    return name == "metrics.json" or any(name in (f"{e}_joints.png", f"{e}_torque.png") for e in EVALUATIONS)
+
+
 def _write(out: Path, doc: dict[str, Any], results: dict[str, Any]) -> None:
-    from arm3dof._io import atomic_write_bytes, write_json
+    """Write the plots and ``metrics.json`` as ``out``'s result set; the policy's own files are kept."""
+    from arm3dof._io import dumps_json, write_result_set
     from arm3dof.commands.simulate import plot_result
 
-    out.mkdir(parents=True, exist_ok=True)
+    files = {}
     for name, result in results.items():
         for file, data in plot_result(result, title=f"RL policy, {name}").items():
-            atomic_write_bytes(out / f"{name}_{file}", data)
-    write_json(out / "metrics.json", doc)
+            files[f"{name}_{file}"] = data
+    files["metrics.json"] = dumps_json(doc).encode("utf-8")
+    write_result_set(out, files, _own, command="evaluate")
 
 
 def main(argv: list[str] | None = None) -> int:

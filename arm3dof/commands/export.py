@@ -36,18 +36,20 @@ def build_parser() -> ArgumentParser:
 def _run(argv: list[str] | None) -> int:
     from pathlib import Path
 
-    from arm3dof._io import atomic_write_text
+    from arm3dof._io import check_path, write_result_file
     from arm3dof.export import mjcf, urdf
 
     args = build_parser().parse_args(argv)
     if args.dt is not None and args.format != "mjcf":
         raise CommandError("--dt applies to --format mjcf only")
     out = Path(args.out)
-    if out.is_dir():
-        raise CommandError(f"--out {str(out)!r} is a directory; give a file name")
+    try:
+        check_path(args.out, "--out", file=True)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     text = urdf() if args.format == "urdf" else mjcf(dt=1e-3 if args.dt is None else args.dt)
     try:
-        atomic_write_text(out, text)
+        write_result_file(out, text.encode("utf-8"))
     except OSError as exc:
         raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     print(f"wrote {out} ({args.format})")

@@ -21,11 +21,13 @@ import sys
 from pathlib import Path
 
 from arm3dof.commands._cli import ArgumentParser, CommandError, check_writable_dir, run_command
-from arm3dof.reports.build import DEFAULT_OUT, RL_POLICIES, SECTIONS, check_reports, write_reports
+from arm3dof.reports.build import DEFAULT_OUT, RL_POLICIES, SECTIONS, check_inputs, check_reports, write_reports
 
 __all__ = ["main"]
 
 PROG = "arm3dof report"
+#: Monte Carlo plants per controller: the default takes about a minute; beyond this, hours.
+MAX_N_PLANTS = 100_000
 
 
 def _parser() -> ArgumentParser:
@@ -39,8 +41,8 @@ def _parser() -> ArgumentParser:
     return p
 
 
-def _retrain(out: Path) -> int:
-    """Retrain every shipped policy into ``out/rl/<dir>`` from its validated ``config.json`` fields.
+def _retrain_argvs(out: Path) -> list[list[str]]:
+    """The ``train-rl`` arguments retraining every shipped policy into ``out/rl/<dir>``, validated.
 
     The stored ``command`` string is never run: :func:`~arm3dof.commands.train_rl.argv_from_config`
     rebuilds the arguments from checked fields, with ``--out`` inside ``out``.
@@ -56,6 +58,12 @@ def _retrain(out: Path) -> int:
         except ValueError as exc:
             raise CommandError(f"--retrain: {exc}") from None
         argvs.append(train_rl.argv_from_config(config, out / "rl" / sub))
+    return argvs
+
+
+def _retrain(argvs: list[list[str]]) -> int:
+    from arm3dof.commands import train_rl
+
     for argv in argvs:
         rc = train_rl.main(argv)
         if rc:
@@ -65,16 +73,21 @@ def _retrain(out: Path) -> int:
 
 def _run(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
-    if args.n_plants < 1:
-        raise CommandError(f"--n-plants must be >= 1, got {args.n_plants}")
+    if not 1 <= args.n_plants <= MAX_N_PLANTS:
+        raise CommandError(f"--n-plants must be between 1 and {MAX_N_PLANTS}, got {args.n_plants}")
     only = list(dict.fromkeys(args.only or SECTIONS))
     out = Path(args.out)
     if args.check and not out.exists():
         raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
     if not args.check:
         check_writable_dir(out)
+    argvs = _retrain_argvs(out) if args.retrain else []
+    try:
+        check_inputs(out, only)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     if args.retrain:
-        rc = _retrain(out)
+        rc = _retrain(argvs)
         if rc:
             return rc
     if args.check:
@@ -83,7 +96,18 @@ def _run(argv: list[str] | None) -> int:
             print(d)
         print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
         return 1 if diffs else 0
-    timing = write_reports(out, only, n_plants=args.n_plants, quiet=args.quiet)
+    written: list[str] = []
+    try:
+        timing = write_reports(out, only, n_plants=args.n_plants, quiet=args.quiet, written=written)
+    except KeyboardInterrupt:
+        kept = [name for name in only if name not in written]
+        print(
+            f"{PROG}: interrupted; "
+            + (f"written: {', '.join(written)}; " if written else "")
+            + f"left as they were: {', '.join(kept)}",
+            file=sys.stderr,
+        )
+        return 130
     if not args.quiet:
         print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
     return 0

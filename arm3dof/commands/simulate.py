@@ -12,7 +12,8 @@ Examples::
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` writes ``trajectory.csv``,
-``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, each atomically.
+``metrics.json`` (the same document), ``joints.png`` and ``torque.png``, as one result set
+(:mod:`arm3dof._io`: staged beside ``DIR`` and swapped in whole; other files in ``DIR`` are kept).
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
 written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
 """
@@ -170,21 +171,17 @@ def plot_result(result, title: str = "") -> dict[str, bytes]:
     return images
 
 
-def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
-    """Write ``trajectory.csv``, the plots and ``metrics.json`` (last) into ``out``, atomically each."""
-    from arm3dof._io import atomic_write_bytes, write_json
+OUTPUT_FILES = ("trajectory.csv", "joints.png", "torque.png", "metrics.json")
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    images = plot_result(result, title)
-    written = [out / "trajectory.csv"]
-    result.to_csv(written[0])
-    for name, data in images.items():
-        atomic_write_bytes(out / name, data)
-        written.append(out / name)
-    write_json(out / "metrics.json", document)
-    written.append(out / "metrics.json")
-    return written
+
+def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
+    """Write ``trajectory.csv``, the plots and ``metrics.json`` as ``out``'s result set, in one swap."""
+    from arm3dof._io import dumps_json, write_result_set
+
+    files = {"trajectory.csv": result.csv_text().encode("utf-8")}
+    files.update(plot_result(result, title))
+    files["metrics.json"] = dumps_json(document).encode("utf-8")
+    return write_result_set(out, files, OUTPUT_FILES, command="simulate")
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -239,12 +236,7 @@ def _run(argv: list[str] | None) -> int:
     kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
     if round(kw["seconds"] / args.dt) < 1:
         raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
-    out = None if args.out is None else check_writable_dir(args.out)
-    if out is not None:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise CommandError(f"cannot create --out {str(out)!r}: {exc.strerror or exc}") from None
+    out = None if args.out is None else check_writable_dir(args.out, own=OUTPUT_FILES, command="simulate")
 
     result = run_experiment(
         controller,

@@ -14,7 +14,8 @@ threads (``--threads``, default 1), the environments are seeded ``seed, seed + 1
 so the same command on the same machine gives the same parameters (``training.json``
 records their SHA-256).
 
-``--out DIR`` receives, each file written atomically once training has finished:
+``--out DIR`` receives, as one result set swapped in whole once training has finished
+(:mod:`arm3dof._io`; other files in ``DIR``, such as ``evaluate``'s plots, are kept):
 
 * ``policy.npz`` (the deterministic actor and the observation statistics as plain
   arrays: what :func:`arm3dof.agents.load_policy` evaluates, without torch and without
@@ -47,7 +48,7 @@ from arm3dof.agents.config import (
     default_hyperparams_path,
     load_hyperparams,
 )
-from arm3dof.agents.outputs import write_outputs
+from arm3dof.agents.outputs import OUTPUT_FILES, write_outputs
 from arm3dof.agents.train import DEFAULT_REWARD, TrainConfig, check_env, train
 from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
@@ -210,7 +211,11 @@ def _run(argv: list[str] | None) -> int:
     build_algo_kwargs(config.algo, config.hyperparams)
     env, _ = check_env(config)
     env.close()
-    out = check_writable_dir(args.out or f"runs/rl-{config.algo}-seed{config.seed}")
+    out = check_writable_dir(
+        args.out if args.out is not None else f"runs/rl-{config.algo}-seed{config.seed}",
+        own=OUTPUT_FILES,
+        command="train-rl",
+    )
     command = "arm3dof train-rl " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     log = (lambda *a, **k: None) if args.quiet else print

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from arm3dof._io import atomic_write_bytes
+from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -124,12 +124,13 @@ def _run(argv: list[str] | None) -> int:
         grid=grid,
     )
     config.experiment()  # validates the horizon against the experiment
-    out = check_writable_dir(args.out)
+    out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-mpc")
 
     doc, files = tune_mpc_outputs(config, gains)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in OUTPUT_FILES:  # each atomically, result.json last
-        atomic_write_bytes(out / name, files[name])
+    try:  # one result set, swapped in whole (arm3dof._io)
+        write_result_set(out, {name: files[name] for name in OUTPUT_FILES}, OUTPUT_FILES, command="tune-mpc")
+    except OSError as exc:
+        raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     if args.json:
         sys.stdout.write(files["result.json"].decode("utf-8"))
     else:

@@ -41,7 +41,7 @@ import time
 from pathlib import Path
 from typing import Any
 
-from arm3dof._io import write_file_set
+from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -211,11 +211,12 @@ def _terminal() -> bool:
 
 
 def write_outputs(out: str | os.PathLike, files: dict[str, bytes]) -> list[Path]:
-    """Write ``files`` into ``out`` as one set, ``result.json`` last (:func:`arm3dof._io.write_file_set`).
+    """Write ``files`` as ``out``'s result set in one swap (:func:`arm3dof._io.write_result_set`).
 
-    An error or Ctrl-C before the renames leaves the directory as it was.
+    An error, Ctrl-C or kill at any point leaves ``out`` with the old set or the new one;
+    other files in ``out`` are kept.
     """
-    return write_file_set(out, files, OUTPUT_FILES)
+    return write_result_set(out, files, OUTPUT_FILES, command="tune-pid")
 
 
 def _summary(result: TunePIDResult, timing: dict[str, Any], written: list[Path] | None) -> str:
@@ -241,7 +242,7 @@ def _run(argv: list[str] | None, t0: float) -> int:
     from arm3dof.tuning._pid_ga import _num_threads
 
     workers = _num_threads(args.workers)
-    out = check_writable_dir(args.out)
+    out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-pid")
 
     progress = _Progress(config.generations, args.quiet)
     try:

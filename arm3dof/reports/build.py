@@ -39,25 +39,87 @@ REL_TOL = 1e-9
 # --------------------------------------------------------------------------- sections
 
 
+def _write_files(out: Path, files: dict[str, bytes]) -> None:
+    out.mkdir(parents=True, exist_ok=True)  # a staging folder: the section is swapped in whole later
+    for name, data in files.items():
+        (out / name).write_bytes(data)
+
+
 def section_tune_pid(out: Path, ctx: dict) -> dict:
-    from arm3dof._io import write_file_set
-    from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, tune_pid_outputs
+    from arm3dof.tuning.pid import TunePIDConfig, tune_pid_outputs
 
     files = tune_pid_outputs(TunePIDConfig()).files  # the defaults of `tune-pid`
-    write_file_set(out, files, OUTPUT_FILES)
+    _write_files(out, files)
     return json.loads(files["result.json"])
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:
-    from arm3dof._io import atomic_write_bytes
     from arm3dof.tuning.mpc import OUTPUT_FILES, TuneConfig, tune_mpc_outputs
 
     doc, files = tune_mpc_outputs(TuneConfig())  # the defaults of `arm3dof tune-mpc`
-    for name in OUTPUT_FILES:
-        atomic_write_bytes(out / name, files[name])
+    _write_files(out, {name: files[name] for name in OUTPUT_FILES})
     if doc["omega0"] is None:
         raise RuntimeError(f"tune-mpc found no edge: {doc['metrics']['search']['message']}")
     return json.loads(files["result.json"])
+
+
+def _number(doc: Any, path: Path, field: str, *, optional: bool = False) -> None:
+    ok = isinstance(doc, (int, float)) and not isinstance(doc, bool) and math.isfinite(doc)
+    if not ok and not (optional and doc is None):
+        raise ValueError(f"{str(path)!r}: {field} must be a finite number, got {doc!r}")
+
+
+def read_ga_result(path: Path) -> dict:
+    """A committed ``tune-pid/result.json``, checked (gains kp/ki/kd of 3 numbers, fitness); ValueError."""
+    from arm3dof._io import read_json
+
+    doc = read_json(path)
+    gains = doc.get("gains") if isinstance(doc, dict) else None
+    if not isinstance(gains, dict):
+        raise ValueError(f"{str(path)!r}: 'gains' must be an object with kp, ki, kd, got {gains!r}")
+    for key in ("kp", "ki", "kd"):
+        v = gains.get(key)
+        if not (isinstance(v, list) and len(v) == 3):
+            raise ValueError(f"{str(path)!r}: gains.{key} must be 3 numbers, got {v!r}")
+        for x in v:
+            _number(x, path, f"gains.{key}")
+    _number(doc.get("fitness"), path, "fitness")
+    return doc
+
+
+def read_mpc_result(path: Path) -> dict:
+    """A committed ``tune-mpc/result.json``, checked (omega0, sweep); ValueError."""
+    from arm3dof._io import read_json
+
+    doc = read_json(path)
+    if not isinstance(doc, dict):
+        raise ValueError(f"{str(path)!r} must hold a JSON object, got {type(doc).__name__}")
+    _number(doc.get("omega0"), path, "omega0", optional=True)
+    if not isinstance(doc.get("sweep", []), (list, dict)):
+        raise ValueError(f"{str(path)!r}: sweep must be a list, got {doc.get('sweep')!r}")
+    return doc
+
+
+def check_inputs(committed: Path, only: list[str]) -> None:
+    """Before any work: the committed results that the chosen sections read, and the section folders.
+
+    A section folder that is a symbolic link is refused (the swap would replace the link, not
+    the folder it points to); ``tune-pid/result.json`` and ``tune-mpc/result.json`` are checked
+    when a chosen section reads them and their own section is not regenerated first.
+    """
+    for name in only:
+        if name != "index" and (committed / SECTION_DIRS.get(name, name)).is_symlink():
+            sub = committed / SECTION_DIRS.get(name, name)
+            raise ValueError(f"--out section folder {str(sub)!r} is a symbolic link; replace it with a folder")
+    readers = {"thesis", "comparison", "robustness", "index"} & set(only)
+    if readers and "tune-pid" not in only:
+        path = committed / "tune-pid" / "result.json"
+        if not path.exists():
+            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+        read_ga_result(path)
+    path = committed / "tune-mpc" / "result.json"
+    if readers and "tune-mpc" not in only and path.exists():
+        read_mpc_result(path)
 
 
 def _ga_result(ctx: dict) -> dict:
@@ -65,14 +127,14 @@ def _ga_result(ctx: dict) -> dict:
         path = ctx["committed"] / "tune-pid" / "result.json"
         if not path.exists():
             raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
-        ctx["tune-pid"] = json.loads(path.read_text())
+        ctx["tune-pid"] = read_ga_result(path)
     return ctx["tune-pid"]
 
 
 def _mpc_result(ctx: dict) -> dict | None:
     if "tune-mpc" not in ctx:
         path = ctx["committed"] / "tune-mpc" / "result.json"
-        ctx["tune-mpc"] = json.loads(path.read_text()) if path.exists() else None
+        ctx["tune-mpc"] = read_mpc_result(path) if path.exists() else None
     return ctx["tune-mpc"]
 
 
@@ -421,24 +483,42 @@ def check_reports(out: Path, only: list[str], n_plants: int = 1000, quiet: bool 
         return compare_trees(Path(tmp), out, only)
 
 
-def write_reports(out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False) -> dict[str, float]:
+def write_reports(
+    out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False, written: list[str] | None = None
+) -> dict[str, float]:
     """Regenerate ``only`` into ``out`` and record ``provenance.json``; the seconds each section took.
 
-    The sections are built beside the destination, then each finished one is moved into
-    place, so an interrupted run leaves the committed reports as they were.
+    Every section is built in a staging folder inside ``out`` (``.report.stage-PID-XXXX``);
+    once all are built, each section folder is swapped in whole by one rename
+    (:func:`arm3dof._io.commit`, under the lock on ``out``; a section folder is the
+    section's result and is replaced as a whole), so a signal at any point leaves each
+    section old or new, never missing or mixed. ``written`` (if given) receives the names
+    of the sections swapped in. Leftovers of killed runs are removed first, and reported.
     """
+    from arm3dof._io import commit, discard_stage, locked, new_stage, recover
+
+    check_inputs(out, only)
     out.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(prefix=".report-", dir=out) as tmp:
-        tmp_root = Path(tmp)
+    with locked(out / "report"):
+        lines = recover(out / "report")
+        for entry in sorted(out.glob(".report-*")):  # staging folders of versions before the swap
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+                lines.append(f"removed {entry.name!r}, left in {str(out)!r} by an interrupted run")
+    for line in lines:
+        print(f"arm3dof: {line}", file=sys.stderr)
+    tmp_root = new_stage(out / "report")
+    written = [] if written is None else written
+    try:
         timing = build(tmp_root, only, committed=out, n_plants=n_plants, quiet=quiet)
         for name in only:
             if name == "index":
-                (tmp_root / "README.md").replace(out / "README.md")
-                continue
-            sub = SECTION_DIRS.get(name, name)
-            dest = out / sub
-            if dest.exists():
-                shutil.rmtree(dest)
-            (tmp_root / sub).replace(dest)
+                atomic_write_text(out / "README.md", (tmp_root / "README.md").read_text(encoding="utf-8"))
+            else:
+                sub = SECTION_DIRS.get(name, name)
+                commit(tmp_root / sub, out / sub)
+            written.append(name)
+    finally:
+        discard_stage(tmp_root)
     write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": timing})
     return timing
