@@ -223,15 +223,17 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     if "\0" in text:
         raise ValueError(f"{option} {text!r} contains a NUL character")
     p = Path(text)
-    probe = p.absolute()
-    while not probe.exists() and not probe.is_symlink():
-        probe = probe.parent
-    try:
-        name_max = os.pathconf(probe if probe.is_dir() else probe.parent, "PC_NAME_MAX")
-        path_max = os.pathconf(probe if probe.is_dir() else probe.parent, "PC_PATH_MAX")
-    except (OSError, ValueError):
-        name_max, path_max = 255, 4096
     shown = text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)"
+    probe = Path(p.absolute().anchor)  # the deepest existing folder, walked down from the root
+    for part in p.absolute().parts[1:]:
+        if len(os.fsencode(part)) > 255 or not (probe / part).is_dir():
+            break
+        probe = probe / part
+    try:
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+        path_max = os.pathconf(probe, "PC_PATH_MAX")
+    except (OSError, ValueError):  # pragma: no cover
+        name_max, path_max = 255, 4096
     if len(os.fsencode(str(p.absolute()))) >= path_max:
         raise ValueError(f"{option} {shown!r} is longer than the {path_max} bytes a path may have")
     for part in p.parts:

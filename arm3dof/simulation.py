@@ -57,14 +57,26 @@ def check_dt(dt: float, name: str = "dt") -> float:
     return dt
 
 
-def _n_steps(seconds: float, dt: float) -> int:
+#: most recorded steps of one run (runs x steps for a batch): about 1.8 GB of trajectory
+MAX_STEPS = 10_000_000
+
+
+def _n_steps(seconds: float, dt: float, runs: int = 1) -> int:
     try:
         seconds = float(seconds)
     except (TypeError, ValueError):
         raise ValueError(f"seconds must be a number, got {seconds!r}") from None
     if not math.isfinite(seconds) or seconds <= 0:
         raise ValueError(f"seconds must be a positive finite number, got {seconds!r}")
-    n = int(round(seconds / dt))
+    steps = seconds / dt
+    if steps * runs > MAX_STEPS:
+        per_step = (1 + 3 * len(_RECORDED)) * 8
+        raise ValueError(
+            f"seconds = {seconds:g} at dt = {dt:g} is {steps:.4g} steps"
+            + (f" x {runs} runs" if runs > 1 else "")
+            + f" ({steps * runs * per_step / 1e9:.3g} GB of trajectory); at most {MAX_STEPS} are simulated"
+        )
+    n = int(round(steps))
     if n < 1:
         raise ValueError(f"seconds ({seconds}) must be at least one step of dt ({dt})")
     return n

@@ -212,6 +212,20 @@ def _policy_kwargs_to_sb3(kwargs: Mapping[str, Any]) -> dict[str, Any]:
     return {k: convert(v) for k, v in kwargs.items()}
 
 
+#: integer hyperparameters SB3 asserts on (or allocates by): their largest accepted value
+_POSITIVE_INTS = {
+    "batch_size": 2**20,
+    "n_steps": 2**24,
+    "n_epochs": 10_000,
+    "buffer_size": 10**8,
+    "gradient_steps": 10**6,
+    "learning_starts": 10**9,
+    "policy_delay": 10**6,
+    "target_update_interval": 10**9,
+}
+_FRACTIONS = ("gamma", "gae_lambda", "tau")
+
+
 def build_algo_kwargs(algo: str, hyperparams: Mapping[str, Any], n_actions: int = 3) -> dict[str, Any]:
     """Keyword arguments for the SB3 constructor from a hyperparameter section.
 
@@ -238,6 +252,16 @@ def build_algo_kwargs(algo: str, hyperparams: Mapping[str, Any], n_actions: int 
             out[key] = tuple(value)
         else:
             out[key] = _parse_text(value) if key not in ("policy",) else value
+        if key in _POSITIVE_INTS:
+            v = out[key]
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 1 <= v <= _POSITIVE_INTS[key]:
+                raise ValueError(
+                    f"hyperparameter {key} must be an integer in [1, {_POSITIVE_INTS[key]}], got {value!r}"
+                )
+        elif key in _FRACTIONS:
+            v = out[key]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
+                raise ValueError(f"hyperparameter {key} must be a number in [0, 1], got {value!r}")
     noise_type = hyperparams.get("noise_type")
     if noise_type is not None:
         if "action_noise" not in params:

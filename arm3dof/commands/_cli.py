@@ -21,6 +21,7 @@ from pathlib import Path
 __all__ = [
     "ArgumentParser",
     "CommandError",
+    "check_steps",
     "check_writable_dir",
     "finite_float",
     "integer",
@@ -136,6 +137,19 @@ def three_floats(values: Sequence[float], name: str) -> tuple[float, float, floa
     if len(values) != 3:
         raise CommandError(f"{name} takes three values (one per joint), got {len(values)}")
     return tuple(values)  # type: ignore[return-value]
+
+
+def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt_option: str = "--dt") -> int:
+    """Refuse, before any work, a run longer than :data:`arm3dof.simulation.MAX_STEPS` steps."""
+    from arm3dof.simulation import MAX_STEPS
+
+    steps = seconds / dt
+    if steps > MAX_STEPS:
+        raise CommandError(
+            f"{seconds_option} {seconds:g} at {dt_option} {dt:g} is {steps:.4g} steps; at most {MAX_STEPS} "
+            f"(about {MAX_STEPS * 176 / 1e9:.2g} GB of trajectory) are simulated"
+        )
+    return round(steps)
 
 
 def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None, command: str = "") -> Path:

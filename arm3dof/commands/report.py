@@ -26,8 +26,8 @@ from arm3dof.reports.build import DEFAULT_OUT, RL_POLICIES, SECTIONS, check_inpu
 __all__ = ["main"]
 
 PROG = "arm3dof report"
-#: Monte Carlo plants per controller: the default takes about a minute; beyond this, hours.
-MAX_N_PLANTS = 100_000
+#: Monte Carlo plants per controller: the default takes seconds; their noise tables take about 2.4 GB at this limit
+MAX_N_PLANTS = 10_000
 
 
 def _parser() -> ArgumentParser:

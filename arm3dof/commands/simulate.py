@@ -29,10 +29,11 @@ from typing import Any
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    check_steps,
     check_writable_dir,
     finite_float,
-    integer,
     non_negative_float,
+    non_negative_int,
     positive_float,
     positive_int,
     run_command,
@@ -77,7 +78,7 @@ def build_parser() -> ArgumentParser:
     e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
     e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
     e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
+    e.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     o.add_argument("--out", metavar="DIR", help="write trajectory.csv, metrics.json and plots here")
@@ -236,6 +237,7 @@ def _run(argv: list[str] | None) -> int:
     kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
     if round(kw["seconds"] / args.dt) < 1:
         raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
+    check_steps(kw["seconds"], args.dt)
     out = None if args.out is None else check_writable_dir(args.out, own=OUTPUT_FILES, command="simulate")
 
     result = run_experiment(

@@ -64,6 +64,8 @@ from arm3dof.commands._cli import (
 __all__ = ["build_parser", "main", "make_env_kwargs"]
 
 PROG = "arm3dof train-rl"
+#: parallel environments: each is an ``Arm3DOF-v0`` in this process (``DummyVecEnv``)
+MAX_N_ENVS = 1024
 MODELS = ("thesis", "rigid_body")
 REFERENCES = ("random", "step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
@@ -157,6 +159,10 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise CommandError(f"--timesteps not given and {str(path)!r} has no n_timesteps")
     timesteps = _as_positive_int(timesteps, "n_timesteps", path)
     n_envs = _as_positive_int(args.n_envs if args.n_envs is not None else hyper.get("n_envs", 1), "n_envs", path)
+    if n_envs > MAX_N_ENVS:
+        raise CommandError(
+            f"--n-envs / n_envs must be at most {MAX_N_ENVS} (one environment each, in one process), got {n_envs}"
+        )
     hyper = {**hyper, "n_timesteps": timesteps, "n_envs": n_envs}
     env_kwargs = make_env_kwargs(args)
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]

@@ -29,12 +29,13 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    check_steps,
     check_writable_dir,
     non_negative_int,
     positive_float,
     run_command,
 )
-from arm3dof.control import XI_MIN, PIDController
+from arm3dof.control import XI_MIN, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
 from arm3dof.model.dynamics import MODEL_NAMES
@@ -123,7 +124,12 @@ def _run(argv: list[str] | None) -> int:
         seed=args.seed,
         grid=grid,
     )
-    config.experiment()  # validates the horizon against the experiment
+    check_steps(config.experiment()["seconds"], args.dt, "--horizon")  # validates the horizon, too
+    for omega0 in grid:  # every grid point gives finite MPC parameters
+        try:
+            mpc_parameters(omega0, args.xi)
+        except ValueError as exc:
+            raise CommandError(f"--grid {omega0:g} with --xi {args.xi:g}: {exc}") from None
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-mpc")
 
     doc, files = tune_mpc_outputs(config, gains)

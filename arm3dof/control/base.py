@@ -17,7 +17,6 @@ Two kinds of controller run through the same experiment code
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -89,13 +88,17 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
     A bare ``{"kp": ..., "ki": ..., "kd": ...}`` document is accepted too. Raises ValueError
     naming the file when it cannot be read or lacks a gain.
     """
+    from arm3dof._io import read_json
+
     path = Path(path)
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        path.stat()
     except OSError as exc:
         raise ValueError(f"cannot read gains file {str(path)!r}: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"gains file {str(path)!r} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
+    try:
+        doc = read_json(path)  # size-limited; deep nesting is a ValueError, not a RecursionError
+    except ValueError as exc:
+        raise ValueError(f"gains file: {exc}") from None
     gains = doc.get("gains", doc) if isinstance(doc, dict) else None
     if not isinstance(gains, dict):
         raise ValueError(f"gains file {str(path)!r} has no 'gains' object")

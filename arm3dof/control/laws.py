@@ -42,6 +42,12 @@ THESIS_PID_GAINS = {
 }
 
 
+#: [rad/s] omega0 range for which p, w, alpha = omega0^2 and beta stay finite and positive.
+OMEGA0_RANGE = (1e-60, 1e60)
+#: largest damping ratio: c = omega0 p ~ 1 / (2 xi) and w ~ p^3 / 2 must stay representable.
+XI_MAX = 1e12
+
+
 @dataclass(frozen=True)
 class MPCParameters:
     """The MPC law's parameters (eqs. 4.17-4.30)."""
@@ -69,11 +75,23 @@ def mpc_parameters(omega0: float, xi: float = 0.74) -> MPCParameters:
         raise ValueError(f"omega0 must be a positive finite number, got {omega0!r}")
     if not math.isfinite(xi) or xi < XI_MIN:
         raise ValueError(f"xi must be >= 1/sqrt(2) = {XI_MIN:.6f} for a real horizon (eq. 4.29), got {xi!r}")
-    # max(): at xi = 1/sqrt(2) the radicand rounds to about -4e-16.
-    c = 2.0 * xi - math.sqrt(max(4.0 * xi * xi - 2.0, 0.0))
+    if not OMEGA0_RANGE[0] <= omega0 <= OMEGA0_RANGE[1]:
+        raise ValueError(
+            f"omega0 must be within [{OMEGA0_RANGE[0]:g}, {OMEGA0_RANGE[1]:g}] rad/s (its powers up to the 4th "
+            f"stay finite), got {omega0!r}"
+        )
+    if xi > XI_MAX:
+        raise ValueError(f"xi must be <= {XI_MAX:g} (the horizon c = omega0 p underflows beyond), got {xi!r}")
+    # max(): at xi = 1/sqrt(2) the radicand rounds to about -4e-16. Beyond xi = 10 the
+    # difference cancels, and c = 2 / (2 xi + sqrt(4 xi^2 - 2)) (the same number) keeps its digits.
+    root = math.sqrt(max(4.0 * xi * xi - 2.0, 0.0))
+    c = 2.0 * xi - root if xi <= 10.0 else 2.0 / (2.0 * xi + root)
     p = c / omega0
     w = (2.0 * p - p**3 * omega0**2) / (4.0 * omega0**2)
-    return _from_pw(p, w, omega0=omega0, xi=xi)
+    params = _from_pw(p, w, omega0=omega0, xi=xi)
+    if not all(math.isfinite(v) and v > 0 for v in (params.p, params.alpha, params.beta)) or params.w < 0:
+        raise ValueError(f"omega0 = {omega0!r}, xi = {xi!r} give non-finite MPC parameters ({params})")
+    return params
 
 
 def _from_pw(p: float, w: float, omega0: float | None = None, xi: float | None = None) -> MPCParameters:

@@ -100,6 +100,12 @@ def _optional_positive(name: str, value, *, allow_zero: bool = False) -> float |
     return value
 
 
+#: largest GA population: one generation then takes minutes and its batch some GB
+MAX_POPULATION = 20_000
+#: largest number of generations
+MAX_GENERATIONS = 100_000
+
+
 @dataclass(frozen=True)
 class TunePIDConfig:
     """Everything that determines a tuning run (the ``config`` of ``result.json``).
@@ -132,10 +138,15 @@ class TunePIDConfig:
     noise_seed: int | None = None  #: seed of the one noise realisation; None: ``seed``
 
     def __post_init__(self) -> None:
-        for name, lowest in (("population", 2), ("generations", 1)):
+        for name, lowest, highest in (("population", 2, MAX_POPULATION), ("generations", 1, MAX_GENERATIONS)):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < lowest:
                 raise ValueError(f"{name} must be an integer >= {lowest}, got {value!r}")
+            if value > highest:
+                raise ValueError(
+                    f"{name} must be at most {highest} (each individual of each generation is one simulation), "
+                    f"got {value!r}"
+                )
             object.__setattr__(self, name, int(value))
         if self.noise_seed is None:
             object.__setattr__(self, "noise_seed", self.seed)
