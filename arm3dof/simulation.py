@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -61,6 +62,19 @@ def check_dt(dt: float, name: str = "dt") -> float:
 MAX_STEPS = 10_000_000
 
 
+@contextmanager
+def _kernel_errors():
+    """A compiled kernel's exception (numba re-raises ZeroDivisionError as SystemError) as ValueError."""
+    try:
+        yield
+    except (SystemError, ZeroDivisionError, FloatingPointError, OverflowError) as exc:
+        cause = exc.__cause__ or exc.__context__ or exc
+        raise ValueError(
+            f"the simulation kernel failed ({type(cause).__name__}: {cause}): the plant's parameters or the initial "
+            "state are outside the model's range"
+        ) from None
+
+
 def _n_steps(seconds: float, dt: float, runs: int = 1) -> int:
     try:
         seconds = float(seconds)
@@ -104,6 +118,8 @@ def _vec3_or_rows(name: str, value, n: int) -> np.ndarray:
 def _rng(seed) -> np.random.Generator | None:
     if seed is None or isinstance(seed, np.random.Generator):
         return seed
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     return np.random.default_rng(seed)
 
 
@@ -114,7 +130,9 @@ class SimulationResult:
     Arrays of shape (n + 1, 3): ``q`` [rad], ``qd`` [rad/s], ``reference`` [rad],
     ``disturbance`` [N m], ``chi`` (synthetic control) [rad/s^2], ``tau_command`` and
     ``tau`` (applied, after saturation) [N m]. ``diverged`` flags a runaway state, after
-    which the arrays hold NaN.
+    which the arrays hold NaN. A sampled controller (:class:`SampledController`: the RL
+    policies, the constrained MPC) reports no synthetic control, so its ``chi`` is NaN
+    throughout while ``diverged`` stays False: read ``tau_command`` instead.
     """
 
     t: np.ndarray
@@ -312,24 +330,25 @@ def simulate_batch(
     met = np.empty((N, K.MET_SIZE))
     # The kernel's dispatcher makes every array writable, C-contiguous, of one dtype
     # (K.as_kernel_array), so that a batch of 1 and of 40 share one compiled signature.
-    K.closed_loop_batch(
-        plant_ids,
-        PP,
-        nom_ids,
-        NP,
-        ctrl,
-        ref_table,
-        ref_idx,
-        tables,
-        dist_idx,
-        np.broadcast_to(q0a, (N, 3)),
-        np.broadcast_to(qd0a, (N, 3)),
-        dt,
-        n,
-        record,
-        rec,
-        met,
-    )
+    with _kernel_errors():
+        K.closed_loop_batch(
+            plant_ids,
+            PP,
+            nom_ids,
+            NP,
+            ctrl,
+            ref_table,
+            ref_idx,
+            tables,
+            dist_idx,
+            np.broadcast_to(q0a, (N, 3)),
+            np.broadcast_to(qd0a, (N, 3)),
+            dt,
+            n,
+            record,
+            rec,
+            met,
+        )
 
     recordings = None
     if record:
@@ -423,7 +442,8 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
         out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
         if k == n:
             break
-        K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
+        with _kernel_errors():
+            K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
         if not np.all(np.isfinite(x)) or np.any(np.abs(x[3:]) > K.DIVERGENCE_RATE):
             diverged = True
             for name in _RECORDED:

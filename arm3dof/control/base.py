@@ -74,7 +74,10 @@ def check_controller(controller: object) -> Controller:
 
 
 def _three(name: str, value) -> tuple[float, float, float]:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {value!r}") from None
     if arr.ndim == 0:
         arr = np.repeat(arr, 3)
     if arr.shape != (3,):

@@ -172,7 +172,10 @@ class MPCController(_FLController):
 
 
 def _gains(name: str, value) -> tuple[float, float, float]:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {value!r}") from None
     if arr.shape not in ((), (3,)):
         raise ValueError(f"{name} takes one value or three (one per joint), got {arr.tolist()!r}")
     arr = np.broadcast_to(arr, (3,))

@@ -454,7 +454,10 @@ class Arm3DOFEnv(gym.Env):
     def _vec3_option(self, options: Mapping[str, Any], name: str, bound: float) -> np.ndarray | None:
         if name not in options:
             return None
-        value = np.asarray(options[name], dtype=np.float64)
+        try:
+            value = np.asarray(options[name], dtype=np.float64)
+        except (TypeError, ValueError):
+            value = np.full(1, np.nan)
         if value.shape != _SHAPE3 or not np.all(np.isfinite(value)) or np.any(np.abs(value) > bound):
             raise ValueError(f"options[{name!r}] must be 3 finite values within +-{bound:.4g}, got {options[name]!r}")
         return value

@@ -24,13 +24,31 @@ from arm3dof.model.params import ArmParams
 __all__ = ["MODEL_NAMES", "ArmModel", "RigidBodyModel", "ThesisModel", "make_model"]
 
 
+#: Largest |value| accepted per input: angles [rad], rates [rad/s], accelerations [rad/s^2],
+#: torques [N m]. Beyond, squares of rates and products with M overflow to inf or NaN.
+JOINT_LIMITS = {"q": 1e6, "qd": 1e6, "qdd": 1e12, "tau": 1e12}
+
+
 def _as_joint_array(name: str, value) -> np.ndarray:
-    arr = np.asarray(value, dtype=np.float64)
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be numbers, got {value!r}") from None
     if arr.ndim == 0 or arr.shape[-1] != 3:
         raise ValueError(f"{name} must have shape (..., 3), got shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {arr.tolist() if arr.size <= 9 else 'non-finite entries'}")
+    limit = JOINT_LIMITS[name]
+    if arr.size and np.max(np.abs(arr)) > limit:
+        shown = arr.tolist() if arr.size <= 9 else f"max |{name}| = {np.max(np.abs(arr)):g}"
+        raise ValueError(f"{name} must be within +-{limit:g}, got {shown}")
     return arr
+
+
+def _finite(name: str, value: np.ndarray) -> np.ndarray:
+    if not np.all(np.isfinite(value)):
+        raise ValueError(f"{name} is not finite for these inputs and parameters (outside the model's range)")
+    return value
 
 
 class ArmModel:
@@ -68,7 +86,7 @@ class ArmModel:
         M = np.empty((Q.shape[0], 3, 3))
         h = np.empty((Q.shape[0], 3))
         K.batch_terms(self.kernel_id, Q, QD, SG, self._P, M, h)
-        return M, h, shape[:-1]
+        return _finite("M(q)", M), _finite("h(q, qd)", h), shape[:-1]
 
     def inertia(self, q) -> np.ndarray:
         """Joint-space inertia matrix M(q), shape (..., 3, 3)."""
@@ -102,7 +120,7 @@ class ArmModel:
         M, h, lead = self._terms(q, qd)
         lead = np.broadcast_shapes(lead, qdd.shape[:-1])
         Qdd = np.broadcast_to(qdd, (*lead, 3)).reshape(-1, 3)
-        tau = np.einsum("nij,nj->ni", M, Qdd) + h
+        tau = _finite("tau", np.einsum("nij,nj->ni", M, Qdd) + h)
         return tau.reshape(*lead, 3)
 
     def forward_dynamics(self, q, qd, tau) -> np.ndarray:
@@ -111,7 +129,7 @@ class ArmModel:
         M, h, lead = self._terms(q, qd)
         lead = np.broadcast_shapes(lead, tau.shape[:-1])
         T = np.broadcast_to(tau, (*lead, 3)).reshape(-1, 3)
-        qdd = np.linalg.solve(M, (T - h)[..., None])[..., 0]
+        qdd = _finite("qdd", np.linalg.solve(M, (T - h)[..., None])[..., 0])
         return qdd.reshape(*lead, 3)
 
 

@@ -18,6 +18,10 @@ __all__ = ["UnreachableError", "fk", "ik", "jacobian", "position"]
 _DEFAULT = ArmParams()
 
 
+#: [rad] largest |q| accepted (beyond, q2 + q3 and the trigonometry lose every digit)
+MAX_ANGLE = 1e6
+
+
 class UnreachableError(ValueError):
     """Raised by :func:`ik` for a point outside the workspace."""
 
@@ -28,12 +32,21 @@ def _joints(q) -> np.ndarray:
         raise ValueError(f"q must have shape (..., 3), got shape {q.shape}")
     if not np.all(np.isfinite(q)):
         raise ValueError(f"q must be finite, got {q.tolist() if q.size <= 9 else 'non-finite entries'}")
+    if q.size and np.max(np.abs(q)) > MAX_ANGLE:
+        raise ValueError(f"q must be within +-{MAX_ANGLE:g} rad, got {q.tolist() if q.size <= 9 else 'larger entries'}")
     return q
+
+
+def _params(params) -> ArmParams:
+    if not isinstance(params, ArmParams):
+        raise TypeError(f"params must be an ArmParams, got {params!r}")
+    return params
 
 
 def fk(q, params: ArmParams = _DEFAULT) -> np.ndarray:
     """Homogeneous transform H_3^0 of the end-effector frame (eq. 3.29), shape (..., 4, 4)."""
     q = _joints(q)
+    params = _params(params)
     c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
     c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])
     c23, s23 = np.cos(q[..., 1] + q[..., 2]), np.sin(q[..., 1] + q[..., 2])
@@ -105,6 +118,7 @@ def ik(position, elbow: Literal["up", "down"] = "up", params: ArmParams = _DEFAU
 def jacobian(q, params: ArmParams = _DEFAULT) -> np.ndarray:
     """Linear-velocity Jacobian d(x, y, z)/dq, shape (..., 3, 3)."""
     q = _joints(q)
+    params = _params(params)
     a2, a3 = params.a2, params.a3
     c1, s1 = np.cos(q[..., 0]), np.sin(q[..., 0])
     c2, s2 = np.cos(q[..., 1]), np.sin(q[..., 1])

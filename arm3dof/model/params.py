@@ -25,6 +25,16 @@ PARAM_FIELDS: tuple[str, ...] = (
 
 _POSITIVE = ("d1", "a2", "a3", "m1", "m2", "m3", "r1", "torque_limit")
 _NON_NEGATIVE = ("g", "viscous", "coulomb")
+#: Physical ranges (SI units): beyond them the kernels' products and divisions (1/a3,
+#: m a^2, the inverse of M) overflow or divide by zero.
+RANGES: dict[str, tuple[float, float]] = {
+    **{name: (1e-4, 1e3) for name in ("d1", "a2", "a3", "r1")},  # [m]
+    **{name: (1e-6, 1e6) for name in ("m1", "m2", "m3")},  # [kg]
+    "g": (0.0, 1e3),  # [m/s^2]
+    "viscous": (0.0, 1e6),  # [N m s/rad]
+    "coulomb": (0.0, 1e6),  # [N m]
+    "torque_limit": (1e-6, 1e9),  # [N m]
+}
 
 
 @dataclass(frozen=True)
@@ -34,6 +44,7 @@ class ArmParams:
     Defaults are the thesis's (Table 3.2, Appendix B ``fcn1``/``fcn2``, eq. 4.12).
 
     Friction on each joint is ``F(qd) = viscous * qd + coulomb * sgn(qd)`` (eq. 3.74).
+    Every field must lie within its physical range (:data:`RANGES`), or ValueError names it.
     """
 
     d1: float = 0.15  #: [m] height of the shoulder above the base (DH d1)
@@ -60,6 +71,9 @@ class ArmParams:
                 raise ValueError(f"ArmParams.{f.name} must be positive, got {value!r}")
             if f.name in _NON_NEGATIVE and value < 0:
                 raise ValueError(f"ArmParams.{f.name} must be non-negative, got {value!r}")
+            low, high = RANGES[f.name]
+            if not low <= value <= high:
+                raise ValueError(f"ArmParams.{f.name} must be within [{low:g}, {high:g}] (SI units), got {value!r}")
             object.__setattr__(self, f.name, value)
 
     def to_array(self) -> np.ndarray:

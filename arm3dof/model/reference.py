@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -124,15 +125,27 @@ class CallableReference(Reference):
         self.fn = fn
         self.name = name
 
+    def _vec(self, out: Any, value: Any, t: float) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            arr = np.empty(0)
+        if arr.size != 3:
+            raise ValueError(
+                f"reference {self.name!r} must return 3 joint angles [rad] (or a pair (r, rd) of 3 each), "
+                f"got {out!r} at t = {t:g}"
+            )
+        return arr.reshape(3)
+
     def _one(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         out = self.fn(float(t))
-        if isinstance(out, tuple) and len(out) == 2:
-            r, rd = (np.asarray(v, dtype=np.float64).reshape(3) for v in out)
+        if isinstance(out, tuple) and len(out) == 2 and all(np.size(v) == 3 for v in out):
+            r, rd = (self._vec(out, v, t) for v in out)
             return r, rd
-        r = np.asarray(out, dtype=np.float64).reshape(3)
+        r = self._vec(out, out, t)
         eps = 1e-6
-        rp = np.asarray(self.fn(float(t) + eps), dtype=np.float64).reshape(3)
-        rm = np.asarray(self.fn(float(t) - eps), dtype=np.float64).reshape(3)
+        rp = self._vec(out, self.fn(float(t) + eps), t)
+        rm = self._vec(out, self.fn(float(t) - eps), t)
         return r, (rp - rm) / (2 * eps)
 
     def evaluate(self, t):
