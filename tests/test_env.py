@@ -21,7 +21,6 @@ TERMS = ("reward_tracking", "reward_tracking_abs", "reward_velocity", "reward_ef
 # The one warning we allow: this test machine is headless, so render_mode="human" (which
 # check_env exercises through the spec) cannot open a window and says so. The message is
 # colourised by gymnasium.logger, hence the leading ".*".
-HEADLESS_HUMAN = r".*render_mode='human' needs an interactive matplotlib backend"
 
 
 class _Strict:
@@ -31,7 +30,6 @@ class _Strict:
         self._cm = warnings.catch_warnings()
         self._cm.__enter__()
         warnings.simplefilter("error")
-        warnings.filterwarnings("ignore", message=HEADLESS_HUMAN)
         return self
 
     def __exit__(self, *exc):
@@ -531,18 +529,53 @@ def test_render_without_mode_warns():
         assert env.unwrapped.render() is None
 
 
-def test_human_rendering_without_a_display_says_so(monkeypatch):
+def test_human_rendering_without_a_display_falls_back_quietly(monkeypatch, caplog):
+    import logging
+
     import matplotlib
 
     monkeypatch.setattr(matplotlib, "get_backend", lambda: "agg")  # as on a headless machine
     env = gym.make(ENV_ID, render_mode="human")
-    with pytest.warns(UserWarning, match="needs an interactive matplotlib backend"):
+    with warnings.catch_warnings(), caplog.at_level(logging.INFO, logger="arm3dof.envs"):
+        warnings.simplefilter("error")  # issue 18: check_env with warnings as errors must pass headless
         env.reset(seed=0)  # human mode renders on reset and step
-    with warnings.catch_warnings():
-        warnings.simplefilter("error")  # said once, not at every frame
         env.step(np.zeros(3))
         assert env.render() is None
+    notes = [r for r in caplog.records if "needs an interactive matplotlib backend" in r.getMessage()]
+    assert len(notes) == 1  # logged once, at INFO
     env.close()
+
+
+def test_check_env_passes_headless_for_human_render_with_warnings_as_errors(monkeypatch):
+    import matplotlib
+    from gymnasium.utils.env_checker import check_env
+
+    monkeypatch.setattr(matplotlib, "get_backend", lambda: "agg")
+    env = gym.make(ENV_ID, render_mode="human")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)
+    env.close()
+
+
+@pytest.mark.parametrize("action", [np.array([1 + 1j, 0, 0]), [1 + 1j, 0, 0], ["a", "b", "c"]])
+def test_complex_or_text_actions_are_rejected(action):
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action must be real numbers"):
+        env.step(action)
+    venv = Arm3DOFVectorEnv(2)
+    venv.reset(seed=0)
+    with pytest.raises(ValueError, match="actions must be real numbers"):
+        venv.step(np.stack([np.asarray(action)] * 2))
+
+
+def test_vector_reset_checks_every_seed_before_resetting_any():
+    venv = Arm3DOFVectorEnv(4)
+    obs0, _ = venv.reset(seed=[1, 2, 3, 4])
+    with pytest.raises(ValueError, match=r"seed\[3\] must be None or a non-negative integer, got -1"):
+        venv.reset(seed=[10, 11, 12, -1])
+    assert np.array_equal(np.stack([e._observe() for e in venv.envs]), obs0)  # no sub-environment was reset
 
 
 def test_rendering_without_matplotlib_raises_a_clear_error(monkeypatch):

@@ -102,6 +102,14 @@ def _f32_ceil(value: float) -> float:
     return float(v)
 
 
+def _real_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as float64; complex numbers (whose imaginary part a cast would drop) and text refused."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "fiub":
+        raise ValueError(f"{name} must be real numbers, got {value!r}")
+    return arr.astype(np.float64, copy=False)
+
+
 class Arm3DOFEnv(gym.Env):
     """
     ## Description
@@ -321,9 +329,11 @@ class Arm3DOFEnv(gym.Env):
     # -- Gymnasium API -------------------------------------------------------------------
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        a = action if type(action) is np.ndarray else np.asarray(action, dtype=np.float64)
+        a = action if type(action) is np.ndarray else _real_array(action, "action")
         if a.shape != _SHAPE3:
             raise ValueError(f"action must have shape (3,), got shape {a.shape}: {action!r}")
+        if a.dtype.kind not in "fiu":
+            raise ValueError(f"action must be real numbers, got dtype {a.dtype}: {action!r}")
         if a.dtype is not _F64 or not a.flags.c_contiguous:
             # float64, C-contiguous: one compiled signature (float32 -> float64 is exact).
             a = np.ascontiguousarray(a, dtype=np.float64)
@@ -412,7 +422,7 @@ class Arm3DOFEnv(gym.Env):
         return self._command_torque(self._cfg, action, q, qd)
 
     def _command_torque(self, cfg: np.ndarray, action: Any, q: Any, qd: Any) -> np.ndarray:
-        a = np.asarray(action, dtype=np.float64)
+        a = _real_array(action, "action")
         if a.shape != _SHAPE3:
             raise ValueError(f"action must have shape (3,), got shape {a.shape}: {action!r}")
         if not np.all(np.isfinite(a)):

@@ -105,6 +105,9 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
             seeds = list(seed)
             if len(seeds) != n:
                 raise ValueError(f"expected {n} seeds, got {len(seeds)}")
+        for i, s in enumerate(seeds):  # every seed checked before any sub-environment is reset
+            if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
+                raise ValueError(f"seed[{i}] must be None or a non-negative integer, got {s!r}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is None:
@@ -129,9 +132,11 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         n = self.num_envs
-        a = actions if type(actions) is np.ndarray else np.asarray(actions, dtype=np.float64)
+        a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.shape != (n, 3):
             raise ValueError(f"actions must have shape ({n}, 3), got shape {a.shape}")
+        if a.dtype.kind not in "fiub":
+            raise ValueError(f"actions must be real numbers, got dtype {a.dtype}")
         if a.dtype is not _F64 or not a.flags.c_contiguous:
             # float64, C-contiguous: one compiled signature (float32 -> float64 is exact).
             a = np.ascontiguousarray(a, dtype=np.float64)
