@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Protocol, runtime_checkable
@@ -57,14 +58,39 @@ def check_dt(dt: float, name: str = "dt") -> float:
     return dt
 
 
-def _n_steps(seconds: float, dt: float) -> int:
+#: most recorded steps of one run (runs x steps for a batch): about 1.8 GB of trajectory
+MAX_STEPS = 10_000_000
+
+
+@contextmanager
+def _kernel_errors():
+    """A compiled kernel's exception (numba re-raises ZeroDivisionError as SystemError) as ValueError."""
+    try:
+        yield
+    except (SystemError, ZeroDivisionError, FloatingPointError, OverflowError) as exc:
+        cause = exc.__cause__ or exc.__context__ or exc
+        raise ValueError(
+            f"the simulation kernel failed ({type(cause).__name__}: {cause}): the plant's parameters or the initial "
+            "state are outside the model's range"
+        ) from None
+
+
+def _n_steps(seconds: float, dt: float, runs: int = 1) -> int:
     try:
         seconds = float(seconds)
     except (TypeError, ValueError):
         raise ValueError(f"seconds must be a number, got {seconds!r}") from None
     if not math.isfinite(seconds) or seconds <= 0:
         raise ValueError(f"seconds must be a positive finite number, got {seconds!r}")
-    n = int(round(seconds / dt))
+    steps = seconds / dt
+    if steps * runs > MAX_STEPS:
+        per_step = (1 + 3 * len(_RECORDED)) * 8
+        raise ValueError(
+            f"seconds = {seconds:g} at dt = {dt:g} is {steps:.4g} steps"
+            + (f" x {runs} runs" if runs > 1 else "")
+            + f" ({steps * runs * per_step / 1e9:.3g} GB of trajectory); at most {MAX_STEPS} are simulated"
+        )
+    n = int(round(steps))
     if n < 1:
         raise ValueError(f"seconds ({seconds}) must be at least one step of dt ({dt})")
     return n
@@ -92,6 +118,8 @@ def _vec3_or_rows(name: str, value, n: int) -> np.ndarray:
 def _rng(seed) -> np.random.Generator | None:
     if seed is None or isinstance(seed, np.random.Generator):
         return seed
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     return np.random.default_rng(seed)
 
 
@@ -102,7 +130,9 @@ class SimulationResult:
     Arrays of shape (n + 1, 3): ``q`` [rad], ``qd`` [rad/s], ``reference`` [rad],
     ``disturbance`` [N m], ``chi`` (synthetic control) [rad/s^2], ``tau_command`` and
     ``tau`` (applied, after saturation) [N m]. ``diverged`` flags a runaway state, after
-    which the arrays hold NaN.
+    which the arrays hold NaN. A sampled controller (:class:`SampledController`: the RL
+    policies, the constrained MPC) reports no synthetic control, so its ``chi`` is NaN
+    throughout while ``diverged`` stays False: read ``tau_command`` instead.
     """
 
     t: np.ndarray
@@ -146,12 +176,16 @@ class SimulationResult:
     def to_csv(self, path: str | Path) -> None:
         from arm3dof._io import atomic_write_text
 
+        atomic_write_text(path, self.csv_text())
+
+    def csv_text(self) -> str:
+        """The trajectory as CSV text (what :meth:`to_csv` writes)."""
         cols = self.columns()
         names = list(cols)
         data = np.column_stack([cols[n] for n in names])
         lines = [",".join(names)]
         lines += [",".join(repr(float(v)) for v in row) for row in data]
-        atomic_write_text(path, "\n".join(lines) + "\n")
+        return "\n".join(lines) + "\n"
 
     def to_pandas(self):
         try:
@@ -296,24 +330,25 @@ def simulate_batch(
     met = np.empty((N, K.MET_SIZE))
     # The kernel's dispatcher makes every array writable, C-contiguous, of one dtype
     # (K.as_kernel_array), so that a batch of 1 and of 40 share one compiled signature.
-    K.closed_loop_batch(
-        plant_ids,
-        PP,
-        nom_ids,
-        NP,
-        ctrl,
-        ref_table,
-        ref_idx,
-        tables,
-        dist_idx,
-        np.broadcast_to(q0a, (N, 3)),
-        np.broadcast_to(qd0a, (N, 3)),
-        dt,
-        n,
-        record,
-        rec,
-        met,
-    )
+    with _kernel_errors():
+        K.closed_loop_batch(
+            plant_ids,
+            PP,
+            nom_ids,
+            NP,
+            ctrl,
+            ref_table,
+            ref_idx,
+            tables,
+            dist_idx,
+            np.broadcast_to(q0a, (N, 3)),
+            np.broadcast_to(qd0a, (N, 3)),
+            dt,
+            n,
+            record,
+            rec,
+            met,
+        )
 
     recordings = None
     if record:
@@ -407,7 +442,8 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
         out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
         if k == n:
             break
-        K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
+        with _kernel_errors():
+            K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
         if not np.all(np.isfinite(x)) or np.any(np.abs(x[3:]) > K.DIVERGENCE_RATE):
             diverged = True
             for name in _RECORDED:

@@ -13,8 +13,9 @@ Examples::
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
 under the current folder; nothing is written without it) writes ``trajectory.csv``,
-``metrics.json`` (the same document), ``joints.png``, ``errors.png`` and ``torques.png``, each
-atomically.
+``metrics.json`` (the same document), ``joints.png``, ``errors.png`` and ``torques.png``, as one
+result set (:mod:`arm3dof._io`: staged beside ``DIR`` and swapped in whole; other files in ``DIR``
+are kept).
 Bad values exit with code 2 and one line on stderr, before anything is simulated or
 written. A run that diverges (runaway joint rates) still reports, and exits with code 1.
 """
@@ -30,10 +31,11 @@ from typing import Any
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    check_steps,
     check_writable_dir,
     finite_float,
-    integer,
     non_negative_float,
+    non_negative_int,
     positive_float,
     positive_int,
     run_command,
@@ -102,7 +104,7 @@ def build_parser() -> ArgumentParser:
     )
     e.add_argument("--seconds", type=positive_float, help="horizon [s] (default 5; 10 for ramp, sine, disturbed)")
     e.add_argument("--dt", type=positive_float, default=1e-3, help="RK4 step [s] (default 0.001)")
-    e.add_argument("--seed", type=integer, default=0, help="seed of the noise disturbance (default 0)")
+    e.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
     o = p.add_argument_group("output")
     o.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     o.add_argument(
@@ -226,21 +228,18 @@ def plot_result(result, title: str = "") -> dict[str, bytes]:
     return images
 
 
-def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
-    """Write ``trajectory.csv``, the plots and ``metrics.json`` (last) into ``out``, atomically each."""
-    from arm3dof._io import atomic_write_bytes, write_json
+#: every file simulate writes, and the name of earlier versions' torque plot (replaced, not kept)
+OUTPUT_FILES = ("trajectory.csv", "joints.png", "errors.png", "torques.png", "torque.png", "metrics.json")
 
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    images = plot_result(result, title)
-    written = [out / "trajectory.csv"]
-    result.to_csv(written[0])
-    for name, data in images.items():
-        atomic_write_bytes(out / name, data)
-        written.append(out / name)
-    write_json(out / "metrics.json", document)
-    written.append(out / "metrics.json")
-    return written
+
+def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
+    """Write ``trajectory.csv``, the plots and ``metrics.json`` as ``out``'s result set, in one swap."""
+    from arm3dof._io import dumps_json, write_result_set
+
+    files = {"trajectory.csv": result.csv_text().encode("utf-8")}
+    files.update(plot_result(result, title))
+    files["metrics.json"] = dumps_json(document).encode("utf-8")
+    return write_result_set(out, files, OUTPUT_FILES, command="simulate")
 
 
 def _fmt(v: float, digits: int = 4) -> str:
@@ -297,12 +296,8 @@ def _run(argv: list[str] | None) -> int:
     kw = experiment_kwargs(experiment, disturbance=args.disturbance, seconds=args.seconds, target=target)
     if round(kw["seconds"] / args.dt) < 1:
         raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
-    out = None if args.out is None else check_writable_dir(args.out)
-    if out is not None:
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise CommandError(f"cannot create --out {str(out)!r}: {exc.strerror or exc}") from None
+    check_steps(kw["seconds"], args.dt)
+    out = None if args.out is None else check_writable_dir(args.out, own=OUTPUT_FILES, command="simulate")
 
     result = run_experiment(
         controller,

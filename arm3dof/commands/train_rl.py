@@ -15,7 +15,8 @@ so the same command on the same machine gives the same parameters (``training.js
 records their SHA-256).
 
 ``--out DIR`` (default ``arm3dof-out/train-rl/ALGO-seedN`` under the current folder)
-receives, each file written atomically once training has finished:
+receives, as one result set swapped in whole once training has finished (:mod:`arm3dof._io`;
+other files in ``DIR``, such as ``evaluate``'s plots, are kept):
 
 * ``policy.npz`` (the deterministic actor and the observation statistics as plain
   arrays: what :func:`arm3dof.agents.load_policy` evaluates, without torch and without
@@ -48,7 +49,7 @@ from arm3dof.agents.config import (
     default_hyperparams_path,
     load_hyperparams,
 )
-from arm3dof.agents.outputs import write_outputs
+from arm3dof.agents.outputs import OUTPUT_FILES, write_outputs
 from arm3dof.agents.train import DEFAULT_REWARD, TrainConfig, check_env, train
 from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
@@ -64,6 +65,8 @@ from arm3dof.commands._cli import (
 __all__ = ["build_parser", "main", "make_env_kwargs"]
 
 PROG = "arm3dof train-rl"
+#: parallel environments: each is an ``Arm3DOF-v0`` in this process (``DummyVecEnv``)
+MAX_N_ENVS = 1024
 MODELS = ("thesis", "rigid_body")
 REFERENCES = ("random", "step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
@@ -162,6 +165,10 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
         raise CommandError(f"--timesteps not given and {str(path)!r} has no n_timesteps")
     timesteps = _as_positive_int(timesteps, "n_timesteps", path)
     n_envs = _as_positive_int(args.n_envs if args.n_envs is not None else hyper.get("n_envs", 1), "n_envs", path)
+    if n_envs > MAX_N_ENVS:
+        raise CommandError(
+            f"--n-envs / n_envs must be at most {MAX_N_ENVS} (one environment each, in one process), got {n_envs}"
+        )
     hyper = {**hyper, "n_timesteps": timesteps, "n_envs": n_envs}
     env_kwargs = make_env_kwargs(args)
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
@@ -216,7 +223,11 @@ def _run(argv: list[str] | None) -> int:
     build_algo_kwargs(config.algo, config.hyperparams)
     env, _ = check_env(config)
     env.close()
-    out = check_writable_dir(args.out or f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}")
+    out = check_writable_dir(
+        args.out or f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}",
+        own=OUTPUT_FILES,
+        command="train-rl",
+    )
     command = "arm3dof train-rl " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     log = (lambda *a, **k: None) if args.quiet else print
