@@ -39,7 +39,7 @@ def test_tune_pid_default_writes_arm3dof_out_not_reports(tmp_path, monkeypatch, 
     assert not (tmp_path / "reports").exists()
     doc = json.loads((tmp_path / "arm3dof-out" / "tune-pid" / "result.json").read_text())
     assert doc["config"]["population"] == 4
-    assert "wrote arm3dof-out/tune-pid/{" in capsys.readouterr().out  # the summary says where
+    assert "/arm3dof-out/tune-pid/{" in capsys.readouterr().out  # the summary says where (the real path)
 
 
 def test_simulate_bare_out_writes_arm3dof_out_and_says_so(tmp_path, monkeypatch, capsys):

@@ -254,7 +254,7 @@ def test_simulate_keeps_the_users_files_and_replaces_its_own(tmp_path):
     (out / "joints.png").write_bytes(b"stale")
     assert simulate.main(["--seconds", "0.05", "--out", str(out)]) == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["joints.png", "metrics.json", "notes.txt", "torque.png", "trajectory.csv"]
+    assert names == ["errors.png", "joints.png", "metrics.json", "notes.txt", "torques.png", "trajectory.csv"]
     assert (out / "notes.txt").read_text() == "mine"
     assert (out / "joints.png").read_bytes()[:4] == b"\x89PNG"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run"]

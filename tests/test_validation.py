@@ -191,4 +191,4 @@ def test_an_existing_result_set_of_the_command_is_accepted(tmp_path, capsys):
     out = tmp_path / "run"
     assert simulate.main(["--seconds", "0.05", "--out", str(out)]) == 0
     assert simulate.main(["--seconds", "0.05", "--out", str(out)]) == 0
-    assert sorted(os.listdir(out)) == ["joints.png", "metrics.json", "torque.png", "trajectory.csv"]
+    assert sorted(os.listdir(out)) == ["errors.png", "joints.png", "metrics.json", "torques.png", "trajectory.csv"]

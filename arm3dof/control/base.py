@@ -144,7 +144,9 @@ def load_pid_design(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     out: dict[str, Any] = dict(load_pid_gains(path))
-    doc = json.loads(path.read_text(encoding="utf-8"))
+    from arm3dof._io import read_json
+
+    doc = read_json(path)
     doc = doc if isinstance(doc, dict) else {}
     out["integrator_limit"] = _design_value(path, doc, "integrator_limit", math.inf, 1e-12, math.inf)
     out["friction_fraction"] = _design_value(path, doc, "friction_fraction", 1.0, 0.0, 1e6)
