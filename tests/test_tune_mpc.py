@@ -246,7 +246,11 @@ def test_report_has_the_side_by_side_table(default_run):
     _, out, _ = default_run
     report = (out / "report.md").read_text()
     assert "Table 4.1" in report and "22.909" in report
-    assert "joint 1's start torque" in report and "about 10 rad/s" in report
+    assert "joint 1's start torque" in report
+    # issue 15: "about 10 rad/s" is our result; the thesis chose 7.5 as "bounded by PIDGA output"
+    assert (
+        "'About 10 rad/s' is this project's result, not the thesis's" in report and "bounded by PIDGA output" in report
+    )
     assert (out / "peak_torque.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
