@@ -130,9 +130,12 @@ class SimulationResult:
     Arrays of shape (n + 1, 3): ``q`` [rad], ``qd`` [rad/s], ``reference`` [rad],
     ``disturbance`` [N m], ``chi`` (synthetic control) [rad/s^2], ``tau_command`` and
     ``tau`` (applied, after saturation) [N m]. ``diverged`` flags a runaway state, after
-    which the arrays hold NaN. A sampled controller (:class:`SampledController`: the RL
-    policies, the constrained MPC) reports no synthetic control, so its ``chi`` is NaN
-    throughout while ``diverged`` stays False: read ``tau_command`` instead.
+    which the arrays hold NaN. A sampled controller (:class:`SampledController`) records
+    the synthetic control it applied when it exposes one as a ``chi`` attribute (3,) after
+    each call, held over the control period like its torque: the constrained MPC and an RL
+    policy acting through feedback linearization do. One that commands torque directly (a
+    raw-torque RL policy) has no synthetic control: its ``chi`` is NaN throughout, by
+    definition, while ``diverged`` stays False; read ``tau_command`` instead.
     """
 
     t: np.ndarray
@@ -429,6 +432,8 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
     controller.reset()
     tau_cmd = np.zeros(3)
     tau = np.zeros(3)
+    nan3 = np.full(3, np.nan)
+    chi = nan3
     diverged = False
     lim = model.params.torque_limit
     for k in range(n + 1):
@@ -438,6 +443,9 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
             if tau_cmd.shape != (3,) or not np.all(np.isfinite(tau_cmd)):
                 raise ValueError(f"controller returned an invalid torque {tau_cmd!r} at t = {k * dt}")
             tau = np.clip(tau_cmd, -lim, lim)
+            chi = np.asarray(getattr(controller, "chi", nan3), dtype=np.float64)
+            chi = chi if chi.shape == (3,) else nan3
+        out["chi"][k] = chi
         out["q"][k], out["qd"][k], out["reference"][k] = x[:3], x[3:], r
         out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
         if k == n:

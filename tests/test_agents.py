@@ -478,3 +478,34 @@ def test_report_retrain_rejects_a_planted_config_before_training(field, value, m
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before  # nothing trained or written
+
+
+def test_trusted_pickles_of_the_wrong_kind_exit_2(tmp_path, tiny_policy, capsys):
+    """--trust-pickle still validates: a model.zip without SB3's data, a vecnormalize.pkl of another type."""
+    import pickle
+    import zipfile
+
+    for broken in ("model", "normalizer"):
+        d = tmp_path / broken
+        d.mkdir()
+        for name in ("config.json", "model.zip", "vecnormalize.pkl"):
+            (d / name).write_bytes((tiny_policy / name).read_bytes())
+        if broken == "model":
+            with zipfile.ZipFile(d / "model.zip", "w") as z:
+                z.writestr("policy.pth", b"")  # no 'data' entry
+        else:
+            (d / "vecnormalize.pkl").write_bytes(pickle.dumps([1, 2, 3]))
+        assert evaluate_cmd.main(["--policy", str(d), "--experiment", "step", "--trust-pickle"]) == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and ("model.zip" in err or "vecnormalize.pkl" in err), err
+
+
+def test_sampled_runs_record_the_synthetic_control_they_apply():
+    """chi is recorded where it exists (FL policy: chi_limit * a, held per period) and NaN where it does not."""
+    fl = load_policy(SHIPPED / "ppo_fl_chi300")
+    res = run_experiment(fl, "step")
+    assert np.all(np.isfinite(res.chi)) and np.all(np.abs(res.chi) <= fl.chi_limit)
+    np.testing.assert_array_equal(res.chi[0], res.chi[9])  # held over the 10 ms control period
+    assert not np.array_equal(res.chi[0], res.chi[10])
+    torque = run_experiment(load_policy(SHIPPED / "ppo_torque"), "step")
+    assert np.all(np.isnan(torque.chi)) and not torque.diverged

@@ -170,6 +170,7 @@ class PolicyController:
         width = int(max(network.layout[:, 0].max(), network.layout[:, 1].max()))
         self._scratch = (np.empty(12), np.empty(width), np.empty(width))
         self.last_action = np.zeros(3)
+        self.chi = np.full(3, np.nan)
 
     @classmethod
     def load(cls, directory: str | Path, *, trust_pickle: bool = False) -> PolicyController:
@@ -253,6 +254,8 @@ class PolicyController:
             action,
         )
         self.last_action = action
+        # The synthetic control applied (FL actions); a raw-torque policy has none (NaN).
+        self.chi = action * self.chi_limit if self.action == "chi" else np.full(3, np.nan)
         return np.array(tau, dtype=np.float64)
 
     def describe(self) -> dict[str, Any]:
@@ -274,16 +277,26 @@ def _load_sb3(algo: str, directory: Path, normalize: bool):
     """SB3's model and VecNormalize from their pickles: runs pickle, trusted files only."""
     import pickle
 
+    from stable_baselines3.common.vec_env import VecNormalize
+
     from arm3dof.agents.config import algorithm_class
 
     cls = algorithm_class(algo)
     # Schedules are pickled closures; a constant replaces them (they only matter in training).
     custom = {"learning_rate": 0.0, "lr_schedule": lambda _: 0.0, "clip_range": lambda _: 0.0}
-    model = cls.load(directory / MODEL_FILE, device="cpu", custom_objects=custom)
+    try:
+        model = cls.load(directory / MODEL_FILE, device="cpu", custom_objects=custom)
+    except Exception as exc:  # any failure of SB3's loader on a malformed model.zip
+        msg = f"{str(directory / MODEL_FILE)!r} is not an SB3 {algo} model ({type(exc).__name__}: {exc})"
+        raise ValueError(msg) from None
     normalizer = None
     if normalize:
         with open(directory / NORMALIZE_FILE, "rb") as fh:
             normalizer = pickle.load(fh)  # only behind trust_pickle: trusted files
+        if not isinstance(normalizer, VecNormalize):
+            raise ValueError(
+                f"{str(directory / NORMALIZE_FILE)!r} holds a {type(normalizer).__name__}, not a VecNormalize"
+            )
         normalizer.training = False
         normalizer.norm_reward = False
     return model, normalizer
