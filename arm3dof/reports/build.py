@@ -150,10 +150,34 @@ def section_thesis(out: Path, ctx: dict) -> dict:
 
 #: the constrained MPC's label (online torque constraint, OSQP; arm3dof.control.ConstrainedMPC)
 CMPC_LABEL = "cmpc (OSQP, 40 N m online)"
+#: [s] the RL policies' control period: the classical laws sampled at it (torque held) compare like for like
+SAMPLED_PERIOD = 0.01
+#: the continuous classical laws that also run sampled (label suffix SAMPLED_SUFFIX)
+SAMPLED_LAWS = ("MPC (omega0 = 7.5)", "PIDGA (thesis gains)")
+SAMPLED_SUFFIX = ", sampled 10 ms"
+#: a PID with integral action and anti-windup: the shipped robust design (tune-pid --plants), Ki 3-10, clamp
+INTEGRAL_LABEL = "PID + integral, anti-windup (robust GA)"
+
+
+def _robust_design_path(ctx: dict) -> Path:
+    path = ctx["committed"] / "robust-tuning" / "result.json"
+    return path if path.exists() else DEFAULT_OUT / "robust-tuning" / "result.json"
+
+
+def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
+    """Labels run in Python loops (cmpc's QP, the sampled laws): too slow for 1000-plant Monte Carlos."""
+    return tuple(k for k in ctrls if k == CMPC_LABEL or k.endswith(SAMPLED_SUFFIX))
 
 
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
-    from arm3dof.control import ConstrainedMPC, MPCController, PIDController, pid_from_design
+    from arm3dof.control import (
+        ConstrainedMPC,
+        MPCController,
+        PIDController,
+        SampledLaw,
+        load_pid_design,
+        pid_from_design,
+    )
 
     doc = _ga_result(ctx)
     # a robust result (tune-pid --plants) carries its clamp and friction fraction in "design"
@@ -168,7 +192,12 @@ def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
     ctrls["PIDGA (our GA gains)"] = pid_from_design(
         {**doc["gains"], **{k: v for k, v in design.items() if v is not None}}
     )
+    robust = _robust_design_path(ctx)
+    if robust.exists():
+        ctrls[INTEGRAL_LABEL] = pid_from_design(load_pid_design(robust))
     ctrls[CMPC_LABEL] = ConstrainedMPC()
+    for name in SAMPLED_LAWS:
+        ctrls[name + SAMPLED_SUFFIX] = SampledLaw(ctrls[name], SAMPLED_PERIOD)
     if with_rl:
         ctrls.update(_rl_controllers(ctx))
     return ctrls
@@ -289,6 +318,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         "by |(-w^2 + j beta w)/(alpha - w^2 + j beta w)| of its amplitude; PID's derivative acts on the error and "
         "tracks both. On the step the thesis's claim holds for overshoot and torque, not for rise time or IAE.\n\n"
     )
+    parts.append(_sampling_note(results))
     n_yes = sum(1 for v in verdict.values() if v)
     parts.append(
         '## Does "MPC outperforms PIDGA" hold? (lower is better for every metric)\n\n'
@@ -306,6 +336,52 @@ def section_comparison(out: Path, ctx: dict) -> dict:
     atomic_write_text(out / "README.md", "".join(parts))
     write_json(out / "results.json", results)
     return results
+
+
+def _sampling_note(results: dict) -> str:
+    """Why sampling at 10 ms changes MPC's overshoot, checked on a plant without viscous friction.
+
+    The sampled law holds tau = M(q) chi + h(q, qd) for 10 ms, so the feedback linearization's
+    viscous compensation Fv qd (Fv = 2.66 N m s/rad) is held too while qd changes. With Fv = 0 in
+    plant and nominal model alike, the held torque loses that term; what is left is the hold of
+    chi itself. Writes the result into ``results["sampling"]``.
+    """
+    from arm3dof.control import MPCController, SampledLaw
+    from arm3dof.experiments import run_experiment
+    from arm3dof.metrics import compute_metrics
+    from arm3dof.model import make_model
+
+    base = make_model("thesis")
+    no_fv = type(base)(base.params.replace(viscous=0.0))
+
+    def per_joint(ctrl, plant) -> list[float]:
+        return [j["overshoot"] for j in compute_metrics(run_experiment(ctrl, "step", plant=plant))["joints"]]
+
+    name = SAMPLED_LAWS[0]
+    cont = [j["overshoot"] for j in results["step"][name]["metrics"]["joints"]]
+    held = [j["overshoot"] for j in results["step"][name + SAMPLED_SUFFIX]["metrics"]["joints"]]
+    law = MPCController(7.5, 0.74, model=no_fv)
+    cont0 = per_joint(law, no_fv)
+    held0 = per_joint(SampledLaw(law, SAMPLED_PERIOD), no_fv)
+    results["sampling"] = {
+        "period_s": SAMPLED_PERIOD,
+        "viscous": base.params.viscous,
+        "mpc_overshoot_pct": {"continuous": cont, "sampled": held},
+        "mpc_overshoot_pct_without_viscous": {"continuous": cont0, "sampled": held0},
+    }
+
+    def three(v):
+        return " / ".join(fmt(x) for x in v)
+
+    return (
+        f"**Sampled at 10 ms.** The rows marked 'sampled 10 ms' evaluate the same law every {SAMPLED_PERIOD * 1e3:g} ms "
+        "and hold the torque in between, as the RL policies do (`arm3dof.control.SampledLaw`). Holding tau = M(q) chi + "
+        f"h(q, qd) also holds the feedback linearization's friction compensation {base.params.viscous:g} qd over the "
+        "period, while qd changes: the loop is then no longer the exact double integrator. MPC's step overshoot per "
+        f"joint goes from {three(cont)} % (continuous) to {three(held)} % (sampled). Check: on a plant, and a nominal "
+        f"model, without viscous friction (Fv = 0) the continuous law gives {three(cont0)} % and the sampled one "
+        f"{three(held0)} %, so most of the change comes from the held friction term, the rest from holding chi.\n\n"
+    )
 
 
 def section_rl(out: Path, ctx: dict) -> dict:
@@ -345,9 +421,10 @@ def section_rl(out: Path, ctx: dict) -> dict:
 def section_robustness(out: Path, ctx: dict) -> dict:
     from arm3dof.reports.robustness import build_robustness
 
-    # cmpc solves one QP per 10 ms in Python (about 1 s per 10 s run): 1000 plants would take
-    # 20 minutes, so it joins the model-mismatch table but not the Monte Carlo.
-    return build_robustness(out, _controllers(ctx), n_plants=ctx.get("n_plants", 1000), mc_exclude=(CMPC_LABEL,))
+    # cmpc solves one QP per 10 ms in Python (about 1 s per 10 s run) and the sampled laws step
+    # their law in Python every 10 ms: they join the model-mismatch table but not the Monte Carlo.
+    ctrls = _controllers(ctx)
+    return build_robustness(out, ctrls, n_plants=ctx.get("n_plants", 1000), mc_exclude=_not_kernel(ctrls))
 
 
 def section_robust_tuning(out: Path, ctx: dict) -> dict:
@@ -356,9 +433,12 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
     shipped = ctx["committed"] / "robust-tuning"
     if not (shipped / "result.json").exists():  # a custom --out: use the repository's shipped run
         shipped = DEFAULT_OUT / "robust-tuning"
-    # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, RL), but cmpc:
-    # one QP per 10 ms in Python, about 20 minutes for 1000 plants (arm3dof robustness --controller cmpc).
-    ctrls = {k: v for k, v in _controllers(ctx).items() if k != CMPC_LABEL}
+    # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, RL), but cmpc and
+    # the sampled laws (Python loops: cmpc about 20 minutes for 1000 plants) and the integral PID,
+    # which is the shipped robust design this section evaluates already.
+    ctrls = _controllers(ctx)
+    skip = set(_not_kernel(ctrls)) | {INTEGRAL_LABEL}
+    ctrls = {k: v for k, v in ctrls.items() if k not in skip}
     return build_robust_tuning(out, shipped, ctrls, n_plants=ctx.get("n_plants", 1000))
 
 

@@ -22,7 +22,7 @@ from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ThesisModel
 from arm3dof.model.reference import THESIS_TARGET
-from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure, summary_stats
+from arm3dof.reports.common import fmt, md_table, save_figure, summary_stats
 from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
 from arm3dof.simulation import simulate_batch
 
@@ -126,7 +126,8 @@ def build_robustness(
     sensitivity: dict[str, dict] = {}
     replicas = perturbations(N_REPLICAS)
     for name, ctrl in controllers.items():
-        c = _with_nominal(ctrl, nominal) if hasattr(ctrl, "kernel_vector") else ctrl
+        # a design's own nominal model (e.g. a friction fraction) is kept; None means the thesis default
+        c = _with_nominal(ctrl, nominal) if hasattr(ctrl, "kernel_vector") and ctrl.model is None else ctrl
         for case, dist in (("step", "none"), ("disturbance", "both")):
             for plant in ("thesis", "rigid_body"):
                 m = compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100))
@@ -199,21 +200,15 @@ def build_robustness(
         for n, s in summary.items()
     ]
 
-    plt = plt_agg()
-    fig, axes = plt.subplots(1, 4, figsize=(14, 3.4))
-    for ax, key, label in zip(
-        axes,
-        ("iae", "overshoot", "settling_time", "peak_torque"),
-        ("IAE [rad s]", "max overshoot [%]", "max settling time [s]", "peak |tau| [N m]"),
-    ):
-        for name, r in mc.items():
-            v = r[key][np.isfinite(r[key])]
-            ax.hist(v, bins=40, histtype="step", label=name)
-        ax.set_xlabel(label)
-        ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=7)
-    fig.suptitle(f"Monte Carlo over {n_plants} perturbed plants (disturbance on)")
-    fig.tight_layout()
+    # empirical CDFs, log x where a metric spans two decades or more (diverged plants' outliers)
+    from types import SimpleNamespace
+
+    from arm3dof.reports.robust_tuning import cdf_figure
+
+    fig = cdf_figure(
+        {name: SimpleNamespace(**r) for name, r in mc.items()},
+        f"Monte Carlo over {n_plants} perturbed plants (disturbance on): empirical CDFs",
+    )
     save_figure(fig, out / "monte_carlo.png")
 
     text = (
@@ -245,8 +240,9 @@ def build_robustness(
         )
         + f"\n## (b) Monte Carlo: {n_plants} plants per controller, seed {seed}\n\n"
         + (
-            f"Not in the Monte Carlo: {', '.join(mc_exclude)} (one QP per 10 ms in Python: about 1 s per 10 s run, "
-            "20 minutes for the plants; `arm3dof robustness --controller cmpc` runs it).\n\n"
+            f"Not in the Monte Carlo: {', '.join(mc_exclude)}. They run in Python loops: cmpc solves one QP per "
+            "10 ms (about 1 s per 10 s run, 20 minutes for the plants; `arm3dof robustness --controller cmpc` runs "
+            "it), and a law sampled at 10 ms is evaluated in Python every period (about 0.25 s per run).\n\n"
             if mc_exclude
             else ""
         )
@@ -267,7 +263,7 @@ def build_robustness(
             share_rows,
         )
         + _finding(sweep_result, gain)
-        + "\n![Monte Carlo distributions](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
+        + "\n![Monte Carlo: empirical CDFs (log x where a metric spans decades)](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
     )
     atomic_write_text(out / "README.md", text)
     write_json(out / "results.json", results)

@@ -95,7 +95,8 @@ def sweep(controllers: dict[str, Any], spec: dict[str, float], factors=FACTORS) 
     for name, ctrl in controllers.items():
         import dataclasses
 
-        c = dataclasses.replace(ctrl, model=nominal)
+        # a design's own nominal model (e.g. a friction fraction) is kept; None means the thesis default
+        c = ctrl if ctrl.model is not None else dataclasses.replace(ctrl, model=nominal)
         entry: dict[str, Any] = {"linear_runaway_factor": linear_runaway_factor(c)}
         for case, table in (("no_pulse", np.zeros_like(pulse)), ("pulse", pulse)):
             b = simulate_batch([c] * len(plants), plant=plants, seconds=seconds, disturbance_tables=table)
