@@ -291,7 +291,7 @@ def _finding(sw: dict, gain: dict) -> str:
         rows.append(
             [
                 name,
-                f"{e['linear_runaway_factor']:.3f}",
+                _runaway_text(e["linear_runaway_factor"]),
                 _failure_text(e["no_pulse"], factors),
                 _failure_text(e["pulse"], factors),
             ]
@@ -333,6 +333,11 @@ def _finding(sw: dict, gain: dict) -> str:
 
 
 # --------------------------------------------------------------------------- sampled (RL) controllers
+
+
+def _runaway_text(factor: float) -> str:
+    # NaN: the linearised loop is stable even without any plant friction (f = 0)
+    return "none (stable down to f = 0)" if not np.isfinite(factor) else f"{factor:.3f}"
 
 
 def monte_carlo_sampled(

@@ -55,8 +55,11 @@ def _abscissa(controller, factor: float) -> float:
     kp, ki, kd = (np.asarray(v, dtype=np.float64) for v in _gains(controller))
     Minv = np.linalg.inv(ThesisModel().inertia(np.asarray(THESIS_TARGET)))
     fv = ArmParams().viscous
+    # The viscous torque the feedback linearization cancels is its nominal model's (a design's
+    # friction fraction scales it); the plant's is factor * fv: the surplus acts through M^-1.
+    fv_nominal = controller.model.params.viscous if getattr(controller, "model", None) is not None else fv
     Z, I = np.zeros((3, 3)), np.eye(3)
-    D = np.diag(kd) - (1.0 - factor) * fv * Minv
+    D = np.diag(kd) - (fv_nominal - factor * fv) * Minv
     # states (z, e, qd), e = r - q: z' = e, e' = -qd, qd' = Kp e + Ki z - D qd
     A = np.block([[Z, I, Z], [Z, Z, -I], [np.diag(ki), np.diag(kp), -D]])
     if not np.any(ki):  # no integral action: drop the decoupled integrator states (eigenvalue 0)
