@@ -89,6 +89,17 @@ def _linear_reference(kp, ki, kd, seconds: float = 5.0, dt: float = 1e-3) -> flo
     return _trapezoid(np.abs(_TARGET[:, None] - sol.y[:3]).sum(axis=0), sol.t)
 
 
+def _torques(q: np.ndarray, qd: np.ndarray, chi: np.ndarray) -> np.ndarray:
+    """tau_k = M(q_k) chi_k + h(q_k, qd_k) of the thesis model for rows k (n, 3).
+
+    M and h come from one batched model call; each product is the same 2-D @ 1-D
+    ``M_k @ chi_k`` as a per-sample loop would take, so the numbers are the same bit for bit.
+    """
+    model = ThesisModel()
+    M = model.inertia(q)
+    return np.stack([M[k] @ chi[k] for k in range(len(chi))]) + model.bias(q, qd)
+
+
 def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: bool = False, lagged: bool = True):
     """Explicit Euler at step h with chi's derivative term Kd (e_k - e_{k-1}) / h.
 
@@ -101,18 +112,20 @@ def _backward_difference(kp, ki, kd, h: float, seconds: float = 5.0, torque: boo
     z = np.zeros(3)
     e_prev = _TARGET.copy()
     ae = np.empty(n + 1)
-    model = ThesisModel() if torque else None
-    taus = []
+    states = []
     for k in range(n + 1):
         e = _TARGET - q
         ae[k] = np.abs(e).sum()
         chi = kp * e + ki * z + (kd * (e - e_prev) / h if lagged else -kd * qd)
         e_prev = e
-        if model is not None:
-            taus.append(model.inertia(q) @ chi + model.bias(q, qd))
+        if torque:
+            states.append((q, qd, chi))
         q, qd, z = q + h * qd, qd + h * chi, z + h * e
     iae = h * float(ae.sum() - 0.5 * (ae[0] + ae[-1]))
-    return (iae, np.array(taus)) if torque else iae
+    if not torque:
+        return iae
+    qs, qds, chis = (np.array(v) for v in zip(*states))
+    return iae, _torques(qs, qds, chis)
 
 
 def _filtered_derivative(kp, ki, kd, n_filter: float, seconds: float = 5.0, dt: float = 1e-3, torque: bool = False):
@@ -137,14 +150,10 @@ def _filtered_derivative(kp, ki, kd, n_filter: float, seconds: float = 5.0, dt: 
     iae = _trapezoid(np.abs(_TARGET[:, None] - sol.y[:3]).sum(axis=0), sol.t)
     if not torque:
         return iae
-    model = ThesisModel()
-    taus = []
-    for k in range(sol.t.size):
-        x = sol.y[:, k]
-        e = _TARGET - x[:3]
-        chi = kp * e + ki * x[6:9] + kd * n_filter * (e - x[9:])
-        taus.append(model.inertia(x[:3]) @ chi + model.bias(x[:3], x[3:6]))
-    return iae, np.array(taus)
+    x = np.ascontiguousarray(sol.y.T)
+    e = _TARGET - x[:, :3]
+    chi = kp * e + ki * x[:, 6:9] + kd * n_filter * (e - x[:, 9:])  # elementwise: the same numbers as row by row
+    return iae, _torques(x[:, :3], x[:, 3:6], chi)
 
 
 def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
