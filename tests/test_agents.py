@@ -249,6 +249,23 @@ def test_same_seed_gives_identical_parameters(tmp_path, tiny_policy):
     assert (again / "training_curve.csv").read_text() == (tiny_policy / "training_curve.csv").read_text()
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_native_vec_env_trains_the_same_parameters_as_dummy_vec_env(algo, tmp_path):
+    # Same observations, rewards and resets for the same seed, so the same agent bit for bit;
+    # 0.4 s episodes (40 steps) make the tiny runs cross several automatic resets.
+    short = ("--eval-episodes", "0", "--episode-seconds", "0.4")
+    dummy = _train(tmp_path, "dummy", *short, algo=algo)
+    native = _train(tmp_path, "native", *short, "--vec-env", "native", algo=algo)
+
+    def sha(d: Path) -> tuple[str, str]:
+        s = json.loads((d / "training.json").read_text())
+        return s["parameters_sha256"], s["normalization_sha256"]
+
+    assert sha(native) == sha(dummy)
+    assert len((dummy / "training_curve.csv").read_text().split()) > 3  # several episodes ended
+    assert (native / "training_curve.csv").read_text() == (dummy / "training_curve.csv").read_text()
+
+
 @pytest.mark.parametrize("algo", ["sac", "td3"])
 def test_off_policy_algorithms_train_and_load(algo, tmp_path):
     out = _train(tmp_path, algo, "--eval-episodes", "0", algo=algo)

@@ -34,6 +34,7 @@ from arm3dof.agents.wrappers import TrackingObservation
 __all__ = [
     "DEFAULT_REWARD",
     "EVAL_RANDOM_SEED",
+    "VEC_ENVS",
     "TrainConfig",
     "check_env",
     "evaluate_during_training",
@@ -206,19 +207,36 @@ def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool)
     return _Recorder()
 
 
-def _make_vec_env(config: TrainConfig):
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+#: ``train-rl --vec-env`` choices: SB3's DummyVecEnv of single environments (the default,
+#: what the shipped policies were trained with) or :class:`~arm3dof.agents.sb3_vec_env.Arm3DOFSB3VecEnv`
+VEC_ENVS = ("dummy", "native")
 
-    wrapper = TrackingObservation if config.observation == "tracking" else None
-    venv = make_vec_env(
-        ENV_ID,
-        n_envs=config.n_envs,
-        seed=config.seed,
-        env_kwargs={**config.env_kwargs, "max_episode_steps": config.max_episode_steps},
-        wrapper_class=wrapper,
-        vec_env_cls=DummyVecEnv,
-    )
+
+def _make_vec_env(config: TrainConfig, vec_env: str = "dummy"):
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    env_kwargs = {**config.env_kwargs, "max_episode_steps": config.max_episode_steps}
+    if vec_env == "native":
+        from arm3dof.agents.sb3_vec_env import Arm3DOFSB3VecEnv
+
+        # Seeded as make_vec_env seeds a DummyVecEnv: sub-environment i resets first with seed + i.
+        venv = Arm3DOFSB3VecEnv(config.n_envs, env_kwargs, observation=config.observation)
+        venv.seed(config.seed)
+    elif vec_env == "dummy":
+        from stable_baselines3.common.env_util import make_vec_env
+        from stable_baselines3.common.vec_env import DummyVecEnv
+
+        wrapper = TrackingObservation if config.observation == "tracking" else None
+        venv = make_vec_env(
+            ENV_ID,
+            n_envs=config.n_envs,
+            seed=config.seed,
+            env_kwargs=env_kwargs,
+            wrapper_class=wrapper,
+            vec_env_cls=DummyVecEnv,
+        )
+    else:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
     normalize = config.normalize
     if normalize is not None:
         kw = dict(normalize)
@@ -228,8 +246,13 @@ def _make_vec_env(config: TrainConfig):
     return venv
 
 
-def train(config: TrainConfig, *, progress: bool = False, log=print) -> tuple[Any, Any, dict[str, Any]]:
+def train(
+    config: TrainConfig, *, progress: bool = False, log=print, vec_env: str = "dummy"
+) -> tuple[Any, Any, dict[str, Any]]:
     """Train an agent; return ``(model, normalizer or None, record)``.
+
+    ``vec_env`` (:data:`VEC_ENVS`) picks how the ``n_envs`` environments are stepped; both
+    give the same observations, rewards and resets for the same seed.
 
     ``record`` holds the training curve (``episodes``), the periodic ``evaluations``,
     ``wall_seconds``, ``env_bounds`` and the parameters' hash.
@@ -246,7 +269,9 @@ def train(config: TrainConfig, *, progress: bool = False, log=print) -> tuple[An
     algo_kwargs = build_algo_kwargs(config.algo, config.hyperparams)
     policy = config.hyperparams.get("policy", "MlpPolicy")
     start = time.perf_counter()
-    venv = _make_vec_env(config)
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    venv = _make_vec_env(config, vec_env)
     normalizer = venv if isinstance(venv, VecNormalize) else None
     model = cls(policy, venv, seed=config.seed, device="cpu", verbose=0, **algo_kwargs)
     recorder = _make_callback(config, normalizer, bounds, log, progress)

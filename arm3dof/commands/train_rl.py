@@ -50,7 +50,7 @@ from arm3dof.agents.config import (
     load_hyperparams,
 )
 from arm3dof.agents.outputs import OUTPUT_FILES, write_outputs
-from arm3dof.agents.train import DEFAULT_REWARD, TrainConfig, check_env, train
+from arm3dof.agents.train import DEFAULT_REWARD, VEC_ENVS, TrainConfig, check_env, train
 from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
     ArgumentParser,
@@ -96,6 +96,13 @@ def build_parser() -> ArgumentParser:
     a.add_argument("--n-envs", type=positive_int, help="parallel environments (default: the file's n_envs)")
     a.add_argument("--config", metavar="FILE", help="rl-zoo3 style YAML (default arm3dof/agents/hyperparams/ALGO.yml)")
     a.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
+    a.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="dummy",
+        help="how the n-envs environments are stepped: SB3's DummyVecEnv, one Python step each (default, as the "
+        "shipped policies were trained), or native, all in one compiled call (same trajectories for the same seed)",
+    )
     e = p.add_argument_group("environment")
     e.add_argument("--model", choices=MODELS, default="thesis", help="plant model (default thesis)")
     e.add_argument("--reference", choices=REFERENCES, default="random", help="training targets (default random)")
@@ -236,7 +243,7 @@ def _run(argv: list[str] | None) -> int:
         f"training {config.algo.upper()} on {ENV_ID} for {config.timesteps} steps ({config.n_envs} envs, "
         f"seed {config.seed}, {config.env_kwargs['action']} actions, {config.env_kwargs['reference']} references)"
     )
-    model, normalizer, record = train(config, progress=progress, log=log)
+    model, normalizer, record = train(config, progress=progress, log=log, vec_env=args.vec_env)
     try:
         written = write_outputs(out, model, normalizer, config, record, command)
     except OSError as exc:
