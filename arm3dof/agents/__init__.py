@@ -22,6 +22,7 @@ __all__ = [
     "ALGOS",
     "DEFAULT_ALGO",
     "ENV_ID",
+    "Arm3DOFSB3VecEnv",
     "PolicyController",
     "PolicyNetwork",
     "TrackingObservation",
@@ -31,3 +32,13 @@ __all__ = [
     "read_policy_config",
     "tracking_features",
 ]
+
+
+def __getattr__(name: str):
+    # Arm3DOFSB3VecEnv subclasses an SB3 class: imported on first use only, so that importing
+    # this package still imports neither stable-baselines3 nor torch.
+    if name == "Arm3DOFSB3VecEnv":
+        from arm3dof.agents.sb3_vec_env import Arm3DOFSB3VecEnv
+
+        return Arm3DOFSB3VecEnv
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
