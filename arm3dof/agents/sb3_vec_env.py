@@ -37,9 +37,6 @@ from arm3dof.envs.vector import Arm3DOFVectorEnv
 
 __all__ = ["Arm3DOFSB3VecEnv"]
 
-# Keys of the vector environment's infos that are not per-step values of a single environment.
-_SKIP = {"runaway"}
-
 
 class Arm3DOFSB3VecEnv(VecEnv):
     """``n_envs`` copies of ``Arm3DOF-v0`` as one SB3 ``VecEnv`` (see the module docstring).
@@ -110,11 +107,11 @@ class Arm3DOFSB3VecEnv(VecEnv):
         for i in range(self.num_envs):
             self._returns[i] += float(reward[i])
         self._lengths += 1
-        keys = [k for k in info if not k.startswith("_") and k not in _SKIP]
+        # Column by column: Python scalars for per-environment numbers, a fresh row for vectors.
+        cols = [(k, v.tolist() if v.ndim == 1 else list(v.copy())) for k, v in info.items() if not k.startswith("_")]
         infos: list[dict[str, Any]] = []
         for i in range(self.num_envs):
-            d = {k: (info[k][i].copy() if isinstance(info[k][i], np.ndarray) else info[k][i].item()) for k in keys}
-            d["runaway"] = bool(info["runaway"][i])
+            d = {k: c[i] for k, c in cols}
             if dones[i]:
                 d["episode"] = {
                     "r": round(float(self._returns[i]), 6),
