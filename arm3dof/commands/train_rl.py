@@ -16,7 +16,7 @@ records their SHA-256). ``--vec-env native`` steps the ``--n-envs`` environments
 compiled call (:class:`arm3dof.agents.Arm3DOFSB3VecEnv`) instead of SB3's ``DummyVecEnv``
 (the default, which trained the shipped policies): the trajectories, and so the trained
 parameters, are the same bit for bit (``tests/test_agents.py``); the gain in env steps/s is
-measured by ``benchmarks/bench_vec_sb3.py`` (about 1.8x for bare stepping of 8 envs, 1.1x
+measured by ``benchmarks/bench_vec_sb3.py`` (about 1.7x for bare stepping of 8 envs, 1.1x
 for PPO and 1.04x for SAC, where the networks take most of the time).
 
 ``--out DIR`` (default ``arm3dof-out/train-rl/ALGO-seedN`` under the current folder)
