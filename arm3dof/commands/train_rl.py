@@ -12,7 +12,12 @@ see :mod:`arm3dof.agents.config`) or ``--config FILE``; ``--timesteps`` and ``--
 override its ``n_timesteps`` and ``n_envs``. torch runs on the CPU with a fixed number of
 threads (``--threads``, default 1), the environments are seeded ``seed, seed + 1, ...``,
 so the same command on the same machine gives the same parameters (``training.json``
-records their SHA-256).
+records their SHA-256). ``--vec-env native`` steps the ``--n-envs`` environments in one
+compiled call (:class:`arm3dof.agents.Arm3DOFSB3VecEnv`) instead of SB3's ``DummyVecEnv``
+(the default, which trained the shipped policies): the trajectories, and so the trained
+parameters, are the same bit for bit (``tests/test_agents.py``); the gain in env steps/s is
+measured by ``benchmarks/bench_vec_sb3.py`` (about 1.7x for bare stepping of 8 envs, 1.1x
+for PPO and 1.04x for SAC, where the networks take most of the time).
 
 ``--out DIR`` (default ``arm3dof-out/train-rl/ALGO-seedN`` under the current folder)
 receives, as one result set swapped in whole once training has finished (:mod:`arm3dof._io`;
@@ -50,7 +55,7 @@ from arm3dof.agents.config import (
     load_hyperparams,
 )
 from arm3dof.agents.outputs import OUTPUT_FILES, write_outputs
-from arm3dof.agents.train import DEFAULT_REWARD, TrainConfig, check_env, train
+from arm3dof.agents.train import DEFAULT_REWARD, VEC_ENVS, TrainConfig, check_env, train
 from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
     ArgumentParser,
@@ -96,6 +101,13 @@ def build_parser() -> ArgumentParser:
     a.add_argument("--n-envs", type=positive_int, help="parallel environments (default: the file's n_envs)")
     a.add_argument("--config", metavar="FILE", help="rl-zoo3 style YAML (default arm3dof/agents/hyperparams/ALGO.yml)")
     a.add_argument("--threads", type=positive_int, default=1, help="torch CPU threads (default 1)")
+    a.add_argument(
+        "--vec-env",
+        choices=VEC_ENVS,
+        default="dummy",
+        help="how the n-envs environments are stepped: SB3's DummyVecEnv, one Python step each (default, as the "
+        "shipped policies were trained), or native, all in one compiled call (same trajectories for the same seed)",
+    )
     e = p.add_argument_group("environment")
     e.add_argument("--model", choices=MODELS, default="thesis", help="plant model (default thesis)")
     e.add_argument("--reference", choices=REFERENCES, default="random", help="training targets (default random)")
@@ -236,7 +248,7 @@ def _run(argv: list[str] | None) -> int:
         f"training {config.algo.upper()} on {ENV_ID} for {config.timesteps} steps ({config.n_envs} envs, "
         f"seed {config.seed}, {config.env_kwargs['action']} actions, {config.env_kwargs['reference']} references)"
     )
-    model, normalizer, record = train(config, progress=progress, log=log)
+    model, normalizer, record = train(config, progress=progress, log=log, vec_env=args.vec_env)
     try:
         written = write_outputs(out, model, normalizer, config, record, command)
     except OSError as exc:
