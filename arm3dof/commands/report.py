@@ -21,7 +21,9 @@ import sys
 from pathlib import Path
 
 from arm3dof.commands._cli import ArgumentParser, CommandError, check_writable_dir, run_command
-from arm3dof.reports.build import DEFAULT_OUT, RL_POLICIES, SECTIONS, check_inputs, check_reports, write_reports
+from arm3dof.reports.build import SECTIONS, check_inputs, check_reports, write_reports
+from arm3dof.reports.controllers import RL_POLICIES
+from arm3dof.reports.inputs import DEFAULT_OUT
 
 __all__ = ["main"]
 
