@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["fmt", "md_table"]
+__all__ = ["fmt", "fmt_g", "md_table"]
 
 
 def fmt(x: Any, digits: int = 4) -> str:
@@ -36,3 +36,8 @@ def md_table(header: list[str], rows: list[list[Any]]) -> str:
     for row in rows:
         lines.append("| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |")
     return "\n".join(lines) + "\n"
+
+
+def fmt_g(x: float | None, digits: int = 4) -> str:
+    """A number for a terminal summary: ``digits`` significant digits (``%g``), '-' for missing/NaN/inf."""
+    return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"

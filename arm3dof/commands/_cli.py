@@ -30,6 +30,7 @@ __all__ = [
     "positive_float",
     "positive_int",
     "run_command",
+    "spread",
     "three_floats",
 ]
 
@@ -130,6 +131,14 @@ def non_negative_int(text: str) -> int:
     value = integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def spread(text: str) -> float:
+    """A relative plant spread s in [0, 1) (parameters drawn as x U(1 - s, 1 + s)), for ``--*-spread``."""
+    value = finite_float(text)
+    if not 0.0 <= value < 1.0:
+        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
     return value
 
 

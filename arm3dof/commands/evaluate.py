@@ -32,13 +32,13 @@ code 2 and one line on stderr; a run that diverges still reports, and exits with
 
 from __future__ import annotations
 
-import math
 import pickle
 import sys
 import zipfile
 from pathlib import Path
 from typing import Any
 
+from arm3dof._format import fmt_g
 from arm3dof.agents.evaluate import EVALUATIONS, evaluate_policy
 from arm3dof.commands._cli import (
     ArgumentParser,
@@ -94,10 +94,6 @@ def _experiments(names: list[str]) -> list[str]:
     return list(dict.fromkeys(names))
 
 
-def _fmt(v: float | None, digits: int = 4) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
-
-
 def _summary(doc: dict[str, Any], policy: str) -> str:
     lines = [f"policy {policy}", ""]
     header = (
@@ -108,12 +104,12 @@ def _summary(doc: dict[str, Any], policy: str) -> str:
     for name, m in doc.items():
         for j, jm in enumerate(m["joints"]):
             lines.append(
-                f"{name if j == 0 else '':<12}{j + 1:<6}{_fmt(jm['rise_time']):>10}{_fmt(jm['settling_time']):>12}"
-                f"{_fmt(jm['overshoot']):>13}{_fmt(m['final_error'][j], 3):>12}"
-                f"{_fmt(m['torque']['min'][j]):>10}{_fmt(m['torque']['max'][j]):>10}"
+                f"{name if j == 0 else '':<12}{j + 1:<6}{fmt_g(jm['rise_time']):>10}{fmt_g(jm['settling_time']):>12}"
+                f"{fmt_g(jm['overshoot']):>13}{fmt_g(m['final_error'][j], 3):>12}"
+                f"{fmt_g(m['torque']['min'][j]):>10}{fmt_g(m['torque']['max'][j]):>10}"
             )
         lines.append(
-            f"{'':<12}IAE {_fmt(m['iae'])}  ISE {_fmt(m['ise'])}  commanded > limit "
+            f"{'':<12}IAE {fmt_g(m['iae'])}  ISE {fmt_g(m['ise'])}  commanded > limit "
             f"{100 * m['saturated_fraction']:.2f} %, at limit {100 * m['time_at_limit_fraction']:.2f} % of samples"
             + ("  DIVERGED" if m["diverged"] else "")
         )

@@ -31,12 +31,12 @@ from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
-    finite_float,
     non_negative_float,
     non_negative_int,
     positive_float,
     positive_int,
     run_command,
+    spread,
     three_floats,
 )
 
@@ -45,13 +45,6 @@ __all__ = ["CONTROLLERS", "OUTPUT_FILES", "build_parser", "main"]
 PROG = "arm3dof robustness"
 CONTROLLERS = ("mpc", "pid", "cmpc", "rl")
 OUTPUT_FILES = ("robustness.json", "plants.csv", "cdf.png")
-
-
-def _spread(text: str) -> float:
-    value = finite_float(text)
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
-    return value
 
 
 def build_parser() -> ArgumentParser:
@@ -67,8 +60,8 @@ def build_parser() -> ArgumentParser:
     d = p.add_argument_group("plants")
     d.add_argument("--plants", type=positive_int, default=1000, metavar="N", help="plants to draw (default 1000)")
     d.add_argument("--seed", type=non_negative_int, default=2022, help="seed of plants and noise (default 2022)")
-    d.add_argument("--mass-spread", type=_spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
-    d.add_argument("--friction-spread", type=_spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
+    d.add_argument("--mass-spread", type=spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
+    d.add_argument("--friction-spread", type=spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
     r = p.add_argument_group("run")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where the chunks run (local)")
     r.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start one here)")

@@ -28,6 +28,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from arm3dof._format import fmt_g
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -242,10 +243,6 @@ def write_outputs(result, document: dict[str, Any], out: str | Path, title: str 
     return write_result_set(out, files, OUTPUT_FILES, command="simulate")
 
 
-def _fmt(v: float, digits: int = 4) -> str:
-    return "-" if v is None or not math.isfinite(v) else f"{v:.{digits}g}"
-
-
 def _summary(doc: dict[str, Any]) -> str:
     run = doc["run"]
     ctrl = run["controller"]
@@ -269,13 +266,13 @@ def _summary(doc: dict[str, Any]) -> str:
     tq = doc["torque"]
     for j, m in enumerate(doc["joints"]):
         lines.append(
-            f"{j + 1:<6}{_fmt(m['rise_time']):>10}{_fmt(m['settling_time']):>12}{_fmt(m['overshoot']):>13}"
-            f"{_fmt(m['peak']):>12}{_fmt(m['steady_state_error'], 3):>12}{_fmt(tq['start'][j]):>10}"
-            f"{_fmt(tq['min'][j]):>10}{_fmt(tq['max'][j]):>10}{_fmt(doc['chi_start'][j]):>10}"
+            f"{j + 1:<6}{fmt_g(m['rise_time']):>10}{fmt_g(m['settling_time']):>12}{fmt_g(m['overshoot']):>13}"
+            f"{fmt_g(m['peak']):>12}{fmt_g(m['steady_state_error'], 3):>12}{fmt_g(tq['start'][j]):>10}"
+            f"{fmt_g(tq['min'][j]):>10}{fmt_g(tq['max'][j]):>10}{fmt_g(doc['chi_start'][j]):>10}"
         )
     lines += [
         "",
-        f"IAE {_fmt(doc['iae'])}  ISE {_fmt(doc['ise'])}  ITAE {_fmt(doc['itae'])}  "
+        f"IAE {fmt_g(doc['iae'])}  ISE {fmt_g(doc['ise'])}  ITAE {fmt_g(doc['itae'])}  "
         f"commanded > limit {100 * doc['saturated_fraction']:.2f} %, at limit {100 * doc['time_at_limit_fraction']:.2f} %"
         " of samples" + ("  DIVERGED" if doc["diverged"] else ""),
     ]

@@ -49,12 +49,12 @@ from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
-    finite_float,
     integer,
     non_negative_float,
     positive_float,
     positive_int,
     run_command,
+    spread,
 )
 from arm3dof.tuning._pid_config import ROBUST_OBJECTIVES
 from arm3dof.tuning._pid_ga import CONSTRAINT_MODES, OBJECTIVES, THESIS_BOUNDS
@@ -80,13 +80,6 @@ def _seed(text: str) -> int:
     value = integer(text)
     if not 0 <= value <= 2**32 - 1:
         raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
-    return value
-
-
-def _spread(text: str) -> float:
-    value = finite_float(text)
-    if not 0.0 <= value < 1.0:
-        raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
     return value
 
 
@@ -134,8 +127,8 @@ def build_parser() -> ArgumentParser:
     rb = p.add_argument_group("robust tuning (over sampled plants, spec v1's disturbed 10 s step)")
     rb.add_argument("--plants", type=positive_int, metavar="N", help="score every candidate over N sampled plants")
     rb.add_argument("--plant-seed", type=_seed, default=1, help="seed of the tuning plants and their noise (1)")
-    rb.add_argument("--mass-spread", type=_spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
-    rb.add_argument("--friction-spread", type=_spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
+    rb.add_argument("--mass-spread", type=spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
+    rb.add_argument("--friction-spread", type=spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
     rb.add_argument(
         "--robust-objective", choices=ROBUST_OBJECTIVES, default="mean", help="score over the plants (default mean)"
     )
