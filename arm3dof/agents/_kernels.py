@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from arm3dof.agents.network import _activate, forward
+from arm3dof.agents.network import forward, forward_columns
+from arm3dof.envs._kernels import _bound
 from arm3dof.model import _kernels as K
 
 # Policy configuration vector (see policy_config).
@@ -40,13 +41,8 @@ ACC_IAE, ACC_PREV_AE, ACC_SAT, ACC_DIVERGED, ACC_PEAK, ACC_LASTOUT, ACC_TAUPEAK 
 
 @njit(cache=True, inline="always")
 def _bounded32(x, lim):
-    if x != x:
-        return np.float32(0.0)
-    if x > lim:
-        x = lim
-    elif x < -lim:
-        x = -lim
-    return np.float32(x)
+    # the environment's observation bound (NaN read as 0), then its float32 rounding
+    return np.float32(_bound(x, lim))
 
 
 @njit(cache=True, inline="always")
@@ -121,40 +117,6 @@ def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x
     return _action_torque(cfg, nom_model, NP, q, qd, action[0], action[1], action[2])
 
 
-@njit(cache=True)
-def _forward_columns(layout, params, A, B):
-    """:func:`forward` on every column of ``A`` (inputs x plants); returns the array holding the output.
-
-    The plants are the innermost loop, so it vectorises across plants; each plant's sum
-    still runs over its inputs in ascending order from 0.0, then adds the bias, exactly
-    as :func:`forward`, so every column equals the single-sample result bit for bit.
-    """
-    N = A.shape[1]
-    src = A
-    dst = B
-    for layer in range(layout.shape[0]):
-        n_in = layout[layer, 0]
-        n_out = layout[layer, 1]
-        act = layout[layer, 2]
-        w0 = layout[layer, 3]
-        b0 = layout[layer, 4]
-        for j in range(n_out):
-            row = w0 + j * n_in
-            acc = dst[j]
-            for n in range(N):
-                acc[n] = 0.0
-            for i in range(n_in):
-                w = params[row + i]
-                xi = src[i]
-                for n in range(N):
-                    acc[n] = acc[n] + w * xi[n]
-            b = params[b0 + j]
-            for n in range(N):
-                acc[n] = _activate(acc[n] + b, act)
-        src, dst = dst, src
-    return src
-
-
 @njit(cache=True, inline="always")
 def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc):
     """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held."""
@@ -210,7 +172,7 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
     The plants are split into chunks of :data:`CHUNK`, run in parallel (one parallel
     region for the whole run: many short ones stall whenever another process holds a
     core). Within a chunk the plants advance in lockstep: every period the network runs on
-    the whole chunk at once (:func:`_forward_columns`, vectorised across plants). A plant's
+    the whole chunk at once (:func:`~arm3dof.agents.network.forward_columns`, vectorised across plants). A plant's
     numbers are those of :func:`policy_torque` and :func:`~arm3dof.model._kernels.step_held`
     run for it alone, whatever the chunking or the thread.
     """
@@ -232,7 +194,7 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
                 n_obs = _observation(cfg, mean, var, X[lo + n, :3], X[lo + n, 3:], target, zero, x)
                 for j in range(n_obs):
                     A[j, n] = x[j]
-            out = _forward_columns(layout, params, A, B)
+            out = forward_columns(layout, params, A, B)
             for n in range(m):
                 i = lo + n
                 a1 = _clip1(out[0, n])

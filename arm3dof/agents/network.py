@@ -47,6 +47,7 @@ __all__ = [
     "POLICY_FILE",
     "PolicyNetwork",
     "forward",
+    "forward_columns",
     "network_from_sb3",
     "tanh",
 ]
@@ -104,32 +105,55 @@ def _activate(v, code):
 
 
 @njit(cache=True)
-def forward(layout, params, x, buf_a, buf_b, out):
-    """Evaluate the network on one input ``x``; write the output into ``out``.
+def forward_columns(layout, params, A, B):
+    """Evaluate the network on every column of ``A`` (inputs x samples); return the array holding the output.
 
-    ``buf_a``/``buf_b`` are scratch vectors at least as long as the widest layer. The sum
-    of each neuron runs over its inputs in ascending order, then adds the bias.
+    ``A`` and ``B`` (rows: at least the widest layer) are overwritten. Each neuron's sum
+    runs over its inputs in ascending order from 0.0, then adds the bias; the samples are
+    the innermost loop, so it vectorises across them without changing any sample's
+    arithmetic. :func:`forward` is this on one column: a sample gives the same bits alone
+    or in a batch.
     """
-    n_layers = layout.shape[0]
-    src = buf_a
-    dst = buf_b
-    for i in range(layout[0, 0]):
-        src[i] = x[i]
-    for layer in range(n_layers):
+    N = A.shape[1]
+    src = A
+    dst = B
+    for layer in range(layout.shape[0]):
         n_in = layout[layer, 0]
         n_out = layout[layer, 1]
         act = layout[layer, 2]
         w0 = layout[layer, 3]
         b0 = layout[layer, 4]
         for j in range(n_out):
-            acc = 0.0
             row = w0 + j * n_in
+            acc = dst[j]
+            for n in range(N):
+                acc[n] = 0.0
             for i in range(n_in):
-                acc = acc + params[row + i] * src[i]
-            dst[j] = _activate(acc + params[b0 + j], act)
+                w = params[row + i]
+                xi = src[i]
+                for n in range(N):
+                    acc[n] = acc[n] + w * xi[n]
+            b = params[b0 + j]
+            for n in range(N):
+                acc[n] = _activate(acc[n] + b, act)
         src, dst = dst, src
-    for j in range(layout[n_layers - 1, 1]):
-        out[j] = src[j]
+    return src
+
+
+@njit(cache=True)
+def forward(layout, params, x, buf_a, buf_b, out):
+    """Evaluate the network on one input ``x``; write the output into ``out``.
+
+    ``buf_a``/``buf_b`` are scratch vectors at least as long as the widest layer; the work is
+    :func:`forward_columns` on a single column.
+    """
+    A = buf_a.reshape((buf_a.shape[0], 1))
+    B = buf_b.reshape((buf_b.shape[0], 1))
+    for i in range(layout[0, 0]):
+        A[i, 0] = x[i]
+    res = forward_columns(layout, params, A, B)
+    for j in range(layout[layout.shape[0] - 1, 1]):
+        out[j] = res[j, 0]
 
 
 @njit(cache=True)

@@ -214,30 +214,16 @@ class PolicyController:
         return np.clip(self.network(obs), -1.0, 1.0)
 
     def torque(self, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
-        """Commanded torque [N m] of an action, as ``Arm3DOF-v0`` computes it."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        if self.action == "torque":
-            return a * self.torque_limit
-        from arm3dof.model import _kernels as K
+        """Commanded torque [N m] of an action, as ``Arm3DOF-v0`` computes it (the compiled law's last step)."""
+        from arm3dof.agents._kernels import _action_torque
 
-        chi = a * self.chi_limit
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        f64 = np.float64
+        q = np.ascontiguousarray(q, dtype=f64)
+        qd = np.ascontiguousarray(qd, dtype=f64)
         nom = self.nominal_model
-        m11, m22, m23, m32, m33, h1, h2, h3 = K.model_terms(
-            nom.kernel_id,
-            float(q[1]),
-            float(q[2]),
-            float(qd[0]),
-            float(qd[1]),
-            float(qd[2]),
-            K.sgn(float(qd[0])),
-            K.sgn(float(qd[1])),
-            K.sgn(float(qd[2])),
-            nom._P,
-        )
-        return np.array(
-            [m11 * chi[0] + h1, m22 * chi[1] + m23 * chi[2] + h2, m32 * chi[1] + m33 * chi[2] + h3],
-            dtype=np.float64,
-        )
+        tau = _action_torque(self.kernel_config, nom.kernel_id, nom._P, q, qd, a[0], a[1], a[2])
+        return np.array(tau, dtype=np.float64)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
         from arm3dof.agents._kernels import policy_torque
