@@ -23,16 +23,9 @@ for PPO and 1.04x for SAC, where the networks take most of the time).
 receives, as one result set swapped in whole once training has finished (:mod:`arm3dof._io`;
 other files in ``DIR``, such as ``evaluate``'s plots, are kept):
 
-* ``policy.npz`` (the deterministic actor and the observation statistics as plain
-  arrays: what :func:`arm3dof.agents.load_policy` evaluates, without torch and without
-  unpickling), ``config.json`` (the full configuration);
-* ``model.zip`` (the SB3 model) and ``vecnormalize.pkl`` (observation normalisation
-  statistics, when the hyperparameters ask for it): SB3's own pickles, to resume training;
-* ``training_curve.csv`` (one row per finished training episode: timesteps, return,
-  length), ``evaluations.csv`` (the periodic deterministic evaluations: the thesis step
-  through :func:`arm3dof.experiments.run_experiment`, and a fixed set of random
-  start/target pairs), ``training_curve.png`` (both);
-* ``training.json``: wall time, the parameters' hash, the final evaluation.
+``policy.npz`` (what evaluation reads), ``config.json``, SB3's ``model.zip`` and
+``vecnormalize.pkl``, the training curve and evaluations, and ``training.json``: each file is
+described in :mod:`arm3dof.agents.outputs`.
 
 Bad values exit with code 2 and one line on stderr before anything is trained or written.
 """

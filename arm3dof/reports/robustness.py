@@ -31,10 +31,17 @@ VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
 def monte_carlo(
-    controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022, q0: np.ndarray | None = None
+    controllers: dict[str, Any],
+    n_plants: int = 1000,
+    seed: int = 2022,
+    q0: np.ndarray | None = None,
+    drawn: tuple | None = None,
 ) -> dict[str, dict]:
-    """Every controller on the same ``n_plants`` plants; ``q0`` (n_plants, 3): perturbed initial angles."""
-    plants, tables, draws = draw_plants(n_plants, seed)
+    """Every controller on the same ``n_plants`` plants; ``q0`` (n_plants, 3): perturbed initial angles.
+
+    ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it.
+    """
+    plants, tables, draws = draw_plants(n_plants, seed) if drawn is None else drawn
     nominal = ThesisModel()
     step = np.abs(np.asarray(THESIS_TARGET))
     out: dict[str, dict] = {}
@@ -152,8 +159,9 @@ def build_robustness(
         "model_mismatch": sensitivity,
     }
     in_mc = {k: v for k, v in controllers.items() if k not in mc_exclude}
-    mc = monte_carlo(in_mc, n_plants, seed)
-    mc_perturbed = monte_carlo(in_mc, n_plants, seed, q0=perturbations(n_plants, PERTURBATION_SEED + 1))
+    drawn = draw_plants(n_plants, seed)  # once: both Monte Carlos run on the same plants and noise
+    mc = monte_carlo(in_mc, n_plants, seed, drawn=drawn)
+    mc_perturbed = monte_carlo(in_mc, n_plants, seed, q0=perturbations(n_plants, PERTURBATION_SEED + 1), drawn=drawn)
     rows = []
     summary = {}
     for name, r in mc.items():
