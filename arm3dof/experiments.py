@@ -33,7 +33,10 @@ says where it enters (:data:`DISTURBANCE_POINTS`):
   Coulomb sign is. The equivalent torque is added after the torque limit, as a
   ``"torque"`` disturbance is (the two differ from the diagram only while the controller
   saturates). A controller without feedback linearization (a raw-torque policy) receives
-  the same M_nom(q) d.
+  the same M_nom(q) d. A kernel controller (MPC, PID) needs no fixed point: the compiled
+  loop forms M_nom(q_k) d_k itself at each step's start (``simulate_batch(...,
+  disturbance_at="chi")``), which is the fixed point's limit; the fixed point serves the
+  controllers sampled in Python (RL policies, cmpc).
 
 :func:`run_experiment` runs one controller, of any kind (the classical controllers of
 :mod:`arm3dof.control` in the compiled kernel, an RL policy or any
@@ -272,7 +275,26 @@ def run_experiment(
             seed=seed if d.is_random else None,
         )
 
-    if at_chi:
+    if at_chi and hasattr(controller, "kernel_vector"):
+        # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
+        from arm3dof.simulation import simulate_batch
+
+        n = int(round(kw["seconds"] / dt))
+        accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
+        result = simulate_batch(
+            [controller],
+            plant=model,
+            reference=kw["reference"],
+            disturbance_tables=accel,
+            seconds=kw["seconds"],
+            dt=dt,
+            q0=q0,
+            record=True,
+            disturbance_at="chi",
+        ).recordings[0]
+        result.disturbance[:] = accel
+        result.info.update(chi_fixed_point_iterations=0, chi_fixed_point_change=0.0)
+    elif at_chi:
         n = int(round(kw["seconds"] / dt))
         accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
         nominal = getattr(controller, "model", None)

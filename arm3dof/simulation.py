@@ -251,6 +251,7 @@ def simulate_batch(
     seeds: Sequence[int | None] | int | None = None,
     disturbance_tables: np.ndarray | None = None,
     record: bool = False,
+    disturbance_at: str = "torque",
 ) -> BatchResult:
     """Run N closed-loop simulations together (one per controller/plant/seed).
 
@@ -271,7 +272,15 @@ def simulate_batch(
         ``disturbance``.
     q0, qd0
         Initial joint angles [rad] and rates [rad/s]: (3,) shared by all runs, or (N, 3).
+    disturbance_at
+        ``"torque"``: the disturbance is a joint torque [N m], added after the torque
+        limit (eq. 3.75). ``"chi"``: it is an acceleration [rad/s^2] added to each
+        controller's synthetic control, so the plant receives M_nom(q_k) d_k with the
+        controller's nominal model at the state at each step's start (held over the
+        step, as the Coulomb sign); recordings then hold that torque as ``disturbance``.
     """
+    if disturbance_at not in ("torque", "chi"):
+        raise ValueError(f"unknown disturbance_at {disturbance_at!r}; expected 'torque' or 'chi'")
     dt = check_dt(dt)
     n = _n_steps(seconds, dt)
     if not isinstance(controllers, (list, tuple)):
@@ -299,6 +308,7 @@ def simulate_batch(
         nom_ids[i] = nominal.kernel_id
         NP[i] = nominal._P
         ctrl[i] = c.kernel_vector()
+        ctrl[i, K.CTRL_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
 
     times = np.arange(n + 1) * dt
     if disturbance_tables is not None:
@@ -355,10 +365,11 @@ def simulate_batch(
 
     recordings = None
     if record:
+        # each recording's arrays are its own slices of ``rec`` (no copy; no two results share memory)
         recordings = [
             SimulationResult(
                 times.copy(),
-                *(rec[i, a].copy() for a in range(7)),
+                *(rec[i, a] for a in range(7)),
                 torque_limit=plants[i].params.torque_limit,
                 diverged=bool(met[i, K.MET_DIVERGED]),
             )

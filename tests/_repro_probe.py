@@ -26,6 +26,7 @@ def probe() -> dict[str, np.ndarray]:
     from arm3dof.experiments import run_experiment
     from arm3dof.model import ArmParams, RigidBodyModel, ThesisModel
     from arm3dof.reports.robustness import draw_plants, monte_carlo_sampled
+    from arm3dof.robust.spec_v2 import evaluate_spec_v2
 
     out: dict[str, np.ndarray] = {}
     # Batch runner: both laws, both plant models, a mismatched plant, disturbance and noise.
@@ -42,6 +43,11 @@ def probe() -> dict[str, np.ndarray]:
         out[f"batch{i}_q"] = rec.q
         out[f"batch{i}_tau"] = rec.tau
     out["batch_metrics"] = np.array([[batch.iae[i], *batch.tau_peak_abs[i]] for i in range(4)])
+    # The disturbance entering at chi (the kernel forms M_nom(q) d itself).
+    chi = run_experiment(
+        MPCController(7.5, 0.74), "step", plant=mismatched, disturbance="both", seed=2, disturbance_at="chi"
+    )
+    out["chi_q"] = chi.q
     # Environment: seeded reset, random targets and disturbance, a fixed action sequence.
     env = gym.make("Arm3DOF-v0", reference="random", disturbance="both", episode_seconds=10.0, max_episode_steps=1000)
     obs, _ = env.reset(seed=7)
@@ -65,6 +71,10 @@ def probe() -> dict[str, np.ndarray]:
         mc = monte_carlo_sampled(policy, plants, tables)
         for key in ("iae", "overshoot", "settling_time", "peak_torque"):
             out[f"{d.name}_mc_{key}"] = np.asarray(mc[key], dtype=np.float64)
+        # spec v2 (recorded policy runs, step_info metrics), the pulse at chi
+        v2 = evaluate_spec_v2(policy, sample=draw_plants(4, seed=6), disturbance_at="chi")
+        for key in ("overshoot", "settling_time", "peak_deflection", "recovery_time", "final_error"):
+            out[f"{d.name}_v2_{key}"] = np.asarray(getattr(v2, key), dtype=np.float64)
     return out
 
 

@@ -18,6 +18,7 @@ SUMMARY_KEYS = {
     "n_plants",
     "seed",
     "spec",
+    "disturbance_at",
     "pass_rate",
     "iae",
     "overshoot",

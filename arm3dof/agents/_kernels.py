@@ -29,8 +29,10 @@ from arm3dof.envs._kernels import _bound
 from arm3dof.model import _kernels as K
 
 # Policy configuration vector (see policy_config).
-CFG_SIZE = 9
-CFG_ANGLE, CFG_VEL, CFG_TRACKING, CFG_NORM, CFG_EPS, CFG_CLIP, CFG_MODE, CFG_TAU, CFG_CHI = range(CFG_SIZE)
+CFG_SIZE = 10
+CFG_ANGLE, CFG_VEL, CFG_TRACKING, CFG_NORM, CFG_EPS, CFG_CLIP, CFG_MODE, CFG_TAU, CFG_CHI, CFG_DIST_CHI = range(
+    CFG_SIZE
+)
 MODE_TORQUE = 0.0
 MODE_CHI = 1.0
 
@@ -118,10 +120,16 @@ def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x
 
 
 @njit(cache=True, inline="always")
-def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc):
-    """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held."""
+def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec, dist_chi, nom_model, NP):
+    """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held.
+
+    ``rec[i]`` ((n + 1, 6) or (0, 6): no recording) receives q at t_{k+1} and the held
+    commanded torque over step k. With ``dist_chi`` the table is an acceleration added to
+    chi: the plant receives M_nom(q_k) d_k (nominal model ``nom_model``, ``NP``)."""
     if acc[i, ACC_DIVERGED] != 0.0:
         return
+    record = rec.shape[1] > 0
+    dbuf = np.empty((1, 3))
     lim = PP[i, 10]
     for j in range(3):
         if abs(TAU[i, j]) > lim:
@@ -129,7 +137,22 @@ def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc):
         acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(TAU[i, j]), lim))
     for s in range(n_sub):
         k = k0 + s
-        K.step_held(ids[i], PP[i], X[i], TAU[i], tables[i, k : k + 1], dt, 1)
+        if dist_chi:
+            m11, m22, m23, m32, m33, _h1, _h2, _h3 = K.model_terms(
+                nom_model, X[i, 1], X[i, 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
+            )
+            dbuf[0, 0] = m11 * tables[i, k, 0]
+            dbuf[0, 1] = m22 * tables[i, k, 1] + m23 * tables[i, k, 2]
+            dbuf[0, 2] = m32 * tables[i, k, 1] + m33 * tables[i, k, 2]
+        else:
+            for j in range(3):
+                dbuf[0, j] = tables[i, k, j]
+        K.step_held(ids[i], PP[i], X[i], TAU[i], dbuf, dt, 1)
+        if record:
+            for j in range(3):
+                rec[i, k, 3 + j] = TAU[i, j]
+                rec[i, k + 1, j] = X[i, j]
+                rec[i, k + 1, 3 + j] = TAU[i, j]
         ae = 0.0
         for j in range(3):
             e = target[j] - X[i, j]
@@ -158,7 +181,9 @@ CHUNK = 64
 
 
 @njit(cache=True, parallel=True)
-def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc):
+def policy_batch(
+    ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc, rec
+):
     """Run N plants for ``n_ctrl`` control periods of ``n_sub`` RK4 steps with the policy in the loop.
 
     Plant i: model ``ids[i]``, parameters ``PP[i]``, state ``X[i]`` (q, qd; updated in
@@ -167,7 +192,10 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
     previous |e| sum, commanded torque beyond the limit at any sample (0/1), diverged
     (0/1), the peak excursion along the step's direction, the last time outside the 2 %
     band, and the peak applied |tau|, per joint. ``acc[i, ACC_PREV_AE]`` must start at
-    the initial |e| sum.
+    the initial |e| sum. ``cfg[CFG_DIST_CHI]`` set: the tables are accelerations added to
+    chi (the plant receives M_nom(q_k) d_k, the policy's nominal model). ``rec`` (N, n_ctrl n_sub + 1, 6), or (N, 0, 6) for none, receives
+    per step k the angles q(t_k) and the commanded torque held over step k (the last row
+    repeats the last torque); a diverged plant's rows after its divergence stay as given.
 
     The plants are split into chunks of :data:`CHUNK`, run in parallel (one parallel
     region for the whole run: many short ones stall whenever another process holds a
@@ -189,6 +217,11 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
         B = np.empty((width, m))
         x = np.empty(width)
         zero = np.zeros(3)
+        dist_chi = cfg[CFG_DIST_CHI] != 0.0
+        if rec.shape[1] > 0:
+            for n in range(m):
+                for j in range(3):
+                    rec[lo + n, 0, j] = X[lo + n, j]
         for c in range(n_ctrl):
             for n in range(m):
                 n_obs = _observation(cfg, mean, var, X[lo + n, :3], X[lo + n, 3:], target, zero, x)
@@ -216,4 +249,8 @@ def policy_batch(ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables,
                     n_sub,
                     dt,
                     acc[i : i + 1],
+                    rec[i : i + 1],
+                    dist_chi,
+                    nom_model,
+                    NP,
                 )

@@ -1,30 +1,38 @@
-"""``arm3dof robustness``: a controller over sampled plants, summarised against spec v1.
+"""``arm3dof robustness``: a controller over sampled plants, summarised against spec v1 or v2.
 
 Draws ``--plants`` plants from ``--seed`` (link masses and the payload pulse amplitude
 x U(1 - s_m, 1 + s_m), viscous and Coulomb friction x U(1 - s_f, 1 + s_f), each plant its own
-vibration noise; :mod:`arm3dof.robust.plants`), runs the controller on the disturbed 10 s
-step on each (:func:`arm3dof.robust.evaluate_over_plants`), locally or on Ray, and reports
-the pass rate of spec v1 with percentiles of IAE, overshoot, settling time and peak torque.
+vibration noise; :mod:`arm3dof.robust.plants`) and runs the controller on each, locally or
+on Ray, with the disturbance entering at ``--disturbance-at`` (the joint torques, default,
+or chi):
+
+* ``--spec v1`` (default): the disturbed 10 s step (:func:`arm3dof.robust.evaluate_over_plants`):
+  the pass rate with percentiles of IAE, overshoot, settling time and peak torque;
+* ``--spec v2``: step tracking and disturbance rejection judged apart
+  (:func:`arm3dof.robust.evaluate_spec_v2`): the pass rates (both, tracking, rejection)
+  with percentiles of the worst joint's overshoot, settling time, errors, peak deflection
+  and recovery time, and the plants saturating or at the limit.
 
 Examples::
 
     arm3dof robustness --controller mpc --omega0 7.5 --json
+    arm3dof robustness --controller mpc --spec v2 --disturbance-at chi --plants 200
     arm3dof robustness --controller pid --gains reports/robust-tuning/result.json --out runs/robust
     arm3dof robustness --controller rl --policy reports/rl/ppo_torque --plants 200
     arm3dof robustness --controller pid --backend ray --ray-address 10.0.0.1:6379
 
-``--json`` prints ``{n_plants, seed, spec, pass_rate, iae, overshoot, settling_time,
-peak_torque, saturated_plants, diverged_plants}`` (each metric as {p5, median, p95, max});
-``--out DIR`` writes that document as ``robustness.json``, the per-plant values as
-``plants.csv`` and their empirical CDFs as ``cdf.png``. Bad input (N <= 0, a spread outside
-[0, 1), an unreachable Ray address, ...) exits 2 with one line before any work.
+``--json`` prints the summary document (spec v1: ``{n_plants, seed, spec, disturbance_at,
+pass_rate, iae, overshoot, settling_time, peak_torque, saturated_plants, diverged_plants}``,
+each metric as {p5, median, p95, max}); ``--out DIR`` writes it as ``robustness.json``, the
+per-plant values as ``plants.csv`` and their empirical CDFs as ``cdf.png``, as one set
+swapped in at once. Bad input (N <= 0, a spread outside [0, 1), an unreachable Ray
+address, cmpc with spec v2 or at chi, ...) exits 2 with one line before any work.
 """
 
 from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 from typing import Any
 
 from arm3dof.commands._cli import (
@@ -48,7 +56,7 @@ OUTPUT_FILES = ("robustness.json", "plants.csv", "cdf.png")
 
 
 def build_parser() -> ArgumentParser:
-    p = ArgumentParser(prog=PROG, description="Evaluate a controller over sampled plants (spec v1).")
+    p = ArgumentParser(prog=PROG, description="Evaluate a controller over sampled plants (spec v1 or v2).")
     c = p.add_argument_group("controller")
     c.add_argument("--controller", choices=CONTROLLERS, default="mpc", help="which controller (default mpc)")
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
@@ -62,6 +70,18 @@ def build_parser() -> ArgumentParser:
     d.add_argument("--seed", type=non_negative_int, default=2022, help="seed of plants and noise (default 2022)")
     d.add_argument("--mass-spread", type=spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
     d.add_argument("--friction-spread", type=spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
+    d.add_argument(
+        "--disturbance-at",
+        choices=("torque", "chi"),
+        default="torque",
+        help="where the pulse and noise enter: the joint torques or the synthetic control chi (default torque)",
+    )
+    d.add_argument(
+        "--spec",
+        choices=("v1", "v2"),
+        default="v1",
+        help="v1: the disturbed 10 s step; v2: step tracking and disturbance rejection judged apart (default v1)",
+    )
     r = p.add_argument_group("run")
     r.add_argument("--backend", choices=("local", "ray"), default="local", help="where the chunks run (local)")
     r.add_argument("--ray-address", metavar="HOST:PORT", help="join this Ray cluster (default: start one here)")
@@ -111,28 +131,49 @@ def _run(argv: list[str] | None) -> int:
     # Everything is checked before any plant is drawn or anything written.
     if args.ray_address is not None and args.backend != "ray":
         raise CommandError("--ray-address needs --backend ray")
+    if args.controller == "cmpc" and (args.spec == "v2" or args.disturbance_at != "torque"):
+        raise CommandError("--controller cmpc runs spec v1 at --disturbance-at torque only (its QP runs in Python)")
     controller = _controller(args)
-    out = check_writable_dir(args.out) if args.out is not None else None
+    out = check_writable_dir(args.out, own=OUTPUT_FILES, command="robustness") if args.out is not None else None
+    from arm3dof._io import write_result_set
     from arm3dof.distributed import make_executor
-    from arm3dof.reports.robust_tuning import write_evaluation
-    from arm3dof.robust import evaluate_over_plants
+    from arm3dof.robust import draw_plants, evaluate_over_plants, evaluate_spec_v2
 
     executor = make_executor(args.backend, address=args.ray_address)  # an unreachable address fails here
+    title = f"{args.controller}, {args.plants} plants, seed {args.seed}"
     try:
-        ev = evaluate_over_plants(
-            controller,
-            args.plants,
-            args.seed,
-            args.mass_spread,
-            args.friction_spread,
-            executor=executor,
-        )
+        if args.spec == "v1":
+            ev = evaluate_over_plants(
+                controller,
+                args.plants,
+                args.seed,
+                args.mass_spread,
+                args.friction_spread,
+                executor=executor,
+                disturbance_at=args.disturbance_at,
+            )
+        else:
+            sample = draw_plants(args.plants, args.seed, args.mass_spread, args.friction_spread)
+            ev = evaluate_spec_v2(
+                controller, sample=sample, seed=args.seed, disturbance_at=args.disturbance_at, executor=executor
+            )
     finally:
         executor.close()
-    doc = ev.summary()
+    if args.spec == "v1":
+        from arm3dof.reports.robust_tuning import evaluation_files
+
+        doc = ev.summary()
+        files = evaluation_files(ev, title) if out is not None else {}
+    else:
+        from arm3dof.reports.spec_v2 import spec_v2_files
+
+        files = spec_v2_files(ev, sample.draws, title)
+        import json
+
+        doc = json.loads(files["robustness.json"])
     if out is not None:
         try:
-            write_evaluation(Path(out), ev, title=f"{args.controller}, {args.plants} plants, seed {args.seed}")
+            write_result_set(out, files, OUTPUT_FILES, command="robustness")
         except OSError as exc:
             raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     if args.json:
@@ -140,12 +181,22 @@ def _run(argv: list[str] | None) -> int:
 
         sys.stdout.write(dumps_json(doc))
     else:
-        print(
-            f"{PROG}: {args.controller} meets spec v1 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants "
-            f"(seed {doc['seed']}); IAE median {doc['iae']['median']:.4g}, p95 {doc['iae']['p95']:.4g}; "
-            f"{doc['saturated_plants']} saturated, {doc['diverged_plants']} diverged"
-            + (f"; wrote {out}/{{{', '.join(OUTPUT_FILES)}}}" if out is not None else "")
-        )
+        at = f" (disturbance at {args.disturbance_at})"
+        if args.spec == "v1":
+            text = (
+                f"meets spec v1 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants{at} "
+                f"(seed {doc['seed']}); IAE median {doc['iae']['median']:.4g}, p95 {doc['iae']['p95']:.4g}; "
+                f"{doc['saturated_plants']} saturated, {doc['diverged_plants']} diverged"
+            )
+        else:
+            text = (
+                f"meets spec v2 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants{at} "
+                f"(seed {doc['seed']}): tracking {100 * doc['tracking_pass_rate']:.1f} %, rejection "
+                f"{100 * doc['rejection_pass_rate']:.1f} %; peak deflection median "
+                f"{doc['peak_deflection']['median']:.4g} rad; {doc['saturated_plants']} saturating, "
+                f"{doc['at_limit_plants']} at the limit, {doc['diverged_plants']} diverged"
+            )
+        print(f"{PROG}: {args.controller} {text}" + (f"; wrote {out}/{{{', '.join(OUTPUT_FILES)}}}" if out else ""))
     return 0
 
 

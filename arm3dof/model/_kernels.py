@@ -47,8 +47,8 @@ RIGID_BODY = 1
 _D1, _A2, _A3, _M1, _M2, _M3, _R1, _G, _FV, _FS, _TAU = range(11)
 
 # Controller vector layout (see closed_loop_batch).
-CTRL_SIZE = 16
-CTRL_MODE, CTRL_KP, CTRL_KI, CTRL_KD, CTRL_DERR, CTRL_ZMAX, CTRL_U0, CTRL_SAMPLED = (
+CTRL_SIZE = 17
+CTRL_MODE, CTRL_KP, CTRL_KI, CTRL_KD, CTRL_DERR, CTRL_ZMAX, CTRL_U0, CTRL_SAMPLED, CTRL_DIST_CHI = (
     0,
     1,
     4,
@@ -57,6 +57,7 @@ CTRL_MODE, CTRL_KP, CTRL_KI, CTRL_KD, CTRL_DERR, CTRL_ZMAX, CTRL_U0, CTRL_SAMPLE
     11,
     12,
     15,
+    16,
 )
 MODE_OPEN_LOOP = 0  # tau = u0 (constant torque, no feedback)
 MODE_FL_LINEAR = 1  # feedback linearization + chi = kp e + ki int(e) + kd (derr rd - qd)
@@ -456,6 +457,8 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     k4 = np.empty(9)
     sg = np.empty(3)
     held = np.empty(3)
+    d = np.empty(3)
+    dist_chi = ctrl[CTRL_DIST_CHI] != 0.0
     for j in range(3):
         x[j] = q0[j]
         x[3 + j] = qd0[j]
@@ -491,11 +494,22 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         r1, r2, r3 = ref[j0, 0], ref[j0, 1], ref[j0, 2]
         for j in range(3):
             sg[j] = sgn(x[3 + j])
-        d = dist[k]
         cq2 = math.cos(x[1])
         sq2 = math.sin(x[1])
         cq3 = math.cos(x[2])
         sq3 = math.sin(x[2])
+        if dist_chi:
+            # an acceleration added to chi: the torque M_nom(q_k) d_k, held over the step
+            m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms_trig(
+                nom_model, cq2, sq2, cq3, sq3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
+            )
+            d[0] = m11 * dist[k, 0]
+            d[1] = m22 * dist[k, 1] + m23 * dist[k, 2]
+            d[2] = m32 * dist[k, 1] + m33 * dist[k, 2]
+        else:
+            d[0] = dist[k, 0]
+            d[1] = dist[k, 1]
+            d[2] = dist[k, 2]
         chi1, chi2, chi3, c1, c2, c3 = control_law(
             ctrl,
             nom_model,
@@ -693,7 +707,10 @@ def closed_loop_batch(
 
     The controller is evaluated inside the right-hand side (continuous time, as the
     thesis's Simulink diagram) unless ``ctrl[i, CTRL_SAMPLED]`` is set, in which case
-    the torque computed at the start of a step is held over it. The commanded torque is
+    the torque computed at the start of a step is held over it. The disturbance table is
+    a joint torque [N m] unless ``ctrl[i, CTRL_DIST_CHI]`` is set: then it is an
+    acceleration [rad/s^2] added to the synthetic control chi, and the plant receives
+    M_nom(q_k) d_k (the nominal model's inertia at the step's start, held over the step). The commanded torque is
     always saturated at the plant's limit. The sign in the Coulomb friction is taken
     from qd at the start of each step and held over the RK4 stages, by plant and
     nominal model alike: with the same model in both, feedback linearization cancels

@@ -28,7 +28,7 @@ import numpy as np
 from arm3dof._io import atomic_write_bytes, atomic_write_text, dumps_json, write_json
 from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure
 
-__all__ = ["HELD_OUT_SEED", "build_robust_tuning", "cdf_figure", "write_evaluation"]
+__all__ = ["HELD_OUT_SEED", "build_robust_tuning", "cdf_figure", "evaluation_files", "write_evaluation"]
 
 #: seed of the held-out plants (tuning uses --plant-seed 1 and smaller; the robustness report 2022)
 HELD_OUT_SEED = 7
@@ -45,11 +45,13 @@ def _log_scale(values: np.ndarray) -> bool:
     return v.size > 1 and v.max() / v.min() >= 100.0
 
 
-def cdf_figure(evaluations: dict[str, Any], title: str):
-    """Empirical CDFs of the four metrics, one line per evaluation (log x where they span decades)."""
+def cdf_figure(evaluations: dict[str, Any], title: str, labels: dict[str, str] | None = None):
+    """Empirical CDFs of four metrics (``labels``: attribute -> axis label; default IAE, overshoot,
+    settling time, peak torque), one line per evaluation (log x where they span decades)."""
     plt = plt_agg()
-    fig, axes = plt.subplots(1, 4, figsize=(15, 3.6))
-    for ax, (key, label) in zip(axes, _LABELS.items()):
+    labels = _LABELS if labels is None else labels
+    fig, axes = plt.subplots(1, len(labels), figsize=(15, 3.6))
+    for ax, (key, label) in zip(axes, labels.items()):
         everything = np.concatenate([np.asarray(getattr(e, key), dtype=np.float64) for e in evaluations.values()])
         log = _log_scale(everything)
         for name, e in evaluations.items():
@@ -86,19 +88,28 @@ def _csv(ev) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_evaluation(out: Path, ev, title: str) -> list[Path]:
-    """``robustness.json`` (the ``--json`` document), ``plants.csv`` and ``cdf.png`` of one evaluation."""
-    out.mkdir(parents=True, exist_ok=True)
+def evaluation_files(ev, title: str) -> dict[str, bytes]:
+    """``robustness.json`` (the ``--json`` document), ``plants.csv`` and ``cdf.png`` of one evaluation, as bytes."""
     fig = cdf_figure({title: ev}, f"Empirical CDFs over {ev.n_plants} plants (seed {ev.seed})")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
     import matplotlib.pyplot as plt
 
     plt.close(fig)
-    atomic_write_bytes(out / "cdf.png", buf.getvalue())
-    atomic_write_text(out / "plants.csv", _csv(ev))
-    atomic_write_text(out / "robustness.json", dumps_json(ev.summary()))
-    return [out / "robustness.json", out / "plants.csv", out / "cdf.png"]
+    return {
+        "robustness.json": dumps_json(ev.summary()).encode(),
+        "plants.csv": _csv(ev).encode(),
+        "cdf.png": buf.getvalue(),
+    }
+
+
+def write_evaluation(out: Path, ev, title: str) -> list[Path]:
+    """Write :func:`evaluation_files` into ``out`` (inside a report's staged tree)."""
+    out.mkdir(parents=True, exist_ok=True)
+    files = evaluation_files(ev, title)
+    for name, data in files.items():
+        atomic_write_bytes(out / name, data)
+    return [out / name for name in files]
 
 
 def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n_plants: int = 1000) -> dict:

@@ -36,10 +36,12 @@ def monte_carlo(
     seed: int = 2022,
     q0: np.ndarray | None = None,
     drawn: tuple | None = None,
+    disturbance_at: str = "torque",
 ) -> dict[str, dict]:
     """Every controller on the same ``n_plants`` plants; ``q0`` (n_plants, 3): perturbed initial angles.
 
-    ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it.
+    ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it;
+    ``disturbance_at``: where the plants' tables enter (``"torque"`` or ``"chi"``).
     """
     plants, tables, draws = draw_plants(n_plants, seed) if drawn is None else drawn
     nominal = ThesisModel()
@@ -47,7 +49,7 @@ def monte_carlo(
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
         if not hasattr(ctrl, "kernel_vector"):  # an RL policy: sampled, lockstep over the plants
-            out[name] = monte_carlo_sampled(ctrl, plants, tables, x0=q0)
+            out[name] = monte_carlo_sampled(ctrl, plants, tables, x0=q0, disturbance_at=disturbance_at)
             out[name]["viscous_factor"] = draws[:, 4]
             continue
         ctrl = ctrl if ctrl.model is not None else _with_nominal(ctrl, nominal)
@@ -57,6 +59,7 @@ def monte_carlo(
             seconds=10.0,
             disturbance_tables=tables,
             q0=np.zeros(3) if q0 is None else q0,
+            disturbance_at=disturbance_at,
         )
         overshoot = np.maximum(0.0, (b.peak_excursion - step) / step * 100.0)
         settling = b.last_outside_band + 1e-3
@@ -188,6 +191,31 @@ def build_robustness(
                 cells.append(text)
             rows.append([name, k, *cells])
     results["monte_carlo"] = summary
+    # spec v1 again with the tables entering at chi (where the thesis's diagram adds them)
+    mc_chi = monte_carlo(in_mc, n_plants, seed, drawn=drawn, disturbance_at="chi")
+    results["monte_carlo_chi"] = {
+        name: {
+            **{k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")},
+            "share_meeting_spec": float(np.mean(r["meets_spec"])),
+            "share_saturating": float(np.mean(r["saturated_fraction"] > 0)),
+            "diverged": int(np.sum(r["diverged"])),
+        }
+        for name, r in mc_chi.items()
+    }
+    v1_points_rows = [
+        [
+            name,
+            f"{100 * summary[name]['share_meeting_spec']:.1f} %",
+            f"{100 * c['share_meeting_spec']:.1f} %",
+            f"{100 * summary[name]['share_saturating']:.1f} % / {100 * c['share_saturating']:.1f} %",
+            f"{summary[name]['diverged']} / {c['diverged']}",
+            f"{fmt(summary[name]['overshoot']['median'])} / {fmt(c['overshoot']['median'])}",
+        ]
+        for name, c in results["monte_carlo_chi"].items()
+    ]
+    from arm3dof.reports.spec_v2 import build_spec_v2
+
+    results["spec_v2"], v2_text = build_spec_v2(out, in_mc, drawn, seed)
     import dataclasses
 
     from arm3dof.reports.viscous_sweep import block_gain, sweep
@@ -271,7 +299,22 @@ def build_robustness(
             share_rows,
         )
         + _finding(sweep_result, gain)
-        + "\n![Monte Carlo: empirical CDFs (log x where a metric spans decades)](monte_carlo.png)\n\nRegenerate with `arm3dof report --only robustness`.\n"
+        + "\n![Monte Carlo: empirical CDFs (log x where a metric spans decades)](monte_carlo.png)\n\n"
+        + "**Spec v1 at both injection points.** The same plants and tables, entering at the joint torques (above) "
+        "and at chi (where the thesis's diagram adds them; `disturbance_at`, see (c)):\n\n"
+        + md_table(
+            [
+                "controller",
+                "meets v1, torque",
+                "meets v1, chi",
+                "plants saturating, torque / chi",
+                "diverged, torque / chi",
+                "median max overshoot [%], torque / chi",
+            ],
+            v1_points_rows,
+        )
+        + v2_text
+        + "\nRegenerate with `arm3dof report --only robustness`.\n"
     )
     atomic_write_text(out / "README.md", text)
     write_json(out / "results.json", results)
@@ -349,12 +392,18 @@ def _runaway_text(factor: float) -> str:
 
 
 def monte_carlo_sampled(
-    policy, plants, tables: np.ndarray, seconds: float = 10.0, dt: float = 1e-3, x0: np.ndarray | None = None
+    policy,
+    plants,
+    tables: np.ndarray,
+    seconds: float = 10.0,
+    dt: float = 1e-3,
+    x0: np.ndarray | None = None,
+    disturbance_at: str = "torque",
 ) -> dict:
     """The Monte Carlo for a sampled policy (RL): every plant run with the policy inside one
     compiled loop (:func:`arm3dof.agents._kernels.policy_batch`), torque held per control period.
     Each plant's run is independent of the others and of the thread it runs on."""
-    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, policy_batch
+    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
 
     n_sub = round(policy.control_period / dt)
     n_ctrl = round(seconds / policy.control_period)
@@ -369,7 +418,10 @@ def monte_carlo_sampled(
     acc = np.zeros((N, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(target - X[:, :3]).sum(axis=1)
     tables = np.ascontiguousarray(tables)
-    policy_batch(ids, PP, *policy.kernel_arguments(), tables, target, q0, n_ctrl, n_sub, dt, X, acc)
+    cfg, *args = policy.kernel_arguments()
+    cfg = np.array(cfg, dtype=np.float64)
+    cfg[CFG_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
+    policy_batch(ids, PP, cfg, *args, tables, target, q0, n_ctrl, n_sub, dt, X, acc, np.empty((N, 0, 6)))
     step = np.abs(target)
     overshoot = np.maximum(0.0, (acc[:, ACC_PEAK : ACC_PEAK + 3] - step) / step * 100.0)
     final_error = target - X[:, :3]

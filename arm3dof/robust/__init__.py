@@ -1,9 +1,10 @@
-"""Controllers over uncertain plants: the plant distribution, spec v1 and the Monte Carlo evaluation.
+"""Controllers over uncertain plants: the plant distribution, specs v1 and v2 and the Monte Carlo evaluation.
 
 :mod:`arm3dof.robust.plants` draws the plants (masses, payload and friction factors, one
 noise realisation each, from one seed) and states spec v1; :mod:`arm3dof.robust.evaluate`
 runs any controller over them in chunks, locally or on Ray (:mod:`arm3dof.distributed`),
-and summarises the outcome.
+and summarises the outcome. :mod:`arm3dof.robust.spec_v2` judges step tracking and
+disturbance rejection apart, with the disturbance at the joint torques or at chi.
 """
 
 from arm3dof.robust.evaluate import PlantEvaluation, evaluate_over_plants
@@ -17,6 +18,7 @@ from arm3dof.robust.plants import (
     check_spread,
     draw_plants,
 )
+from arm3dof.robust.spec_v2 import SPEC_V2, SPEC_V2_TEXT, SpecV2Result, evaluate_spec_v2
 
 __all__ = [
     "DEFAULT_FRICTION_SPREAD",
@@ -24,9 +26,13 @@ __all__ = [
     "SPEC",
     "SPEC_TEXT",
     "SPEC_V1",
+    "SPEC_V2",
+    "SPEC_V2_TEXT",
     "PlantEvaluation",
     "PlantSample",
+    "SpecV2Result",
     "check_spread",
     "draw_plants",
     "evaluate_over_plants",
+    "evaluate_spec_v2",
 ]

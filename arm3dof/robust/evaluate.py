@@ -109,7 +109,12 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
     nominals = _models(np.asarray(chunk["nominal"]))
     ctrls = [_Packed(np.array(v, dtype=np.float64), m) for v, m in zip(chunk["ctrl"], nominals)]
     b = simulate_batch(
-        ctrls, plant=plants, seconds=SECONDS, dt=DT, disturbance_tables=np.asarray(shared["tables"])[idx]
+        ctrls,
+        plant=plants,
+        seconds=SECONDS,
+        dt=DT,
+        disturbance_tables=np.asarray(shared["tables"])[idx],
+        disturbance_at=chunk.get("disturbance_at", "torque"),
     )
     return {
         "iae": b.iae,
@@ -125,7 +130,7 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
 def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
     """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``, ``chunk["period"]``)
     on plants ``chunk["plant"]``, all in one compiled loop (``saturated``: 1 when any sample commanded beyond the limit)."""
-    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, policy_batch
+    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     rows = np.asarray(shared["params"])[idx]
@@ -140,7 +145,12 @@ def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
     acc = np.zeros((N, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(_TARGET).sum()
     tables = np.ascontiguousarray(np.asarray(shared["tables"])[idx])
-    policy_batch(ids, PP, *chunk["policy"], tables, _TARGET.copy(), np.zeros(3), n_ctrl, n_sub, DT, X, acc)
+    cfg, *args = chunk["policy"]
+    cfg = np.array(cfg, dtype=np.float64)
+    cfg[CFG_DIST_CHI] = 1.0 if chunk.get("disturbance_at", "torque") == "chi" else 0.0
+    policy_batch(
+        ids, PP, cfg, *args, tables, _TARGET.copy(), np.zeros(3), n_ctrl, n_sub, DT, X, acc, np.empty((N, 0, 6))
+    )
     return {
         "iae": acc[:, 0].copy(),
         "peak_excursion": acc[:, ACC_PEAK : ACC_PEAK + 3].copy(),
@@ -285,11 +295,12 @@ class PlantEvaluation:
     meets_spec: np.ndarray  #: bool, spec v1
     draws: np.ndarray  #: (N, 6) the plants' factors (:data:`arm3dof.robust.plants.DRAW_COLUMNS`)
     backend: dict[str, Any] = field(default_factory=dict)
+    disturbance_at: str = "torque"  #: where the tables entered ("torque" or "chi")
 
     def summary(self) -> dict[str, Any]:
-        """The ``--json`` document: n_plants, seed, spec, pass_rate, iae, overshoot, settling_time,
-        peak_torque ({p5, median, p95, max} each), saturated_plants, diverged_plants."""
-        return summarize(self.__dict__, self.n_plants, self.seed)
+        """The ``--json`` document: n_plants, seed, spec, disturbance_at, pass_rate, iae, overshoot,
+        settling_time, peak_torque ({p5, median, p95, max} each), saturated_plants, diverged_plants."""
+        return {**summarize(self.__dict__, self.n_plants, self.seed), "disturbance_at": self.disturbance_at}
 
 
 def _with_nominal(controller: Any) -> Any:
@@ -338,6 +349,7 @@ def evaluate_over_plants(
     ray_address: str | None = None,
     executor: LocalExecutor | RayExecutor | None = None,
     chunk_size: int = DEFAULT_CHUNK,
+    disturbance_at: str = "torque",
 ) -> PlantEvaluation:
     """Run ``controller`` on ``n_plants`` plants drawn from ``seed`` (disturbance on, 10 s step).
 
@@ -355,6 +367,10 @@ def evaluate_over_plants(
         An executor of :mod:`arm3dof.distributed` to reuse (left open).
     chunk_size
         Runs per task; the result does not depend on it.
+    disturbance_at
+        Where the plants' tables enter: ``"torque"`` (the joint torques) or ``"chi"`` (the
+        synthetic control; :func:`arm3dof.simulate_batch`). The constrained MPC runs at the
+        torque only.
 
     Returns
     -------
@@ -362,8 +378,15 @@ def evaluate_over_plants(
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
+    from arm3dof.experiments import check_disturbance_at
+
+    check_disturbance_at(disturbance_at)
     fn, chunks = controller_chunks(controller, n_plants, int(chunk_size))
+    if disturbance_at != "torque" and fn is run_sampled_chunk:
+        raise ValueError(f"disturbance_at {disturbance_at!r} is not supported for cmpc over plants; use 'torque'")
+    for c in chunks:
+        c["disturbance_at"] = disturbance_at
+    sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
     own = executor is None
     ex = make_executor(backend, address=ray_address) if own else executor
     try:
@@ -380,5 +403,6 @@ def evaluate_over_plants(
         friction_spread=float(friction_spread),
         draws=sample.draws,
         backend=info,
+        disturbance_at=disturbance_at,
         **o,
     )
