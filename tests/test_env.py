@@ -548,6 +548,41 @@ def test_rgb_array_rendering():
     env.close()  # closing twice is allowed
 
 
+def _renderer(**kwargs):
+    from arm3dof.envs._render import ArmRenderer
+
+    return ArmRenderer("rgb_array", arm3dof.make_model("thesis").params, 100.0, **kwargs)
+
+
+def test_blitted_frames_equal_whole_figure_draws_and_keep_their_shape():
+    # Blitting restores the background before every frame: a frame must hold no trace of the
+    # earlier ones, i.e. be the very bits of drawing the whole figure for that pose alone.
+    rng = np.random.default_rng(3)
+    poses = [(rng.uniform(-np.pi, np.pi, 3), rng.uniform(-np.pi, np.pi, 3), 0.01 * k) for k in range(6)]
+    blitted, whole = _renderer(), _renderer(blit=False)
+    frames = [blitted.render(*p) for p in poses]
+    assert all(f.shape == (400, 400, 3) and f.dtype == np.uint8 for f in frames)
+    for f, p in zip(frames, poses):
+        assert np.array_equal(f, whole.render(*p))
+    assert not np.array_equal(frames[0], frames[-1])
+    assert np.array_equal(frames[-1], _renderer().render(*poses[-1]))
+
+
+def test_render_labels_lie_inside_the_frame_and_ticks_are_few():
+    r = _renderer()
+    r.render(np.zeros(3), np.ones(3), 0.0)
+    fig = r._fig
+    renderer = fig.canvas.get_renderer()
+    (ax,) = fig.axes
+    for axis, lim in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim()), (ax.zaxis, ax.get_zlim())):
+        box = axis.label.get_window_extent(renderer)
+        assert fig.bbox.x0 <= box.x0 and box.x1 <= fig.bbox.x1 and fig.bbox.y0 <= box.y0 and box.y1 <= fig.bbox.y1
+        shown = [v for v in axis.get_majorticklocs() if lim[0] <= v <= lim[1]]
+        assert 2 <= len(shown) <= 5  # the 400 px frame holds five labels per axis without overlap
+    title = r._title.get_window_extent(renderer)
+    assert fig.bbox.y0 <= title.y0 and title.y1 <= fig.bbox.y1
+
+
 def test_render_without_mode_warns():
     env = gym.make(ENV_ID)
     env.reset(seed=0)

@@ -20,6 +20,10 @@ from arm3dof.model.params import ArmParams
 _NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template", "module://matplotlib_inline.backend_inline"}
 _SIZE_INCHES = 4.0
 _DPI = 100  # frames are 400 x 400 pixels
+_TICK_FONT = 7  # [pt]
+_LABEL_FONT = 9  # [pt]
+#: the 3-D axes' rectangle, in figure fractions (room for the labels below and on the right)
+_AXES_LEFT, _AXES_BOTTOM, _AXES_WIDTH, _AXES_HEIGHT = 0.0, 0.06, 0.9, 0.88
 
 
 def _import_matplotlib():
@@ -52,17 +56,31 @@ def arm_points(q: np.ndarray, params: ArmParams) -> np.ndarray:
 
 
 class ArmRenderer:
-    """Keeps one figure and updates its lines for every frame."""
+    """Keeps one figure and draws only what moves on every frame (blitting).
 
-    def __init__(self, mode: str, params: ArmParams, fps: float) -> None:
+    The static part of the frame (panes, grid, ticks, labels, legend) depends only on the
+    view, which never changes, so it is drawn once and kept as a background; a frame
+    restores that background and draws the two lines, the target's tip and the time over
+    it (matplotlib's blitting recipe). The background is taken again after every full draw
+    (the ``draw_event``), so a resized window in ``human`` mode stays right.
+
+    ``blit=False`` draws the whole figure for every frame instead (about 30x slower): the
+    reference that the tests and ``benchmarks/bench_render.py`` compare the blitted frames with.
+    """
+
+    def __init__(self, mode: str, params: ArmParams, fps: float, *, blit: bool = True) -> None:
         self.mode = mode
         self.params = params
         self.fps = fps
+        self.blit = blit
         self._fig = None
         self._warned = False
 
     def _setup(self) -> None:
         matplotlib, Figure, FigureCanvasAgg = _import_matplotlib()
+        from matplotlib.ticker import MaxNLocator
+
+        self._interactive = False
         if self.mode == "human":
             import matplotlib.pyplot as plt
 
@@ -82,23 +100,49 @@ class ArmRenderer:
         else:
             fig = Figure(figsize=(_SIZE_INCHES, _SIZE_INCHES), dpi=_DPI)
             FigureCanvasAgg(fig)
-        ax = fig.add_subplot(projection="3d")
+        # The 3-D box is drawn inside its axes' rectangle but its tick labels and axis labels
+        # stand outside it: the rectangle leaves them room at the bottom and on the right.
+        ax = fig.add_axes((_AXES_LEFT, _AXES_BOTTOM, _AXES_WIDTH, _AXES_HEIGHT), projection="3d")
         reach = self.params.a2 + self.params.a3
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach, reach)
         z_low, z_high = min(0.0, self.params.d1 - reach), self.params.d1 + reach
         ax.set_zlim(z_low, z_high)
         ax.set_box_aspect((1.0, 1.0, (z_high - z_low) / (2.0 * reach)))
-        fig.subplots_adjust(left=0.0, right=0.9, bottom=0.04, top=0.94)
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_zlabel("z [m]")
-        (self._target_line,) = ax.plot([], [], [], "--", color="tab:orange", lw=2, label="reference")
-        (self._target_tip,) = ax.plot([], [], [], "o", color="tab:orange", ms=6)
-        (self._arm_line,) = ax.plot([], [], [], "-o", color="tab:blue", lw=4, ms=5, label="arm")
-        ax.legend(loc="upper left", fontsize=8)
-        self._title = ax.set_title("")
+        # Five labels at most per axis, so that they do not touch; x's last and y's first
+        # would share the front corner, so neither is labelled.
+        for axis, name, prune in ((ax.xaxis, "x", "upper"), (ax.yaxis, "y", "lower"), (ax.zaxis, "z", None)):
+            axis.set_major_locator(MaxNLocator(nbins=4, prune=prune))
+            axis.set_tick_params(labelsize=_TICK_FONT, pad=0)
+            axis.set_label_text(f"{name} [m]", fontsize=_LABEL_FONT)
+            axis.labelpad = 0
+        artists = (
+            ax.plot([], [], [], "--", color="tab:orange", lw=2, label="reference")[0],
+            ax.plot([], [], [], "o", color="tab:orange", ms=6)[0],
+            ax.plot([], [], [], "-o", color="tab:blue", lw=4, ms=5, label="arm")[0],
+            fig.text(0.5, 0.97, "", ha="center", va="top", fontsize=_LABEL_FONT + 1),
+        )
+        self._target_line, self._target_tip, self._arm_line, self._title = artists
+        ax.legend(loc="upper left", fontsize=_TICK_FONT, bbox_to_anchor=(-0.02, 1.06))
+        # Blitting needs a canvas that can copy and restore its pixels (every Agg-based one:
+        # rgb_array, TkAgg, QtAgg, macosx); on another (a cairo GUI) every frame is a full draw.
+        self._blit = self.blit and bool(fig.canvas.supports_blit)
+        if self._blit:
+            for a in artists:
+                a.set_animated(True)  # left out of full draws: the background holds none of them
+            fig.canvas.mpl_connect("draw_event", self._on_draw)
+        self._artists = artists
+        self._background = None
         self._fig = fig
+
+    def _on_draw(self, event) -> None:
+        """After a full draw: keep it as the background and draw the moving artists over it."""
+        self._background = self._fig.canvas.copy_from_bbox(self._fig.bbox)
+        self._draw_artists()
+
+    def _draw_artists(self) -> None:
+        for a in self._artists:
+            self._fig.draw_artist(a)
 
     def render(self, q: np.ndarray, r: np.ndarray, t: float) -> np.ndarray | None:
         if self._fig is None:
@@ -109,17 +153,21 @@ class ArmRenderer:
         self._target_line.set_data_3d(target[:, 0], target[:, 1], target[:, 2])
         self._target_tip.set_data_3d(target[-1:, 0], target[-1:, 1], target[-1:, 2])
         self._title.set_text(f"Arm3DOF  t = {t:.2f} s")
+        canvas = self._fig.canvas
+        if self._blit and self._background is not None:
+            canvas.restore_region(self._background)
+            self._draw_artists()
+        else:
+            canvas.draw()  # with blitting, only the first frame: the background (and the artists, in _on_draw)
         if self.mode == "human":
             if self._interactive:
-                self._fig.canvas.draw_idle()
-                self._fig.canvas.flush_events()
+                if self._blit:
+                    canvas.blit(self._fig.bbox)
+                canvas.flush_events()
                 self._plt.show(block=False)
                 self._plt.pause(1.0 / self.fps)
-            else:
-                self._fig.canvas.draw()
             return None
-        self._fig.canvas.draw()
-        return np.asarray(self._fig.canvas.buffer_rgba())[..., :3].copy()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
 
     def close(self) -> None:
         if self._fig is not None and self.mode == "human":
