@@ -62,27 +62,46 @@ def _png(fig) -> bytes:
     return buf.getvalue()
 
 
+def _fitness_figure(result: TunePIDResult):
+    """Best and mean cost per generation; the thesis's printed 0.5607 where it is comparable."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cfg = result.config
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    gens = np.arange(len(result.history_best))
+    ax.semilogy(gens, result.history_best, "-", lw=1.5, label="best")
+    ax.semilogy(gens, result.history_mean, ":", lw=1.2, label="mean")
+    # The printed 0.5607 is a cost of the thesis's own experiment only; it lies below every
+    # cost reachable on the printed equations (report.md, "Why the thesis's 0.5607 is not
+    # reached"), so the axis is extended down to it: a reference line must be seen to be listed.
+    if (
+        cfg.objective == "iae"
+        and not cfg.robust
+        and not cfg.has_constraints
+        and (cfg.model, cfg.reference, cfg.disturbance) == ("thesis", "step", "none")
+    ):
+        ax.axhline(TV.PIDGA_FITNESS, color="0.3", ls="--", lw=0.9, label=f"thesis's printed best {TV.PIDGA_FITNESS}")
+        low, high = ax.get_ylim()
+        ax.set_ylim(min(low, 0.97 * TV.PIDGA_FITNESS), high)
+    ax.set_xlabel("generation")
+    ax.set_ylabel(f"cost ({cfg.objective.upper()})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(f"pygad, population {cfg.population}, seed {cfg.seed}", fontsize="small")
+    fig.tight_layout()
+    return fig
+
+
 def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    images: dict[str, bytes] = {}
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    gens = np.arange(len(result.history_best))
-    ax.semilogy(gens, result.history_best, "-", lw=1.5, label="best")
-    ax.semilogy(gens, result.history_mean, ":", lw=1.2, label="mean")
-    if result.config.objective == "iae" and not result.config.robust:
-        ax.axhline(TV.PIDGA_FITNESS, color="0.5", ls="--", lw=0.8, label="thesis 0.5607")
-    ax.set_xlabel("generation")
-    ax.set_ylabel(f"cost ({result.config.objective.upper()})")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title(f"pygad, population {result.config.population}, seed {result.config.seed}", fontsize="small")
-    fig.tight_layout()
-    images["fitness.png"] = _png(fig)
-
+    images: dict[str, bytes] = {"fitness.png": _png(_fitness_figure(result))}
     panels = (
         ("joints.png", "q", "joint angle [rad]", True),
         ("torques.png", "tau", "applied torque [N m]", False),
