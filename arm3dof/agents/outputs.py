@@ -32,11 +32,13 @@ from arm3dof.agents.train import TrainConfig
 __all__ = [
     "CURVE_FILE",
     "EVAL_FILE",
+    "FINAL_ERROR_BOUND",
     "OUTPUT_FILES",
     "PLOT_FILE",
     "SUMMARY_FILE",
     "full_config",
     "plot_training",
+    "training_figure",
     "write_outputs",
 ]
 
@@ -44,6 +46,9 @@ CURVE_FILE = "training_curve.csv"
 EVAL_FILE = "evaluations.csv"
 PLOT_FILE = "training_curve.png"
 SUMMARY_FILE = "training.json"
+#: [rad] the RL baseline's acceptance bound on the final error, |e(T)| <= 0.05 rad on every
+#: joint (reports/rl/README.md; spec v1's ``final_error_max`` in :mod:`arm3dof.robust.plants`)
+FINAL_ERROR_BOUND = 0.05
 
 
 def _versions() -> dict[str, str]:
@@ -102,46 +107,107 @@ def _evaluation_rows(evaluations: list[dict[str, Any]]) -> tuple[list[str], list
     return header, rows
 
 
+def _rolling_mean_per_timestep(steps: np.ndarray, values: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """The mean of the last ``k`` episodes finished by each timestep at which one finished.
+
+    ``steps`` ascending. Episodes of the ``n_envs`` environments finish together (at the
+    500-step truncation, every env in the same vector step), so a mean per episode would
+    give several values at one timestep and draw vertical saw-teeth; one value per
+    timestep, the latest, is a function of time.
+    """
+    c = np.concatenate([[0.0], np.cumsum(values)])
+    stop = np.arange(k, len(values) + 1)  # window values[stop - k : stop]
+    mean = (c[stop] - c[stop - k]) / k
+    at = steps[stop - 1]
+    last = np.r_[at[1:] != at[:-1], True]
+    return at[last], mean[last]
+
+
+def _semilogy_finite(ax, x: np.ndarray, y: np.ndarray, style: str, label: str) -> None:
+    """Plot the finite points of a series (in order); a series with none gets no legend entry."""
+    ok = np.isfinite(y) & (y > 0)
+    if ok.any():
+        ax.semilogy(x[ok], y[ok], style, ms=4, label=label)
+
+
 def plot_training(record: dict[str, Any], title: str = "") -> bytes:
-    """PNG of the training curve (episode return) and the periodic evaluations."""
+    """PNG of the training curve (episode return) and the periodic evaluations (:func:`training_figure`)."""
+    fig = training_figure(record, title)
+    import matplotlib.pyplot as plt
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    plt.close(fig)
+    return buf.getvalue()
+
+
+def training_figure(record: dict[str, Any], title: str = ""):
+    """The matplotlib figure of ``training_curve.png``.
+
+    Three panels over timesteps: every episode's return (faint) with the mean of the last
+    episodes; the deterministic evaluations' IAE [rad s]; their final errors [rad] against
+    the RL acceptance bound |e(T)| <= :data:`FINAL_ERROR_BOUND` rad. Where the returns span
+    more than a decade the return axis is symmetric-logarithmic, so that the first episodes
+    (returns of -5000) and the plateau (-50) are both on it, instead of the first ones being
+    cut off.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (ax1, ax2) = plt.subplots(2, 1, sharex=True, figsize=(7.0, 6.0))
+    fig, (ax1, ax2, ax3) = plt.subplots(3, 1, sharex=True, figsize=(7.0, 8.0))
     if record["episodes"]:
         steps = np.array([e[0] for e in record["episodes"]], dtype=float)
         ret = np.array([e[2] for e in record["episodes"]], dtype=float)
+        order = np.argsort(steps, kind="stable")
+        steps, ret = steps[order], ret[order]
         ax1.plot(steps, ret, ".", ms=2, alpha=0.3, color="C0", label="episode")
-        k = max(1, min(50, len(ret) // 10))
-        smooth = np.convolve(ret, np.ones(k) / k, mode="valid")
-        ax1.plot(steps[k - 1 :], smooth, color="C0", lw=1.5, label=f"mean of {k}")
-        lo = np.percentile(ret, 5)
-        ax1.set_ylim(lo - 0.05 * abs(lo), max(0.0, float(np.max(ret))) + 0.05 * abs(lo))
-        ax1.legend(loc="lower right", fontsize="small")
+        together = int(np.max(np.unique(steps, return_counts=True)[1]))  # episodes ending in one vector step
+        k = min(len(ret), max(1, min(50, len(ret) // 10), together))
+        at, mean = _rolling_mean_per_timestep(steps, ret, k)
+        ax1.plot(at, mean, "-", color="C1", lw=1.6, label=f"mean of the last {k} episodes")
+        magnitude = np.abs(ret[ret != 0.0])
+        if magnitude.size and magnitude.max() > 10.0 * magnitude.min():
+            ax1.set_yscale("symlog", linthresh=1.0)  # more than a decade: first episodes and plateau both on it
+        ax1.legend(loc="best", fontsize="small")
     ax1.set_ylabel("training return")
-    ax1.grid(True, alpha=0.3)
-    ev = record["evaluations"]
+    ax1.grid(True, which="major", alpha=0.3)
+    ev = sorted(record["evaluations"], key=lambda e: e["timesteps"])
     if ev:
-        steps = [e["timesteps"] for e in ev]
-        ax2.semilogy(steps, [e["step_iae"] for e in ev], "o-", label="thesis step: IAE [rad s]")
-        ax2.semilogy(
-            steps, [max(abs(v) for v in e["step_final_error"]) for e in ev], "s-", label="step: max |e(T)| [rad]"
+        x = np.array([e["timesteps"] for e in ev], dtype=float)
+
+        def series(key):
+            return np.array([np.nan if e[key] is None else float(e[key]) for e in ev])
+
+        _semilogy_finite(ax2, x, series("step_iae"), "o-", "thesis step")
+        _semilogy_finite(ax2, x, series("random_iae_mean"), "^-", "random start/target pairs: mean")
+        step_error = np.array([max(abs(v) for v in e["step_final_error"]) for e in ev])
+        _semilogy_finite(ax3, x, step_error, "o-", "thesis step: max over joints")
+        _semilogy_finite(ax3, x, series("random_final_error_max_mean"), "^-", "random pairs: mean of the max")
+        _semilogy_finite(ax3, x, series("random_final_error_max_worst"), "v:", "random pairs: worst max")
+        # The bound inside the axes, and a decade above every point for the legend.
+        shown = np.concatenate([line.get_ydata() for line in ax3.get_lines()] + [[FINAL_ERROR_BOUND]])
+        ax3.axhline(
+            FINAL_ERROR_BOUND,
+            color="0.3",
+            ls="--",
+            lw=0.9,
+            label=f"acceptance bound |e(T)| <= {FINAL_ERROR_BOUND:g} rad",
         )
-        ax2.semilogy(steps, [e["random_final_error_max_mean"] for e in ev], "^-", label="random: mean max |e(T)| [rad]")
-        ax2.axhline(0.05, color="0.5", ls="--", lw=0.8)
-        ax2.legend(loc="best", fontsize="small")
-    ax2.set_xlabel("timesteps")
-    ax2.set_ylabel("deterministic evaluation")
-    ax2.grid(True, which="both", alpha=0.3)
+        ax3.set_ylim(0.5 * float(np.min(shown)), 10.0 * float(np.max(shown)))
+        if ax2.get_legend_handles_labels()[0]:
+            ax2.legend(loc="best", fontsize="small")
+        ax3.legend(loc="upper right", fontsize="small", ncols=2)
+    ax2.set_ylabel("evaluation IAE [rad s]")
+    ax3.set_ylabel("evaluation |e(T)| [rad]")
+    ax3.set_xlabel("timesteps")
+    for ax in (ax2, ax3):
+        ax.grid(True, which="both", alpha=0.3)
     if title:
         ax1.set_title(title, fontsize="small")
     fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
+    return fig
 
 
 #: Every file name ``train-rl`` writes into a policy folder (its result set).

@@ -1,0 +1,105 @@
+"""Figures: what a legend lists is on the axes, and reference lines say what they are."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from arm3dof import thesis_values as TV
+from arm3dof.agents.outputs import FINAL_ERROR_BOUND, _rolling_mean_per_timestep, plot_training, training_figure
+from arm3dof.tuning._pid_ga import TunePIDConfig
+from arm3dof.tuning._pid_report import _fitness_figure
+
+
+def _lockstep_record(n_envs=8, rounds=5, seed=0):
+    """Episodes as a DummyVecEnv of ``n_envs`` truncating at 500 steps records them: in groups at one timestep."""
+    rng = np.random.default_rng(seed)
+    episodes = []
+    for r in range(rounds):
+        for _ in range(n_envs):
+            episodes.append(
+                (500 * n_envs * (r + 1), len(episodes) + 1, float(-5000.0 / (r + 1) - rng.uniform(0, 50)), 500)
+            )
+    evaluations = [
+        {
+            "timesteps": t,
+            "step_iae": 1.0 / (i + 1),
+            "step_final_error": [0.1 / (i + 1), -0.01, 0.002],
+            "random_iae_mean": 1.5 / (i + 1),
+            "random_final_error_max_mean": 0.08 / (i + 1),
+            "random_final_error_max_worst": float("nan"),  # no random pairs: no legend entry
+        }
+        for i, t in enumerate((4000, 8000, 12000, 16000))
+    ]
+    return {"episodes": episodes, "evaluations": evaluations}
+
+
+def test_rolling_mean_has_one_value_per_timestep_and_is_the_mean_of_the_last_k():
+    steps = np.array([10, 10, 10, 20, 20, 30, 40, 40], dtype=float)
+    values = np.arange(8, dtype=float) ** 2
+    at, mean = _rolling_mean_per_timestep(steps, values, 3)
+    assert at.tolist() == [10, 20, 30, 40]
+    assert mean.tolist() == pytest.approx([np.mean(values[i - 2 : i + 1]) for i in (2, 4, 5, 7)])
+
+
+def test_training_curve_is_a_function_of_time_and_its_lines_are_labelled():
+    import matplotlib.pyplot as plt
+
+    record = _lockstep_record()
+    record["evaluations"] = record["evaluations"][::-1]  # joined in timestep order whatever the order given
+    fig = training_figure(record, "title")
+    ax1, ax2, ax3 = fig.axes
+    ret = np.array([e[2] for e in record["episodes"]])
+    (mean_line,) = [ln for ln in ax1.get_lines() if ln.get_label().startswith("mean of the last")]
+    x = mean_line.get_xdata()
+    assert np.all(np.diff(x) > 0)  # no vertical saw-teeth where 8 episodes end together
+    # 40 episodes would give a window of 4, but one never spans less than a vector step's 8
+    assert "mean of the last 8 episodes" in ax1.get_legend_handles_labels()[1]
+    low, high = ax1.get_ylim()
+    assert low <= ret.min() and ret.max() <= high  # no episode cut off
+    labels = ax3.get_legend_handles_labels()[1]
+    assert f"acceptance bound |e(T)| <= {FINAL_ERROR_BOUND:g} rad" in labels
+    assert not any("worst" in label for label in labels)  # an all-NaN series is neither drawn nor listed
+    low, high = ax3.get_ylim()
+    assert low < FINAL_ERROR_BOUND < high
+    for ax in (ax2, ax3):
+        for line in ax.get_lines():
+            if line.get_label().startswith("thesis step"):
+                assert np.all(np.diff(line.get_xdata()) > 0)
+    plt.close(fig)
+    assert plot_training(record, "title")[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_final_error_bound_is_spec_v1s():
+    from arm3dof.robust.plants import SPEC_V1
+
+    assert FINAL_ERROR_BOUND == SPEC_V1["final_error_max"]
+
+
+def _result(config, best):
+    best = np.asarray(best, dtype=float)
+    return SimpleNamespace(config=config, history_best=list(best), history_mean=list(1.5 * best))
+
+
+def test_fitness_figure_shows_the_thesis_line_it_lists():
+    import matplotlib.pyplot as plt
+
+    fig = _fitness_figure(_result(TunePIDConfig(), np.linspace(0.9, 0.5975, 20)))  # never reaches 0.5607
+    (ax,) = fig.axes
+    (label,) = [lab for lab in ax.get_legend_handles_labels()[1] if "thesis" in lab]
+    assert str(TV.PIDGA_FITNESS) in label
+    low, high = ax.get_ylim()
+    assert low < TV.PIDGA_FITNESS < high
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("kwargs", [{"reference": "ramp"}, {"objective": "ise"}, {"max_overshoot": 5.0}])
+def test_fitness_figure_has_no_thesis_line_where_0_5607_is_not_comparable(kwargs):
+    import matplotlib.pyplot as plt
+
+    fig = _fitness_figure(_result(TunePIDConfig(**kwargs), np.linspace(3.0, 1.0, 20)))
+    (ax,) = fig.axes
+    assert ax.get_legend_handles_labels()[1] == ["best", "mean"]
+    plt.close(fig)
