@@ -182,3 +182,24 @@ def test_robustness_command_spec_v2(tmp_path, capsys):
     assert main(["--controller", "cmpc", "--spec", "v2", "--out", str(tmp_path / "no")]) == 2
     assert "cmpc" in capsys.readouterr().err and not (tmp_path / "no").exists()
     assert main(["--controller", "mpc", "--disturbance-at", "joints"]) == 2
+
+
+@pytest.mark.parametrize("law", [MPCController(7.5, 0.74), PIDController()], ids=["mpc", "pid"])
+def test_compiled_sampled_law_is_sampled_law(law):
+    # The Monte Carlos run SampledLaw compiled (model._kernels.sampled_law_batch); it is the same law
+    # as the Python SampledLaw that simulate() samples: the same angles to rounding, on a drawn plant.
+    from arm3dof.control import SampledLaw
+    from arm3dof.robust.evaluate import _tabulated
+    from arm3dof.robust.spec_v2 import _run_policy
+    from arm3dof.simulation import simulate
+
+    sample = draw_plants(2, 5)
+    sampled = SampledLaw(law, 0.01)
+    arg = {"law": sampled.kernel_law(), "period": 0.01}
+    compiled = _run_policy(arg, sample.plants, sample.tables, np.zeros(3), 10.0, "torque")
+    for i in range(2):
+        r = simulate(
+            SampledLaw(law, 0.01), plant=sample.plants[i], disturbance=_tabulated(sample.tables[i]), seconds=10.0
+        )
+        assert np.max(np.abs(compiled.q[i] - r.q)) < 1e-9
+        assert np.max(np.abs(compiled.tau_command[i][:-1] - r.tau_command[:-1])) < 1e-7

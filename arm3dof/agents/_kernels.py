@@ -28,6 +28,17 @@ from arm3dof.agents.network import forward, forward_columns
 from arm3dof.envs._kernels import _bound
 from arm3dof.model import _kernels as K
 
+# the accumulators of policy_batch are the core's (shared with its sampled-law batch)
+from arm3dof.model._kernels import ACC_DIVERGED as ACC_DIVERGED
+from arm3dof.model._kernels import ACC_IAE as ACC_IAE
+from arm3dof.model._kernels import ACC_LASTOUT as ACC_LASTOUT
+from arm3dof.model._kernels import ACC_PEAK as ACC_PEAK
+from arm3dof.model._kernels import ACC_PREV_AE as ACC_PREV_AE
+from arm3dof.model._kernels import ACC_SAT as ACC_SAT
+from arm3dof.model._kernels import ACC_SIZE as ACC_SIZE
+from arm3dof.model._kernels import ACC_TAUPEAK as ACC_TAUPEAK
+from arm3dof.model._kernels import advance_held as _advance_one
+
 # Policy configuration vector (see policy_config).
 CFG_SIZE = 10
 CFG_ANGLE, CFG_VEL, CFG_TRACKING, CFG_NORM, CFG_EPS, CFG_CLIP, CFG_MODE, CFG_TAU, CFG_CHI, CFG_DIST_CHI = range(
@@ -35,10 +46,6 @@ CFG_ANGLE, CFG_VEL, CFG_TRACKING, CFG_NORM, CFG_EPS, CFG_CLIP, CFG_MODE, CFG_TAU
 )
 MODE_TORQUE = 0.0
 MODE_CHI = 1.0
-
-# Accumulators of policy_batch, per plant.
-ACC_SIZE = 13
-ACC_IAE, ACC_PREV_AE, ACC_SAT, ACC_DIVERGED, ACC_PEAK, ACC_LASTOUT, ACC_TAUPEAK = 0, 1, 2, 3, 4, 7, 10
 
 
 @njit(cache=True, inline="always")
@@ -117,63 +124,6 @@ def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x
     for j in range(3):
         action[j] = _clip1(action[j])
     return _action_torque(cfg, nom_model, NP, q, qd, action[0], action[1], action[2])
-
-
-@njit(cache=True, inline="always")
-def _advance_one(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec, dist_chi, nom_model, NP):
-    """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held.
-
-    ``rec[i]`` ((n + 1, 6) or (0, 6): no recording) receives q at t_{k+1} and the held
-    commanded torque over step k. With ``dist_chi`` the table is an acceleration added to
-    chi: the plant receives M_nom(q_k) d_k (nominal model ``nom_model``, ``NP``)."""
-    if acc[i, ACC_DIVERGED] != 0.0:
-        return
-    record = rec.shape[1] > 0
-    dbuf = np.empty((1, 3))
-    lim = PP[i, 10]
-    for j in range(3):
-        if abs(TAU[i, j]) > lim:
-            acc[i, ACC_SAT] = 1.0
-        acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(TAU[i, j]), lim))
-    for s in range(n_sub):
-        k = k0 + s
-        if dist_chi:
-            m11, m22, m23, m32, m33, _h1, _h2, _h3 = K.model_terms(
-                nom_model, X[i, 1], X[i, 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
-            )
-            dbuf[0, 0] = m11 * tables[i, k, 0]
-            dbuf[0, 1] = m22 * tables[i, k, 1] + m23 * tables[i, k, 2]
-            dbuf[0, 2] = m32 * tables[i, k, 1] + m33 * tables[i, k, 2]
-        else:
-            for j in range(3):
-                dbuf[0, j] = tables[i, k, j]
-        K.step_held(ids[i], PP[i], X[i], TAU[i], dbuf, dt, 1)
-        if record:
-            for j in range(3):
-                rec[i, k, 3 + j] = TAU[i, j]
-                rec[i, k + 1, j] = X[i, j]
-                rec[i, k + 1, 3 + j] = TAU[i, j]
-        ae = 0.0
-        for j in range(3):
-            e = target[j] - X[i, j]
-            ae += abs(e)
-            st = target[j] - q0[j]
-            sd = 1.0 if st > 0 else -1.0
-            acc[i, ACC_PEAK + j] = max(acc[i, ACC_PEAK + j], (X[i, j] - q0[j]) * sd)
-            if abs(e) > 0.02 * abs(st):
-                acc[i, ACC_LASTOUT + j] = (k + 1) * dt
-        acc[i, ACC_IAE] += 0.5 * dt * (acc[i, ACC_PREV_AE] + ae)
-        acc[i, ACC_PREV_AE] = ae
-        bad = False
-        for j in range(6):
-            if not np.isfinite(X[i, j]):
-                bad = True
-        for j in range(3, 6):
-            if abs(X[i, j]) > K.DIVERGENCE_RATE:
-                bad = True
-        if bad:
-            acc[i, ACC_DIVERGED] = 1.0
-            return
 
 
 #: plants per lockstep chunk: the network is vectorised across a chunk's plants

@@ -290,6 +290,11 @@ class SampledLaw:
         self._zmax = float(v[K.CTRL_ZMAX])
         self.reset()
 
+    def kernel_law(self) -> tuple[np.ndarray, int, np.ndarray]:
+        """``(ctrl, nominal id, nominal parameters)`` of :func:`arm3dof.model._kernels.sampled_law_batch`,
+        which runs this law compiled, plant by plant, for the Monte Carlos (a step reference)."""
+        return np.asarray(self.controller.kernel_vector(), dtype=np.float64), self.model.kernel_id, self.model._P
+
     def reset(self) -> None:
         self._z = np.zeros(3)
         self._last_e: np.ndarray | None = None

@@ -77,6 +77,10 @@ MET_SIZE = 24
     17,
 )
 MET_STEPS = 20  # number of steps actually simulated
+
+# Accumulators of the sampled (torque-held) batches, per plant: advance_held's.
+ACC_SIZE = 13
+ACC_IAE, ACC_PREV_AE, ACC_SAT, ACC_DIVERGED, ACC_PEAK, ACC_LASTOUT, ACC_TAUPEAK = 0, 1, 2, 3, 4, 7, 10
 DIVERGENCE_RATE = 1.0e4  # [rad/s] joint rate treated as a runaway state
 
 
@@ -632,6 +636,138 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     met[MET_EFINAL + 1] = e2
     met[MET_EFINAL + 2] = e3
     met[MET_STEPS] = steps
+
+
+@njit(cache=True, inline="always")
+def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec, dist_chi, nom_model, NP):
+    """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held (sampled control).
+
+    Steps from ``k0`` on, accumulating the Monte Carlo metrics ``acc[i]`` (``ACC_*``) of the
+    step from ``q0`` to ``target``; used by :func:`sampled_law_batch` and the RL policies'
+    ``policy_batch`` (:mod:`arm3dof.agents._kernels`).
+
+    ``rec[i]`` ((n + 1, 6) or (0, 6): no recording) receives q at t_{k+1} and the held
+    commanded torque over step k. With ``dist_chi`` the table is an acceleration added to
+    chi: the plant receives M_nom(q_k) d_k (nominal model ``nom_model``, ``NP``)."""
+    if acc[i, ACC_DIVERGED] != 0.0:
+        return
+    record = rec.shape[1] > 0
+    dbuf = np.empty((1, 3))
+    lim = PP[i, 10]
+    for j in range(3):
+        if abs(TAU[i, j]) > lim:
+            acc[i, ACC_SAT] = 1.0
+        acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(TAU[i, j]), lim))
+    for s in range(n_sub):
+        k = k0 + s
+        if dist_chi:
+            m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms(
+                nom_model, X[i, 1], X[i, 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
+            )
+            dbuf[0, 0] = m11 * tables[i, k, 0]
+            dbuf[0, 1] = m22 * tables[i, k, 1] + m23 * tables[i, k, 2]
+            dbuf[0, 2] = m32 * tables[i, k, 1] + m33 * tables[i, k, 2]
+        else:
+            for j in range(3):
+                dbuf[0, j] = tables[i, k, j]
+        step_held(ids[i], PP[i], X[i], TAU[i], dbuf, dt, 1)
+        if record:
+            for j in range(3):
+                rec[i, k, 3 + j] = TAU[i, j]
+                rec[i, k + 1, j] = X[i, j]
+                rec[i, k + 1, 3 + j] = TAU[i, j]
+        ae = 0.0
+        for j in range(3):
+            e = target[j] - X[i, j]
+            ae += abs(e)
+            st = target[j] - q0[j]
+            sd = 1.0 if st > 0 else -1.0
+            acc[i, ACC_PEAK + j] = max(acc[i, ACC_PEAK + j], (X[i, j] - q0[j]) * sd)
+            if abs(e) > 0.02 * abs(st):
+                acc[i, ACC_LASTOUT + j] = (k + 1) * dt
+        acc[i, ACC_IAE] += 0.5 * dt * (acc[i, ACC_PREV_AE] + ae)
+        acc[i, ACC_PREV_AE] = ae
+        bad = False
+        for j in range(6):
+            if not np.isfinite(X[i, j]):
+                bad = True
+        for j in range(3, 6):
+            if abs(X[i, j]) > DIVERGENCE_RATE:
+                bad = True
+        if bad:
+            acc[i, ACC_DIVERGED] = 1.0
+            return
+
+
+@njit(cache=True, parallel=True)
+def sampled_law_batch(ids, PP, ctrl, nom_model, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc, rec, dist_chi):
+    """N plants with the law ``ctrl`` (``CTRL_*`` layout) evaluated every ``n_sub`` RK4 steps, torque held.
+
+    The digital version of the closed loop, as :class:`arm3dof.control.SampledLaw` runs it:
+    at each sample chi = kp e + ki z + kd (-qd) (a step reference: rd = 0), with the
+    integral z advanced by the rectangle rule from the previous sample's error and clamped
+    at ``ctrl[CTRL_ZMAX]`` as the continuous kernel clamps it, then tau = M_nom(q) chi +
+    h_nom(q, qd) with the Coulomb sign of the measured qd (an open-loop law holds its u0).
+    Plant i: model ``ids[i]``, parameters ``PP[i]``, state ``X[i]`` (q, qd; updated in
+    place), disturbance ``tables[i]`` (at chi when ``dist_chi``), accumulators ``acc[i]``
+    and recording ``rec[i]`` as :func:`advance_held`. Each plant runs on its own.
+    """
+    N = X.shape[0]
+    period = n_sub * dt
+    open_loop = ctrl[CTRL_MODE] == MODE_OPEN_LOOP
+    zmax = ctrl[CTRL_ZMAX]
+    derr = ctrl[CTRL_DERR]
+    for i in prange(N):
+        TAU = np.empty((1, 3))
+        z = np.zeros(3)
+        last = np.zeros(3)
+        have_last = False
+        if rec.shape[1] > 0:
+            for j in range(3):
+                rec[i, 0, j] = X[i, j]
+        for c in range(n_ctrl):
+            if acc[i, ACC_DIVERGED] != 0.0:
+                break
+            if open_loop:
+                for j in range(3):
+                    TAU[0, j] = ctrl[CTRL_U0 + j]
+            else:
+                e1 = target[0] - X[i, 0]
+                e2 = target[1] - X[i, 1]
+                e3 = target[2] - X[i, 2]
+                if have_last:
+                    for j in range(3):
+                        blocked = (z[j] >= zmax and last[j] > 0) or (z[j] <= -zmax and last[j] < 0)
+                        z[j] = z[j] + (0.0 if blocked else last[j] * period)
+                last[0], last[1], last[2] = e1, e2, e3
+                have_last = True
+                c1 = ctrl[CTRL_KP] * e1 + ctrl[CTRL_KI] * z[0] + ctrl[CTRL_KD] * (derr * 0.0 - X[i, 3])
+                c2 = ctrl[CTRL_KP + 1] * e2 + ctrl[CTRL_KI + 1] * z[1] + ctrl[CTRL_KD + 1] * (derr * 0.0 - X[i, 4])
+                c3 = ctrl[CTRL_KP + 2] * e3 + ctrl[CTRL_KI + 2] * z[2] + ctrl[CTRL_KD + 2] * (derr * 0.0 - X[i, 5])
+                m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(
+                    nom_model, X[i, 1], X[i, 2], X[i, 3], X[i, 4], X[i, 5], sgn(X[i, 3]), sgn(X[i, 4]), sgn(X[i, 5]), NP
+                )
+                TAU[0, 0] = m11 * c1 + h1
+                TAU[0, 1] = m22 * c2 + m23 * c3 + h2
+                TAU[0, 2] = m32 * c2 + m33 * c3 + h3
+            advance_held(
+                0,
+                ids[i : i + 1],
+                PP[i : i + 1],
+                X[i : i + 1],
+                TAU,
+                tables[i : i + 1],
+                target,
+                q0,
+                c * n_sub,
+                n_sub,
+                dt,
+                acc[i : i + 1],
+                rec[i : i + 1],
+                dist_chi,
+                nom_model,
+                NP,
+            )
 
 
 def as_kernel_array(a, dtype=np.float64) -> np.ndarray:

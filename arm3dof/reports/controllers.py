@@ -30,8 +30,9 @@ def _robust_design_path(ctx: dict) -> Path:
 
 
 def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
-    """Labels run in Python loops (cmpc's QP, the sampled laws): too slow for 1000-plant Monte Carlos."""
-    return tuple(k for k in ctrls if k == CMPC_LABEL or k.endswith(SAMPLED_SUFFIX))
+    """Labels run in Python loops (cmpc's QP): too slow for 1000-plant Monte Carlos. The sampled
+    laws run compiled (:func:`arm3dof.model._kernels.sampled_law_batch`) and are in them."""
+    return tuple(k for k in ctrls if k == CMPC_LABEL)
 
 
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:

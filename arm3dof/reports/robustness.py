@@ -48,7 +48,7 @@ def monte_carlo(
     step = np.abs(np.asarray(THESIS_TARGET))
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
-        if not hasattr(ctrl, "kernel_vector"):  # an RL policy: sampled, lockstep over the plants
+        if not hasattr(ctrl, "kernel_vector"):  # an RL policy or a sampled law: compiled, torque held
             out[name] = monte_carlo_sampled(ctrl, plants, tables, x0=q0, disturbance_at=disturbance_at)
             out[name]["viscous_factor"] = draws[:, 4]
             continue
@@ -276,9 +276,10 @@ def build_robustness(
         )
         + f"\n## (b) Monte Carlo: {n_plants} plants per controller, seed {seed}\n\n"
         + (
-            f"Not in the Monte Carlo: {', '.join(mc_exclude)}. They run in Python loops: cmpc solves one QP per "
+            f"Not in the Monte Carlo: {', '.join(mc_exclude)}. It runs in a Python loop: cmpc solves one QP per "
             "10 ms (about 1 s per 10 s run, 20 minutes for the plants; `arm3dof robustness --controller cmpc` runs "
-            "it), and a law sampled at 10 ms is evaluated in Python every period (about 0.25 s per run).\n\n"
+            "it). The laws sampled at 10 ms run compiled (`arm3dof.model._kernels.sampled_law_batch`, the same "
+            "law as `arm3dof.control.SampledLaw`, torque held per period).\n\n"
             if mc_exclude
             else ""
         )
@@ -418,10 +419,18 @@ def monte_carlo_sampled(
     acc = np.zeros((N, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(target - X[:, :3]).sum(axis=1)
     tables = np.ascontiguousarray(tables)
-    cfg, *args = policy.kernel_arguments()
-    cfg = np.array(cfg, dtype=np.float64)
-    cfg[CFG_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
-    policy_batch(ids, PP, cfg, *args, tables, target, q0, n_ctrl, n_sub, dt, X, acc, np.empty((N, 0, 6)))
+    none = np.empty((N, 0, 6))
+    if hasattr(policy, "kernel_law"):  # a classical law sampled at its period (SampledLaw)
+        from arm3dof.model._kernels import sampled_law_batch
+
+        ctrl, nom_id, NP = policy.kernel_law()
+        at_chi = disturbance_at == "chi"
+        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc, none, at_chi)
+    else:
+        cfg, *args = policy.kernel_arguments()
+        cfg = np.array(cfg, dtype=np.float64)
+        cfg[CFG_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
+        policy_batch(ids, PP, cfg, *args, tables, target, q0, n_ctrl, n_sub, dt, X, acc, none)
     step = np.abs(target)
     overshoot = np.maximum(0.0, (acc[:, ACC_PEAK : ACC_PEAK + 3] - step) / step * 100.0)
     final_error = target - X[:, :3]

@@ -128,8 +128,9 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
 
 
 def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``, ``chunk["period"]``)
-    on plants ``chunk["plant"]``, all in one compiled loop (``saturated``: 1 when any sample commanded beyond the limit)."""
+    """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``) or a sampled law
+    (``chunk["law"]``: its ``kernel_law()``), held every ``chunk["period"]``, on plants ``chunk["plant"]``,
+    all in one compiled loop (``saturated``: 1 when any sample commanded beyond the limit)."""
     from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
@@ -145,12 +146,21 @@ def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
     acc = np.zeros((N, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(_TARGET).sum()
     tables = np.ascontiguousarray(np.asarray(shared["tables"])[idx])
-    cfg, *args = chunk["policy"]
-    cfg = np.array(cfg, dtype=np.float64)
-    cfg[CFG_DIST_CHI] = 1.0 if chunk.get("disturbance_at", "torque") == "chi" else 0.0
-    policy_batch(
-        ids, PP, cfg, *args, tables, _TARGET.copy(), np.zeros(3), n_ctrl, n_sub, DT, X, acc, np.empty((N, 0, 6))
-    )
+    at_chi = chunk.get("disturbance_at", "torque") == "chi"
+    none = np.empty((N, 0, 6))
+    target = _TARGET.copy()
+    if "law" in chunk:
+        from arm3dof.model._kernels import sampled_law_batch
+
+        ctrl, nom_id, NP = chunk["law"]
+        sampled_law_batch(
+            ids, PP, ctrl, nom_id, NP, tables, target, np.zeros(3), n_ctrl, n_sub, DT, X, acc, none, at_chi
+        )
+    else:
+        cfg, *args = chunk["policy"]
+        cfg = np.array(cfg, dtype=np.float64)
+        cfg[CFG_DIST_CHI] = 1.0 if at_chi else 0.0
+        policy_batch(ids, PP, cfg, *args, tables, target, np.zeros(3), n_ctrl, n_sub, DT, X, acc, none)
     return {
         "iae": acc[:, 0].copy(),
         "peak_excursion": acc[:, ACC_PEAK : ACC_PEAK + 3].copy(),
@@ -316,6 +326,9 @@ def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_
         chunks = kernel_chunks(c.kernel_vector()[None], c.model.params.to_array()[None], n_plants, chunk_size)
         return run_kernel_chunk, chunks
     blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
+    if hasattr(controller, "kernel_law"):  # a classical law sampled at its period (SampledLaw), compiled
+        law = controller.kernel_law()
+        return run_policy_chunk, [{"law": law, "period": controller.control_period, "plant": b} for b in blocks]
     if hasattr(controller, "kernel_arguments"):  # an RL policy, compiled
         args = controller.kernel_arguments()
         return run_policy_chunk, [{"policy": args, "period": controller.control_period, "plant": b} for b in blocks]

@@ -102,8 +102,10 @@ WORST_JOINT_KEYS = (
     "recovery_time",
     "final_error",
 )
-#: runs per recorded batch (a 10 s recording takes 1.7 MB per run)
+#: runs per recorded batch of a kernel controller (a 10 s recording takes 1.7 MB per run)
 CHUNK = 50
+#: runs per batch of a policy or sampled law: two of policy_batch's lockstep chunks of 64, so both cores work
+CHUNK_HELD = 128
 
 
 @dataclass
@@ -138,7 +140,9 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
 
 
 def _run_policy(policy: dict, plants, tables, q0, seconds, disturbance_at) -> _Recorded:
+    """A policy (``policy["arguments"]``) or a sampled classical law (``policy["law"]``), compiled, recorded."""
     from arm3dof.agents._kernels import ACC_DIVERGED, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
+    from arm3dof.model._kernels import sampled_law_batch
 
     m = len(plants)
     period = float(policy["period"])
@@ -151,12 +155,17 @@ def _run_policy(policy: dict, plants, tables, q0, seconds, disturbance_at) -> _R
     acc = np.zeros((m, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(_TARGET - X[:, :3]).sum(axis=1)
     rec = np.full((m, n_ctrl * n_sub + 1, 6), np.nan)
-    cfg, *args = policy["arguments"]
-    cfg = np.array(cfg, dtype=np.float64)
-    cfg[CFG_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
     tables = np.ascontiguousarray(tables, dtype=np.float64)
     q0 = np.asarray(q0, dtype=np.float64)
-    policy_batch(ids, PP, cfg, *args, tables, _TARGET.copy(), q0, n_ctrl, n_sub, DT, X, acc, rec)
+    at_chi = disturbance_at == "chi"
+    if "law" in policy:
+        ctrl, nom_id, NP = policy["law"]
+        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, _TARGET.copy(), q0, n_ctrl, n_sub, DT, X, acc, rec, at_chi)
+    else:
+        cfg, *args = policy["arguments"]
+        cfg = np.array(cfg, dtype=np.float64)
+        cfg[CFG_DIST_CHI] = 1.0 if at_chi else 0.0
+        policy_batch(ids, PP, cfg, *args, tables, _TARGET.copy(), q0, n_ctrl, n_sub, DT, X, acc, rec)
     lim = PP[:, 10][:, None, None]
     cmd = rec[:, :, 3:]
     return _Recorded(rec[:, :, :3].copy(), cmd.copy(), np.clip(cmd, -lim, lim), acc[:, ACC_DIVERGED] != 0)
@@ -306,16 +315,21 @@ def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
     }
 
 
-def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: int = CHUNK) -> list[dict]:
-    """The chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1."""
+def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: int | None = None) -> list[dict]:
+    """The chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1
+    (``chunk_size`` None: :data:`CHUNK` for a kernel controller, :data:`CHUNK_HELD` otherwise)."""
+    if chunk_size is None:
+        chunk_size = CHUNK if hasattr(controller, "kernel_vector") else CHUNK_HELD
     blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
     if hasattr(controller, "kernel_vector"):
         nominal = controller.model if controller.model is not None else ThesisModel()
         what = {"ctrl": controller.kernel_vector(), "nominal": nominal.params.to_array()}
+    elif hasattr(controller, "kernel_law"):  # SampledLaw
+        what = {"policy": {"law": controller.kernel_law(), "period": controller.control_period}}
     elif hasattr(controller, "kernel_arguments"):
         what = {"policy": {"arguments": controller.kernel_arguments(), "period": controller.control_period}}
     else:
-        raise TypeError(f"spec v2 runs kernel controllers and compiled RL policies, not {controller!r}")
+        raise TypeError(f"spec v2 runs kernel controllers, sampled laws and compiled RL policies, not {controller!r}")
     return [{**what, "plant": b, "disturbance_at": disturbance_at} for b in blocks]
 
 
@@ -350,7 +364,7 @@ def evaluate_spec_v2(
     backend: str = "local",
     ray_address: str | None = None,
     executor=None,
-    chunk_size: int = CHUNK,
+    chunk_size: int | None = None,
 ) -> SpecV2Result:
     """Spec v2 for ``controller`` on ``n_plants`` plants drawn from ``seed`` (see the module documentation).
 
@@ -358,24 +372,28 @@ def evaluate_spec_v2(
     ----------
     controller
         A kernel controller (``MPCController``, ``PIDController``; a nominal model of None
-        means the thesis's default) or a compiled RL policy (``PolicyController``).
+        means the thesis's default), a ``SampledLaw`` or a compiled RL policy
+        (``PolicyController``).
     n_plants, seed, mass_spread, friction_spread
         The plant distribution (:func:`arm3dof.robust.draw_plants`); ignored when
         ``sample`` (plants already drawn) is given.
     disturbance_at
         ``"torque"`` or ``"chi"``.
     backend, ray_address, executor, chunk_size
-        As :func:`arm3dof.robust.evaluate_over_plants`; the result does not depend on them.
+        As :func:`arm3dof.robust.evaluate_over_plants` (``chunk_size`` None: a default per
+        controller kind); the result does not depend on them.
     """
     from arm3dof.distributed import make_executor
     from arm3dof.robust.evaluate import gather, shared_plants
 
     check_disturbance_at(disturbance_at)
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
+    if chunk_size is not None and (
+        isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1
+    ):
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
     if sample is None:
         sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
-    chunks = spec_v2_chunks(controller, len(sample.plants), disturbance_at, int(chunk_size))
+    chunks = spec_v2_chunks(controller, len(sample.plants), disturbance_at, chunk_size)
     own = executor is None
     ex = make_executor(backend, address=ray_address) if own else executor
     try:
