@@ -6,7 +6,8 @@ Sections (``--only NAME``, repeatable):
 * ``tune-mpc``   the default ``arm3dof tune-mpc`` run (omega0 search) -> ``tune-mpc/``
 * ``thesis``     every thesis table, thesis / ours / difference -> ``thesis/``
 * ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine, disturbance -> ``comparison/``
-* ``robustness`` model mismatch and a >= 1000-plant Monte Carlo per controller -> ``robustness/``
+* ``robustness`` model mismatch, a >= 1000-plant Monte Carlo per controller (spec v1, v2, both
+  injection points) -> ``robustness/``
 * ``robust-tuning`` the shipped ``tune-pid --plants`` design (``robust-tuning/``) beside nominal PID, MPC and RL
   on held-out plants -> ``robust-tuning-evaluation/``
 * ``index``      ``README.md`` with the headline table
@@ -176,7 +177,8 @@ def section_index(out: Path, ctx: dict) -> dict:
         "| [tune-mpc/](tune-mpc/report.md) | the omega0 search under the torque constraint, Table 4.1 |\n",
         "| [comparison/](comparison/README.md) | MPC vs PIDGA vs RL on step, ramp, sine, disturbance |\n",
         "| [rl/](rl/README.md), [rl-evaluation/](rl-evaluation/README.md) | the shipped RL policy, its curve and metrics |\n",
-        "| [robustness/](robustness/README.md) | model mismatch and a 1000-plant Monte Carlo per controller |\n\n",
+        "| [robustness/](robustness/README.md) | model mismatch and a 1000-plant Monte Carlo per controller: spec v1 and "
+        "v2 (tracking and rejection apart), the disturbance at the torques and at chi |\n\n",
         "## Headline\n\n",
         f"- PIDGA: `tune-pid` defaults find IAE {fmt(ga['fitness'])} (thesis printed 0.5607) with Kp "
         f"{', '.join(fmt(v) for v in ga['gains']['kp'])}, Ki {', '.join(fmt(v) for v in ga['gains']['ki'])}, "

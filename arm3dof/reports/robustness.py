@@ -6,7 +6,9 @@
     payload pulse amplitude each scaled by U(0.7, 1.3), viscous and Coulomb friction by
     U(0.5, 1.5), payload pulse + vibration noise on (one noise realisation per plant), all
     drawn from one seed; every controller sees the same plants and noise (common random
-    numbers). The nominal model of every controller stays the thesis's default.
+    numbers). The nominal model of every controller stays the thesis's default. Spec v1 is
+    judged with the disturbance at the joint torques and again at chi.
+(c) Spec v2 on the same plants, at both injection points (:mod:`arm3dof.reports.spec_v2`).
 """
 
 from __future__ import annotations
