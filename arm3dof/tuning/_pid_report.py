@@ -211,8 +211,8 @@ def _gap_section(gap: dict[str, Any]) -> str:
         f"- **The Table 5.1 gains on the printed equations give IAE {fmt(h['5'])}** over 5 s with RK4 at 1 ms, "
         f"{100 * (h['5'] / gap['printed'] - 1):.1f} % above the printed 0.5607. The run does not saturate "
         f"({100 * gap['saturated_fraction']:.1f} % of samples), so feedback linearization is exact and the closed loop is "
-        f"linear: a tight DOP853 integration of that linear loop gives {gap['linear_reference']:.9f} "
-        f"(kernel: {h['5']:.9f}).",
+        "linear: the exact solution of that linear loop (matrix exponential, sampled every 1 ms) gives "
+        f"{gap['linear_reference']:.9f} (kernel: {h['5']:.9f}).",
         f"- **Solver**: RK4 at dt = 10, 1, 0.1 ms gives {fmt(gap['dt']['0.01'], 7)}, {fmt(gap['dt']['0.001'], 7)}, "
         f"{fmt(gap['dt']['0.0001'], 7)}: converged. A Simulink-default variable-step ode45 (Dormand-Prince, rtol 1e-3, "
         f"max step T/50), with the IAE taken over its own {gap['ode45']['5']['steps']} / {gap['ode45']['10']['steps']} "
