@@ -172,6 +172,14 @@ class MPCController(_FLController):
 
 
 def _gains(name: str, value) -> tuple[float, float, float]:
+    if type(value) is tuple and len(value) == 3 and all(type(v) is float for v in value):
+        # Three Python floats (what the GA builds, 38 controllers a generation): the same checks
+        # without numpy's per-call overhead, and the same tuple back.
+        if not all(math.isfinite(v) for v in value):
+            raise ValueError(f"{name} must be finite, got {list(value)}")
+        if any(v < 0 for v in value):
+            raise ValueError(f"{name} must be non-negative, got {list(value)}")
+        return value  # type: ignore[return-value]
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
