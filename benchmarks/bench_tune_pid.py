@@ -1,6 +1,6 @@
 """tune-pid speed: the default GA on the numba batch runner against the same GA in plain Python.
 
-    python benchmarks/bench_tune_pid.py [--repeats 3] [--python-generations 2] [--skip-command]
+    python benchmarks/bench_tune_pid.py [--repeats 3] [--command-repeats 3] [--python-generations 2] [--skip-command]
 
 Prints, measured in this process (the machine may be shared, so run it on a quiet one):
 
@@ -8,7 +8,11 @@ Prints, measured in this process (the machine may be shared, so run it on a quie
 * the default GA (population 40, 50 generations, 5 s at 1 ms: 40 + 50 x 38 closed-loop
   simulations, the elite's fitness reused) driven by :func:`arm3dof.simulate_batch`, one
   batch per generation, best of ``--repeats`` runs, split into simulation and pygad time;
-* the whole command ``tune-pid --quiet`` (report included) as a subprocess, wall time;
+* what the kernel alone allows: one generation's batch (38 runs) on one thread, and the GA's
+  simulations at that rate spread perfectly over the threads (the GA cannot go below it
+  without a faster kernel or fewer simulations);
+* the whole command ``arm3dof tune-pid --quiet --out DIR`` (report included), a new process
+  each time, wall time, best of ``--command-repeats`` (3);
 * the same GA (same seed, operators, model and horizon) driven by the plain-Python
   simulation of ``benchmarks/_pure_python.py`` (pure Python loop, ``math`` only, checked
   against the kernel in ``tests/test_benchmarks_baseline.py``) for a few generations,
@@ -18,6 +22,7 @@ Prints, measured in this process (the machine may be shared, so run it on a quie
 from __future__ import annotations
 
 import argparse
+import json
 import subprocess
 import sys
 import tempfile
@@ -66,10 +71,17 @@ class PlainPythonObjective(PIDObjective):
         return cost
 
 
+def _seconds(f) -> float:
+    t0 = time.perf_counter()
+    f()
+    return time.perf_counter() - t0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3, help="runs of the numba GA (best is reported)")
     ap.add_argument("--python-generations", type=int, default=2, help="generations of the plain-Python GA")
+    ap.add_argument("--command-repeats", type=int, default=3, help="runs of the whole command (best is reported)")
     ap.add_argument("--skip-command", action="store_true", help="do not time the whole command")
     args = ap.parse_args(argv)
 
@@ -92,18 +104,43 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(f"  target <= 1.2 s (issue 16): {'met' if ga_s <= 1.2 else 'NOT met'} on this machine now")
 
+    import numba
+
+    obj = PIDObjective(config)
+    genes = np.random.default_rng(config.seed).uniform(
+        config.lower, config.upper, (config.population - config.elitism, 9)
+    )
+    previous = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        one = min(_seconds(lambda: obj.simulate(genes)) for _ in range(5)) / len(genes)
+    finally:
+        numba.set_num_threads(previous)
+    print(
+        f"one generation's batch on one thread: {1e3 * one:.3f} ms per simulation; {res.simulations} simulations over "
+        f"{previous} threads: {one * res.simulations / previous:.2f} s at best (GA above: {ga_s:.2f} s)"
+    )
+
     if not args.skip_command:
         with tempfile.TemporaryDirectory() as tmp:
-            cmd = [sys.executable, "-m", "arm3dof.commands.tune_pid", "--quiet", "--out", str(Path(tmp) / "run")]
+            # what the `arm3dof` console script runs (arm3dof.cli:main), in a new process each time
+            cmd = [sys.executable, "-m", "arm3dof.cli", "tune-pid", "--quiet", "--out", str(Path(tmp) / "run")]
             walls = []
-            for _ in range(2):
+            for _ in range(max(1, args.command_repeats)):
                 t0 = time.perf_counter()
                 subprocess.run(cmd, check=True, capture_output=True)
                 walls.append(time.perf_counter() - t0)
+            timing = json.loads((Path(tmp) / "run" / "result.json").read_text())["timing"]
+        best = min(walls)
         print(
-            f"whole command `tune-pid --quiet` (new process, report included): {min(walls):.2f} s "
+            f"whole command `arm3dof tune-pid --quiet --out DIR` (new process, report included): {best:.2f} s "
             f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); target <= 3 s (issue 16): "
-            f"{'met' if min(walls) <= 3.0 else 'NOT met'}"
+            f"{'met' if best <= 3.0 else 'NOT met'}"
+        )
+        print(
+            f"  its last run: GA {timing['ga_seconds']:.2f} s, report {timing['report_seconds']:.2f} s, "
+            f"before the GA and after the report {walls[-1] - timing['ga_seconds'] - timing['report_seconds']:.2f} s "
+            "(interpreter, imports, kernel load, writing)"
         )
 
     g = max(1, args.python_generations)
