@@ -26,7 +26,11 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv is None:  # the program itself (the console script): the process exits after the command
+        from arm3dof.commands._cli import exiting
+
+        return exiting(main(sys.argv[1:]))
+    argv = list(argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
         return 0

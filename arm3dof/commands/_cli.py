@@ -10,6 +10,7 @@ any work. Only ``arm3dof/commands/`` imports argparse (``tests/test_architecture
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import os
 import signal
@@ -23,6 +24,7 @@ __all__ = [
     "CommandError",
     "check_steps",
     "check_writable_dir",
+    "exiting",
     "finite_float",
     "integer",
     "non_negative_float",
@@ -84,6 +86,20 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return 0 if rc is None else int(rc)
+
+
+def exiting(rc: int) -> int:
+    """``rc``, after telling the garbage collector that the process exits next.
+
+    For the console entry points only (``main(None)``, the program's own argv), never for a
+    ``main([...])`` called from Python: after the command, Python's shutdown would still traverse
+    the whole heap (numba, scipy, matplotlib: about 200,000 tracked objects) in its final
+    collections, a quarter of a second on this machine for nothing, as the operating system frees
+    the memory. ``gc.freeze`` moves every object out of the collector's reach; atexit handlers, the
+    flushing of stdout and stderr, and every file already written and closed are unaffected.
+    """
+    gc.freeze()
+    return rc
 
 
 def finite_float(text: str) -> float:

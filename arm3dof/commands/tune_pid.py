@@ -49,6 +49,7 @@ from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     check_writable_dir,
+    exiting,
     integer,
     non_negative_float,
     positive_float,
@@ -324,7 +325,8 @@ def _run(argv: list[str] | None, t0: float) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
     t0 = time.perf_counter()
-    return run_command(PROG, lambda: _run(argv, t0))
+    rc = run_command(PROG, lambda: _run(argv, t0))
+    return exiting(rc) if argv is None else rc
 
 
 if __name__ == "__main__":  # pragma: no cover
