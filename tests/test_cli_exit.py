@@ -1,4 +1,4 @@
-"""The console entry points hand the heap to the exit (``gc.freeze``); a ``main([...])`` called from Python does not."""
+"""The console entry points freeze the collector's heap (``gc.freeze``); a ``main([...])`` called from Python does not."""
 
 from __future__ import annotations
 
@@ -26,15 +26,18 @@ print(rc, gc.get_freeze_count() > 0)
 
 @pytest.mark.parametrize(
     ("module", "argv", "rc"),
-    [("arm3dof.cli", "'arm3dof', '--version'", 0), ("arm3dof.commands.tune_pid", "'tune-pid', '--population', '1'", 2)],
+    [
+        ("arm3dof.cli", "'arm3dof', 'tune-pid', '--population', '1'", 2),
+        ("arm3dof.commands.tune_pid", "'tune-pid', '--population', '1'", 2),
+    ],
 )
-def test_program_entry_points_freeze_the_heap_before_exit(module, argv, rc):
+def test_program_entry_points_freeze_the_heap(module, argv, rc):
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     out = subprocess.run(
         [sys.executable, "-c", PROBE.format(module=module, argv=argv)], capture_output=True, text=True, env=env,
         check=True, cwd=ROOT,
     ).stdout.split()  # fmt: skip
-    assert out[-2:] == [str(rc), "True"]  # the probe's line is the last (--version prints before it)
+    assert out == [str(rc), "True"]
 
 
 def test_main_called_from_python_leaves_the_collector_alone(capsys):

@@ -22,9 +22,9 @@ from pathlib import Path
 __all__ = [
     "ArgumentParser",
     "CommandError",
+    "as_program",
     "check_steps",
     "check_writable_dir",
-    "exiting",
     "finite_float",
     "integer",
     "non_negative_float",
@@ -88,16 +88,20 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     return 0 if rc is None else int(rc)
 
 
-def exiting(rc: int) -> int:
-    """``rc``, after telling the garbage collector that the process exits next.
+def as_program(run: Callable[[], int]) -> int:
+    """``run()`` as the process's own command (a console entry point), with the collector told so.
 
-    For the console entry points only (``main(None)``, the program's own argv), never for a
-    ``main([...])`` called from Python: after the command, Python's shutdown would still traverse
-    the whole heap (numba, scipy, matplotlib: about 200,000 tracked objects) in its final
-    collections, a quarter of a second on this machine for nothing, as the operating system frees
-    the memory. ``gc.freeze`` moves every object out of the collector's reach; atexit handlers, the
-    flushing of stdout and stderr, and every file already written and closed are unaffected.
+    Only for ``main(None)``, the program's argv, never for a ``main([...])`` called from Python.
+    ``gc.freeze`` moves every object tracked so far out of the garbage collector's reach: first
+    the modules the command imported (numba, numpy: objects that live as long as the process, which
+    every full collection would traverse again, about 0.1 s of collections in a warm
+    ``tune-pid``), then, after the command, the whole heap, which Python's shutdown would otherwise
+    traverse in its final collections (about 200,000 objects, a quarter of a second) before the
+    operating system frees it. Objects created during the command are collected as usual; atexit
+    handlers, the flushing of stdout and stderr and the files already written are unaffected.
     """
+    gc.freeze()
+    rc = run()
     gc.freeze()
     return rc
 

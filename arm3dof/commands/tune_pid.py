@@ -48,8 +48,8 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    as_program,
     check_writable_dir,
-    exiting,
     integer,
     non_negative_float,
     positive_float,
@@ -325,8 +325,9 @@ def _run(argv: list[str] | None, t0: float) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
     t0 = time.perf_counter()
-    rc = run_command(PROG, lambda: _run(argv, t0))
-    return exiting(rc) if argv is None else rc
+    if argv is None:  # the tune-pid console script itself
+        return as_program(lambda: run_command(PROG, lambda: _run(argv, t0)))
+    return run_command(PROG, lambda: _run(argv, t0))
 
 
 if __name__ == "__main__":  # pragma: no cover
