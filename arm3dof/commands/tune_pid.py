@@ -48,6 +48,7 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    as_program,
     check_writable_dir,
     integer,
     non_negative_float,
@@ -324,6 +325,8 @@ def _run(argv: list[str] | None, t0: float) -> int:
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
     t0 = time.perf_counter()
+    if argv is None:  # the tune-pid console script itself
+        return as_program(lambda: run_command(PROG, lambda: _run(argv, t0)))
     return run_command(PROG, lambda: _run(argv, t0))
 
 
