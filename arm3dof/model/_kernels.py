@@ -461,7 +461,7 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     k4 = np.empty(9)
     sg = np.empty(3)
     held = np.empty(3)
-    d = np.empty(3)
+    dchi = np.empty(3)
     dist_chi = ctrl[CTRL_DIST_CHI] != 0.0
     for j in range(3):
         x[j] = q0[j]
@@ -507,13 +507,12 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms_trig(
                 nom_model, cq2, sq2, cq3, sq3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
             )
-            d[0] = m11 * dist[k, 0]
-            d[1] = m22 * dist[k, 1] + m23 * dist[k, 2]
-            d[2] = m32 * dist[k, 1] + m33 * dist[k, 2]
+            dchi[0] = m11 * dist[k, 0]
+            dchi[1] = m22 * dist[k, 1] + m23 * dist[k, 2]
+            dchi[2] = m32 * dist[k, 1] + m33 * dist[k, 2]
+            d = dchi
         else:
-            d[0] = dist[k, 0]
-            d[1] = dist[k, 1]
-            d[2] = dist[k, 2]
+            d = dist[k]
         chi1, chi2, chi3, c1, c2, c3 = control_law(
             ctrl,
             nom_model,
