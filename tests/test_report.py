@@ -55,3 +55,14 @@ def test_bad_section_exits_2(capsys):
 def test_bad_n_plants_exits_2(capsys):
     assert report.main(["--n-plants", "0", "--check"]) == 2
     assert "--n-plants" in capsys.readouterr().err
+
+
+@needs_reports
+def test_partial_run_keeps_the_other_sections_timings(tmp_path):
+    # `report --only X` records X's timing and keeps the others' from the last run that made them
+    out = tmp_path / "reports"
+    shutil.copytree(REPORTS, out, ignore=shutil.ignore_patterns("*.png", "*.zip", "*.pkl", "*.csv"))
+    (out / "provenance.json").write_text(json.dumps({"timing": {"tune-pid": 1.5, "nonsense": 2.0}}))
+    build.write_reports(out, ["index"], quiet=True)
+    timing = json.loads((out / "provenance.json").read_text())["timing"]
+    assert timing["tune-pid"] == 1.5 and "index" in timing and "nonsense" not in timing

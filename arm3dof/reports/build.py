@@ -287,5 +287,15 @@ def write_reports(
             written.append(name)
     finally:
         discard_stage(tmp_root)
-    write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": timing})
+    # a partial run (--only) keeps the other sections' timings from the last run that made them
+    previous: dict = {}
+    try:
+        from arm3dof._io import read_json
+
+        old = read_json(out / "provenance.json")
+        previous = old.get("timing", {}) if isinstance(old, dict) and isinstance(old.get("timing"), dict) else {}
+    except (OSError, ValueError):
+        previous = {}
+    merged = {**{k: v for k, v in previous.items() if k in SECTIONS and k not in timing}, **timing}
+    write_json(out / "provenance.json", {"commit": git_commit(), "versions": versions(), "timing": merged})
     return timing

@@ -151,12 +151,37 @@ def build_spec_v2(out: Path, controllers: dict[str, Any], sample: PlantSample, s
         text += f"### Disturbance at {at}\n\n" + md_table(head, _rows(results[at]))
         text += f"\n![Spec v2, disturbance at {at}: empirical CDFs](spec_v2_{at}.png)\n\n"
     text += _findings(results)
+    text += _viscous_table(results["torque"], np.asarray(sample.draws)[:, 4])
     doc = {
         "spec": {**SPEC_V2, "text": SPEC_V2_TEXT},
         "pulse_response": pulse,
         **{at: {name: _summary(r) for name, r in results[at].items()} for at in POINTS},
     }
     return doc, text
+
+
+def _viscous_table(results: dict[str, SpecV2Result], viscous: np.ndarray) -> str:
+    """Tracking pass counts per viscous-factor bin: where the FL loop's damping goes (see the v1 finding)."""
+    import itertools
+
+    from arm3dof.reports.robustness import VISCOUS_BINS
+
+    bins = list(itertools.pairwise(VISCOUS_BINS))
+    rows = []
+    for name, r in results.items():
+        cells = []
+        for lo, hi in bins:
+            sel = (viscous >= lo) & (viscous < hi)
+            cells.append(f"{int(np.sum(r.meets_tracking[sel]))} / {int(np.sum(sel))}")
+        rows.append([name, *cells])
+    head = ["controller", *(f"viscous factor [{lo:g}, {hi:g})" for lo, hi in bins)]
+    return (
+        "\n**Tracking by viscous factor** (plants passing the tracking part / plants in the bin, disturbance at the "
+        "torque). The feedback linearization cancels the nominal 2.66 qd: a plant with less friction is left with "
+        "less damping (overshoot, and no settling where it runs away), one with more is overdamped and settles "
+        "slowly; and a mass error leaves a gravity error that only integral action removes (the |e(5 s)| bound). "
+        "So the laws without integral action pass mostly near the nominal factor:\n\n" + md_table(head, rows)
+    )
 
 
 def _cdf(worst: dict[str, Any], title: str):
