@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from arm3dof.control import MPCController, PIDController, load_pid_design, pid_from_design
-from arm3dof.model import ArmParams
+from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.robust import draw_plants, evaluate_over_plants
 from arm3dof.robust.evaluate import METRIC_KEYS
 from arm3dof.simulation import simulate_batch
@@ -280,3 +280,27 @@ def test_constrained_mpc_runs_plant_by_plant():
     assert ev.meets_spec.dtype == bool and ev.meets_spec.shape == (2,)
     assert np.all(ev.peak_torque <= 40.0) and np.all(ev.saturated_fraction == 0)  # the QP keeps |tau| <= limit
     assert np.all(np.isfinite(ev.iae)) and np.all(ev.iae > 0)
+
+
+def test_a_rigid_body_nominal_model_is_kept_over_plants():
+    # the chunks carry the nominal model's kind, not only its parameters
+    from arm3dof.model import RigidBodyModel
+
+    ctrl = MPCController(7.5, 0.74, model=RigidBodyModel())
+    sample = draw_plants(3, 8)
+    ev = evaluate_over_plants(ctrl, 3, 8, sample=sample)
+    direct = simulate_batch([ctrl] * 3, plant=sample.plants, seconds=10.0, disturbance_tables=sample.tables)
+    assert np.array_equal(ev.iae, direct.iae)
+    thesis = evaluate_over_plants(MPCController(7.5, 0.74, model=ThesisModel()), 3, 8, sample=sample)
+    assert not np.array_equal(ev.iae, thesis.iae)
+
+
+def test_perturbed_start_over_plants_matches_a_direct_batch():
+    sample = draw_plants(4, 9)
+    q0 = np.random.default_rng(1).normal(0.0, 1e-3, size=(4, 3))
+    ctrl = MPCController(7.5, 0.74, model=ThesisModel())
+    ev = evaluate_over_plants(ctrl, 4, 9, sample=sample, q0=q0)
+    direct = simulate_batch([ctrl] * 4, plant=sample.plants, seconds=10.0, disturbance_tables=sample.tables, q0=q0)
+    assert np.array_equal(ev.iae, direct.iae)
+    with pytest.raises(ValueError, match="q0 must be finite with shape"):
+        evaluate_over_plants(ctrl, 4, 9, sample=sample, q0=np.zeros((3, 3)))

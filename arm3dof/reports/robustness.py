@@ -23,10 +23,8 @@ from arm3dof._io import atomic_write_text, write_json
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ThesisModel
-from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.reports.common import fmt, md_table, save_figure, summary_stats
 from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
-from arm3dof.simulation import simulate_batch
 
 #: viscous-factor bins of the Monte Carlo pass rates (descriptive quarters of U(0.5, 1.5), not boundaries)
 VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
@@ -40,48 +38,38 @@ def monte_carlo(
     drawn: tuple | None = None,
     disturbance_at: str = "torque",
 ) -> dict[str, dict]:
-    """Every controller on the same ``n_plants`` plants; ``q0`` (n_plants, 3): perturbed initial angles.
+    """Every controller on the same ``n_plants`` plants (:func:`arm3dof.robust.evaluate_over_plants`);
+    ``q0`` (n_plants, 3): perturbed initial angles.
 
     ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it;
     ``disturbance_at``: where the plants' tables enter (``"torque"`` or ``"chi"``).
     """
-    plants, tables, draws = draw_plants(n_plants, seed) if drawn is None else drawn
+    from arm3dof.distributed import LocalExecutor
+    from arm3dof.robust import evaluate_over_plants
+
+    sample = draw_plants(n_plants, seed) if drawn is None else drawn
     nominal = ThesisModel()
-    step = np.abs(np.asarray(THESIS_TARGET))
+    executor = LocalExecutor()
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
-        if not hasattr(ctrl, "kernel_vector"):  # an RL policy or a sampled law: compiled, torque held
-            out[name] = monte_carlo_sampled(ctrl, plants, tables, x0=q0, disturbance_at=disturbance_at)
-            out[name]["viscous_factor"] = draws[:, 4]
-            continue
-        ctrl = ctrl if ctrl.model is not None else _with_nominal(ctrl, nominal)
-        b = simulate_batch(
-            [ctrl] * n_plants,
-            plant=plants,
-            seconds=10.0,
-            disturbance_tables=tables,
-            q0=np.zeros(3) if q0 is None else q0,
-            disturbance_at=disturbance_at,
-        )
-        overshoot = np.maximum(0.0, (b.peak_excursion - step) / step * 100.0)
-        settling = b.last_outside_band + 1e-3
-        peak = b.tau_peak_abs.max(axis=1)
-        ok = (
-            np.all(np.abs(b.final_error) <= SPEC["final_error_max"], axis=1)
-            & np.all(overshoot <= SPEC["overshoot_max"], axis=1)
-            & (b.saturated_fraction == 0)
-            & ~b.diverged
+        if hasattr(ctrl, "kernel_vector") and ctrl.model is None:
+            ctrl = _with_nominal(ctrl, nominal)
+        ev = evaluate_over_plants(
+            ctrl, n_plants, seed, sample=sample, q0=q0, disturbance_at=disturbance_at, executor=executor
         )
         out[name] = {
-            "iae": b.iae,
-            "overshoot": overshoot.max(axis=1),
-            "settling_time": settling.max(axis=1),
-            "peak_torque": peak,
-            "saturated_fraction": b.saturated_fraction,
-            "diverged": b.diverged,
-            "meets_spec": ok,
-            "viscous_factor": draws[:, 4],
+            key: getattr(ev, key)
+            for key in (
+                "iae",
+                "overshoot",
+                "settling_time",
+                "peak_torque",
+                "saturated_fraction",
+                "diverged",
+                "meets_spec",
+            )
         }
+        out[name]["viscous_factor"] = ev.draws[:, 4]
     return out
 
 
@@ -398,57 +386,26 @@ def monte_carlo_sampled(
     policy,
     plants,
     tables: np.ndarray,
-    seconds: float = 10.0,
-    dt: float = 1e-3,
     x0: np.ndarray | None = None,
     disturbance_at: str = "torque",
 ) -> dict:
-    """The Monte Carlo for a sampled policy (RL): every plant run with the policy inside one
-    compiled loop (:func:`arm3dof.agents._kernels.policy_batch`), torque held per control period.
-    Each plant's run is independent of the others and of the thread it runs on."""
-    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
+    """The Monte Carlo of a sampled controller (an RL policy or a ``SampledLaw``) on ``plants`` and
+    their ``tables``: every plant run with the controller inside one compiled loop, torque held per
+    control period (:func:`arm3dof.robust.evaluate.run_policy_chunk`). Each plant's run is
+    independent of the others and of the thread it runs on."""
+    from arm3dof.robust.evaluate import controller_chunks, outcomes, run_policy_chunk
 
-    n_sub = round(policy.control_period / dt)
-    n_ctrl = round(seconds / policy.control_period)
     N = len(plants)
-    ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
-    PP = np.stack([p._P for p in plants])
-    X = np.zeros((N, 6))
-    if x0 is not None:  # perturbed initial angles; the step is still measured from rest at 0
-        X[:, :3] = x0
-    target = np.asarray(THESIS_TARGET, dtype=np.float64)
-    q0 = np.zeros(3)
-    acc = np.zeros((N, ACC_SIZE))
-    acc[:, ACC_PREV_AE] = np.abs(target - X[:, :3]).sum(axis=1)
-    tables = np.ascontiguousarray(tables)
-    none = np.empty((N, 0, 6))
-    if hasattr(policy, "kernel_law"):  # a classical law sampled at its period (SampledLaw)
-        from arm3dof.model._kernels import sampled_law_batch
-
-        ctrl, nom_id, NP = policy.kernel_law()
-        at_chi = disturbance_at == "chi"
-        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc, none, at_chi)
-    else:
-        cfg, *args = policy.kernel_arguments()
-        cfg = np.array(cfg, dtype=np.float64)
-        cfg[CFG_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
-        policy_batch(ids, PP, cfg, *args, tables, target, q0, n_ctrl, n_sub, dt, X, acc, none)
-    step = np.abs(target)
-    overshoot = np.maximum(0.0, (acc[:, ACC_PEAK : ACC_PEAK + 3] - step) / step * 100.0)
-    final_error = target - X[:, :3]
-    diverged = acc[:, 3] != 0
-    ok = (
-        np.all(np.abs(final_error) <= SPEC["final_error_max"], axis=1)
-        & np.all(overshoot <= SPEC["overshoot_max"], axis=1)
-        & (acc[:, 2] == 0)
-        & ~diverged
-    )
+    if any(p.name != "thesis" for p in plants):
+        raise ValueError("monte_carlo_sampled runs thesis-model plants (arm3dof.robust.draw_plants)")
+    fn, chunks = controller_chunks(policy, N, N)
+    if fn is not run_policy_chunk:
+        raise TypeError(f"monte_carlo_sampled runs RL policies and sampled laws, not {policy!r}")
+    shared = {"params": np.stack([p.params.to_array() for p in plants]), "tables": np.ascontiguousarray(tables)}
+    if x0 is not None:
+        shared["q0"] = np.ascontiguousarray(x0, dtype=np.float64)
+    o = outcomes(fn(shared, {**chunks[0], "disturbance_at": disturbance_at}))
     return {
-        "iae": acc[:, 0],
-        "overshoot": overshoot.max(axis=1),
-        "settling_time": acc[:, 7:10].max(axis=1) + dt,
-        "peak_torque": acc[:, 10:13].max(axis=1),
-        "saturated_fraction": acc[:, 2],
-        "diverged": diverged,
-        "meets_spec": ok,
+        k: o[k]
+        for k in ("iae", "overshoot", "settling_time", "peak_torque", "saturated_fraction", "diverged", "meets_spec")
     }

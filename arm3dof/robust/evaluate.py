@@ -70,9 +70,17 @@ _TARGET = np.asarray(THESIS_TARGET, dtype=np.float64)
 _STEP = np.abs(_TARGET)
 
 
-def shared_plants(sample: PlantSample) -> dict[str, np.ndarray]:
-    """What every chunk reads: the plants' parameter rows (n, 11) and disturbance tables (n, 10001, 3)."""
-    return {"params": sample.params, "tables": np.ascontiguousarray(sample.tables)}
+def shared_plants(sample: PlantSample, q0: np.ndarray | None = None) -> dict[str, np.ndarray]:
+    """What every chunk reads: the plants' parameter rows (n, 11), disturbance tables (n, 10001, 3)
+    and, given, initial angles ``q0`` (n, 3) (a perturbation; the step is still measured from 0)."""
+    shared = {"params": sample.params, "tables": np.ascontiguousarray(sample.tables)}
+    if q0 is not None:
+        shared["q0"] = np.ascontiguousarray(q0, dtype=np.float64)
+    return shared
+
+
+def _initial(shared: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
+    return np.asarray(shared["q0"])[idx] if "q0" in shared else np.zeros((idx.size, 3))
 
 
 class _Packed:
@@ -88,13 +96,20 @@ class _Packed:
         return self._vector
 
 
-def _models(rows: np.ndarray) -> list[ThesisModel]:
-    cache: dict[bytes, ThesisModel] = {}
+def _models(rows: np.ndarray, kind: str = "thesis") -> list:
+    """The models of parameter rows: the plants (thesis model) or a controller's nominal ``kind``."""
+    from arm3dof.model import ArmParams, make_model
+
+    cache: dict[bytes, Any] = {}
     out = []
     for row in rows:
         key = row.tobytes()
         if key not in cache:
-            cache[key] = plant_from_row(row)
+            cache[key] = (
+                plant_from_row(row)
+                if kind == "thesis"
+                else type(make_model(kind))(ArmParams.from_array(np.asarray(row, dtype=np.float64)))
+            )
         out.append(cache[key])
     return out
 
@@ -106,13 +121,14 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
-    nominals = _models(np.asarray(chunk["nominal"]))
+    nominals = _models(np.asarray(chunk["nominal"]), chunk.get("nominal_kind", "thesis"))
     ctrls = [_Packed(np.array(v, dtype=np.float64), m) for v, m in zip(chunk["ctrl"], nominals)]
     b = simulate_batch(
         ctrls,
         plant=plants,
         seconds=SECONDS,
         dt=DT,
+        q0=_initial(shared, idx),
         disturbance_tables=np.asarray(shared["tables"])[idx],
         disturbance_at=chunk.get("disturbance_at", "torque"),
     )
@@ -143,8 +159,9 @@ def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
     ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
     PP = np.stack([p._P for p in plants])
     X = np.zeros((N, 6))
+    X[:, :3] = _initial(shared, idx)  # a perturbation of the start; the step is measured from 0
     acc = np.zeros((N, ACC_SIZE))
-    acc[:, ACC_PREV_AE] = np.abs(_TARGET).sum()
+    acc[:, ACC_PREV_AE] = np.abs(_TARGET - X[:, :3]).sum(axis=1)
     tables = np.ascontiguousarray(np.asarray(shared["tables"])[idx])
     at_chi = chunk.get("disturbance_at", "torque") == "chi"
     none = np.empty((N, 0, 6))
@@ -324,6 +341,8 @@ def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_
     if hasattr(controller, "kernel_vector"):
         c = _with_nominal(controller)
         chunks = kernel_chunks(c.kernel_vector()[None], c.model.params.to_array()[None], n_plants, chunk_size)
+        for chunk in chunks:
+            chunk["nominal_kind"] = c.model.name
         return run_kernel_chunk, chunks
     blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
     if hasattr(controller, "kernel_law"):  # a classical law sampled at its period (SampledLaw), compiled
@@ -363,6 +382,8 @@ def evaluate_over_plants(
     executor: LocalExecutor | RayExecutor | None = None,
     chunk_size: int = DEFAULT_CHUNK,
     disturbance_at: str = "torque",
+    sample: PlantSample | None = None,
+    q0: np.ndarray | None = None,
 ) -> PlantEvaluation:
     """Run ``controller`` on ``n_plants`` plants drawn from ``seed`` (disturbance on, 10 s step).
 
@@ -384,6 +405,11 @@ def evaluate_over_plants(
         Where the plants' tables enter: ``"torque"`` (the joint torques) or ``"chi"`` (the
         synthetic control; :func:`arm3dof.simulate_batch`). The constrained MPC runs at the
         torque only.
+    sample
+        The plants, already drawn (``draw_plants(n_plants, seed, ...)``); None: drawn here.
+    q0
+        (n_plants, 3) initial angles [rad], a perturbation of the rest at 0 (the step and its
+        metrics are still measured from 0); None: rest at 0.
 
     Returns
     -------
@@ -399,11 +425,20 @@ def evaluate_over_plants(
         raise ValueError(f"disturbance_at {disturbance_at!r} is not supported for cmpc over plants; use 'torque'")
     for c in chunks:
         c["disturbance_at"] = disturbance_at
-    sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
+    if q0 is not None:
+        q0 = np.asarray(q0, dtype=np.float64)
+        if q0.shape != (n_plants, 3) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"q0 must be finite with shape ({n_plants}, 3), got shape {q0.shape}")
+        if fn is run_sampled_chunk:
+            raise ValueError("q0 is not supported for cmpc over plants")
+    if sample is None:
+        sample = draw_plants(n_plants, seed, mass_spread, friction_spread)
+    elif len(sample.plants) != n_plants:
+        raise ValueError(f"sample holds {len(sample.plants)} plants, not n_plants = {n_plants}")
     own = executor is None
     ex = make_executor(backend, address=ray_address) if own else executor
     try:
-        raw = gather(ex.map(fn, ex.put(shared_plants(sample)), chunks))
+        raw = gather(ex.map(fn, ex.put(shared_plants(sample, q0)), chunks))
         info = ex.describe()
     finally:
         if own:
