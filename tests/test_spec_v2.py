@@ -203,3 +203,18 @@ def test_compiled_sampled_law_is_sampled_law(law):
         )
         assert np.max(np.abs(compiled.q[i] - r.q)) < 1e-9
         assert np.max(np.abs(compiled.tau_command[i][:-1] - r.tau_command[:-1])) < 1e-7
+
+
+def test_policy_saturation_is_the_share_of_samples_as_for_kernel_controllers():
+    # spec v1's saturated_fraction: the share of 1 ms samples commanding beyond the limit, for a
+    # policy as for a kernel controller (it was 0 or 1 per plant for policies)
+    from arm3dof.robust.spec_v2 import _run_policy
+
+    policy = load_policy(POLICY)
+    sample = draw_plants(2, 3)
+    ev = evaluate_over_plants(policy, 2, 3, sample=sample)
+    arg = {"arguments": policy.kernel_arguments(), "period": policy.control_period}
+    rec = _run_policy(arg, sample.plants, sample.tables, np.zeros(3), 10.0, "torque")
+    over = np.any(np.abs(rec.tau_command[:, :-1]) > 40.0, axis=2)  # the held command over each step
+    assert np.array_equal(ev.saturated_fraction, over.mean(axis=1))
+    assert np.all((ev.saturated_fraction > 0) & (ev.saturated_fraction < 1))

@@ -139,7 +139,7 @@ def policy_batch(
     Plant i: model ``ids[i]``, parameters ``PP[i]``, state ``X[i]`` (q, qd; updated in
     place), disturbance table ``tables[i]`` ((n_ctrl n_sub + 1, 3), held over each step),
     step reference ``target`` from ``q0``. ``acc[i]`` (``ACC_*``): IAE (trapezoid), the
-    previous |e| sum, commanded torque beyond the limit at any sample (0/1), diverged
+    previous |e| sum, the count of 1 ms samples commanding torque beyond the limit, diverged
     (0/1), the peak excursion along the step's direction, the last time outside the 2 %
     band, and the peak applied |tau|, per joint. ``acc[i, ACC_PREV_AE]`` must start at
     the initial |e| sum. ``cfg[CFG_DIST_CHI]`` set: the tables are accelerations added to

@@ -642,7 +642,8 @@ def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec
     """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held (sampled control).
 
     Steps from ``k0`` on, accumulating the Monte Carlo metrics ``acc[i]`` (``ACC_*``) of the
-    step from ``q0`` to ``target``; used by :func:`sampled_law_batch` and the RL policies'
+    step from ``q0`` to ``target`` (``ACC_SAT`` counts the 1 ms samples whose commanded torque
+    exceeds the limit, as the continuous kernel's ``MET_SAT`` does); used by :func:`sampled_law_batch` and the RL policies'
     ``policy_batch`` (:mod:`arm3dof.agents._kernels`).
 
     ``rec[i]`` ((n + 1, 6) or (0, 6): no recording) receives q at t_{k+1} and the held
@@ -653,10 +654,13 @@ def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec
     record = rec.shape[1] > 0
     dbuf = np.empty((1, 3))
     lim = PP[i, 10]
+    over = False
     for j in range(3):
         if abs(TAU[i, j]) > lim:
-            acc[i, ACC_SAT] = 1.0
+            over = True
         acc[i, ACC_TAUPEAK + j] = max(acc[i, ACC_TAUPEAK + j], min(abs(TAU[i, j]), lim))
+    if over:  # every 1 ms sample of the period commands this torque
+        acc[i, ACC_SAT] += n_sub
     for s in range(n_sub):
         k = k0 + s
         if dist_chi:

@@ -146,7 +146,7 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
 def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
     """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``) or a sampled law
     (``chunk["law"]``: its ``kernel_law()``), held every ``chunk["period"]``, on plants ``chunk["plant"]``,
-    all in one compiled loop (``saturated``: 1 when any sample commanded beyond the limit)."""
+    all in one compiled loop (``saturated``: the share of the 1 ms samples commanding beyond the limit)."""
     from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
@@ -184,7 +184,7 @@ def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
         "last_outside_band": acc[:, 7:10].copy(),
         "final_error": _TARGET - X[:, :3],
         "tau_peak": acc[:, 10:13].copy(),
-        "saturated": acc[:, 2].copy(),
+        "saturated": acc[:, 2] / (n_ctrl * n_sub),
         "diverged": acc[:, 3] != 0,
     }
 
@@ -317,7 +317,7 @@ class PlantEvaluation:
     settling_time: np.ndarray  #: [s] worst joint, 2 % band, one step after the last sample outside
     peak_torque: np.ndarray  #: [N m] largest applied |tau|
     final_error: np.ndarray  #: (N, 3) [rad] e(10 s)
-    saturated_fraction: np.ndarray  #: share of samples commanding beyond the limit (policy: 0 or 1)
+    saturated_fraction: np.ndarray  #: share of the 1 ms samples commanding beyond the limit
     diverged: np.ndarray  #: bool
     meets_spec: np.ndarray  #: bool, spec v1
     draws: np.ndarray  #: (N, 6) the plants' factors (:data:`arm3dof.robust.plants.DRAW_COLUMNS`)
