@@ -4,15 +4,15 @@
 name       reference                                             horizon
 =========  ====================================================  =========
 ``step``   (0, 0, 0) -> (pi/2, -pi/6, -pi/4) at t = 0 (sec. 5.1)  5 s
-``ramp``   r(t) = (pi/2, -pi/6, -pi/4) t / 10 s (Fig. 5.20)      10 s
+``ramp``   r(t) = (pi/2, -pi/6, -pi/4) t / 10 s (Fig. 5.21)      10 s
 ``sine``   r(t) = (0.5, 0.25, 0.25) rad sin(2 pi 0.2 Hz t)        10 s
-           (Fig. 5.21)
+           (Fig. 5.20)
 ``custom`` (0, 0, 0) -> ``target`` at t = 0                       5 s
 =========  ====================================================  =========
 
 The thesis gives no amplitudes or rates for its ramp and sine tests; ours (see
 :mod:`arm3dof.model.reference`) stay inside the workspace and the torque limit with the MPC
-law at omega0 = 7.5 rad/s. Ramp and sine run 10 s, as the thesis's Figs. 5.20 and 5.21.
+law at omega0 = 7.5 rad/s. Ramp and sine run 10 s, as the thesis's Figs. 5.21 and 5.20.
 Any experiment may carry the thesis's disturbances (section 6.1: ``"payload"`` 8 u(t - 5) -
 8 u(t - 5.5), ``"noise"`` band-limited white noise, or ``"both"``); a disturbed run lasts
 at least 10 s by default so that the response to the pulse is seen. ``disturbance_at``
@@ -113,8 +113,8 @@ class Experiment:
 #: The experiments, by name.
 EXPERIMENTS: dict[str, Experiment] = {
     "step": Experiment("step", 5.0, "step from rest at 0 to (pi/2, -pi/6, -pi/4) rad (thesis section 5.1)"),
-    "ramp": Experiment("ramp", 10.0, "ramp r(t) = (pi/2, -pi/6, -pi/4) t / 10 s (thesis Fig. 5.20)"),
-    "sine": Experiment("sine", 10.0, "sine r(t) = (0.5, 0.25, 0.25) sin(2 pi 0.2 t) rad (thesis Fig. 5.21)"),
+    "ramp": Experiment("ramp", 10.0, "ramp r(t) = (pi/2, -pi/6, -pi/4) t / 10 s (thesis Fig. 5.21)"),
+    "sine": Experiment("sine", 10.0, "sine r(t) = (0.5, 0.25, 0.25) sin(2 pi 0.2 t) rad (thesis Fig. 5.20)"),
     "custom": Experiment("custom", 5.0, "step from rest at 0 to a given target", needs_target=True),
 }
 

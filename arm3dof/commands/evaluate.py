@@ -16,8 +16,8 @@ runs in compiled float64 code, without torch, as a :class:`~arm3dof.agents.Polic
 name             run                                                     horizon
 ===============  ======================================================  =======
 ``step``         (0, 0, 0) -> (pi/2, -pi/6, -pi/4) (thesis section 5.1)   5 s
-``ramp``         thesis Fig. 5.20 (see :mod:`arm3dof.experiments`)        10 s
-``sine``         thesis Fig. 5.21                                         10 s
+``ramp``         thesis Fig. 5.21 (see :mod:`arm3dof.experiments`)        10 s
+``sine``         thesis Fig. 5.20                                         10 s
 ``disturbance``  the step with payload pulse and vibration noise          10 s
                  (``"both"``, section 5.3; noise seed ``--seed``)
 ===============  ======================================================  =======

@@ -86,7 +86,7 @@ def build_parser() -> ArgumentParser:
         choices=REFERENCES,
         default="step",
         help="test signal (default step: the thesis's, from rest at 0 to (pi/2, -pi/6, -pi/4) rad; ramp, sine: "
-        "thesis Figs. 5.20, 5.21; custom: a step from rest at 0 to --target, which it needs)",
+        "thesis Figs. 5.21, 5.20; custom: a step from rest at 0 to --target, which it needs)",
     )
     e.add_argument(
         "--target",

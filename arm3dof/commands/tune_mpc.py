@@ -99,7 +99,7 @@ def _parser() -> ArgumentParser:
         "--reference",
         choices=("step", "ramp", "sine"),
         default="step",
-        help="test signal of the sweep (default step, the thesis's; ramp, sine: thesis Figs. 5.20, 5.21)",
+        help="test signal of the sweep (default step, the thesis's; ramp, sine: thesis Figs. 5.21, 5.20)",
     )
     p.add_argument(
         "--disturbance", choices=list(DISTURBANCE_NAMES), default="none", help="thesis section 5.3 (default none)"

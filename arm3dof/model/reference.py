@@ -1,7 +1,7 @@
 """Joint-space reference trajectories r(t) and their rates.
 
 The thesis steps from rest at 0 to (pi/2, -pi/6, -pi/4) (section 5.1) and shows ramp and
-sine tracking (Figs. 5.20, 5.21) without giving their amplitudes or rates. We choose:
+sine tracking (Figs. 5.21, 5.20) without giving their amplitudes or rates. We choose:
 
 * ramp: r(t) = THESIS_TARGET * t / 10 s, reaching the step target at 10 s;
 * sine: r(t) = (0.5, 0.25, 0.25) rad * sin(2 pi 0.2 Hz t), starting at the rest pose.
