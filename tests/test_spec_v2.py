@@ -123,7 +123,7 @@ def test_policy_chi_injection_is_the_torque_m_nom_q_d():
 
     policy = load_policy(POLICY)
     sample = draw_plants(2, 3)
-    arg = {"arguments": policy.kernel_arguments(), "period": policy.control_period}
+    arg = {"policy": policy.kernel_arguments(), "period": policy.control_period}
     chi = _run_policy(arg, sample.plants, sample.tables, TARGET, 10.0, "chi")
     torque = np.stack([_times_inertia(policy.nominal_model, chi.q[i], sample.tables[i]) for i in range(2)])
     again = _run_policy(arg, sample.plants, torque, TARGET, 10.0, "torque")
@@ -213,7 +213,7 @@ def test_policy_saturation_is_the_share_of_samples_as_for_kernel_controllers():
     policy = load_policy(POLICY)
     sample = draw_plants(2, 3)
     ev = evaluate_over_plants(policy, 2, 3, sample=sample)
-    arg = {"arguments": policy.kernel_arguments(), "period": policy.control_period}
+    arg = {"policy": policy.kernel_arguments(), "period": policy.control_period}
     rec = _run_policy(arg, sample.plants, sample.tables, np.zeros(3), 10.0, "torque")
     over = np.any(np.abs(rec.tau_command[:, :-1]) > 40.0, axis=2)  # the held command over each step
     assert np.array_equal(ev.saturated_fraction, over.mean(axis=1))

@@ -105,11 +105,7 @@ def _models(rows: np.ndarray, kind: str = "thesis") -> list:
     for row in rows:
         key = row.tobytes()
         if key not in cache:
-            cache[key] = (
-                plant_from_row(row)
-                if kind == "thesis"
-                else type(make_model(kind))(ArmParams.from_array(np.asarray(row, dtype=np.float64)))
-            )
+            cache[key] = make_model(kind, ArmParams.from_array(np.asarray(row, dtype=np.float64)))
         out.append(cache[key])
     return out
 
@@ -143,48 +139,64 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
     }
 
 
-def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: an RL policy (``chunk["policy"]``: its ``kernel_arguments()``) or a sampled law
-    (``chunk["law"]``: its ``kernel_law()``), held every ``chunk["period"]``, on plants ``chunk["plant"]``,
-    all in one compiled loop (``saturated``: the share of the 1 ms samples commanding beyond the limit)."""
-    from arm3dof.agents._kernels import ACC_PEAK, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
+def run_held(
+    what: dict[str, Any],
+    plants: list,
+    tables: np.ndarray,
+    x0,
+    seconds: float,
+    disturbance_at: str,
+    rec: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """An RL policy (``what["policy"]``: its ``kernel_arguments()``) or a sampled law (``what["law"]``: its
+    ``kernel_law()``), held every ``what["period"]``, on ``plants`` from the angles ``x0`` at rest, in one
+    compiled loop; the disturbance ``tables`` enter at ``disturbance_at``. Returns the final states
+    (N, 6) and the accumulators (N, ``ACC_SIZE``) of the step from 0 to the target; ``rec``
+    (N, n + 1, 6), if given, receives q and the commanded torque."""
+    from arm3dof.agents._kernels import ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
+    from arm3dof.model._kernels import sampled_law_batch
 
-    idx = np.asarray(chunk["plant"], dtype=np.int64)
-    rows = np.asarray(shared["params"])[idx]
-    plants = _models(rows)
-    period = float(chunk["period"])
+    period = float(what["period"])
     n_sub = round(period / DT)
-    n_ctrl = round(SECONDS / period)
+    n_ctrl = round(seconds / period)
     N = len(plants)
     ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
     PP = np.stack([p._P for p in plants])
     X = np.zeros((N, 6))
-    X[:, :3] = _initial(shared, idx)  # a perturbation of the start; the step is measured from 0
+    X[:, :3] = x0
     acc = np.zeros((N, ACC_SIZE))
     acc[:, ACC_PREV_AE] = np.abs(_TARGET - X[:, :3]).sum(axis=1)
-    tables = np.ascontiguousarray(np.asarray(shared["tables"])[idx])
-    at_chi = chunk.get("disturbance_at", "torque") == "chi"
-    none = np.empty((N, 0, 6))
-    target = _TARGET.copy()
-    if "law" in chunk:
-        from arm3dof.model._kernels import sampled_law_batch
-
-        ctrl, nom_id, NP = chunk["law"]
-        sampled_law_batch(
-            ids, PP, ctrl, nom_id, NP, tables, target, np.zeros(3), n_ctrl, n_sub, DT, X, acc, none, at_chi
-        )
+    tables = np.ascontiguousarray(tables, dtype=np.float64)
+    rec = np.empty((N, 0, 6)) if rec is None else rec
+    at_chi = disturbance_at == "chi"
+    target, start = _TARGET.copy(), np.zeros(3)
+    if "law" in what:
+        ctrl, nom_id, NP = what["law"]
+        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, target, start, n_ctrl, n_sub, DT, X, acc, rec, at_chi)
     else:
-        cfg, *args = chunk["policy"]
+        cfg, *args = what["policy"]
         cfg = np.array(cfg, dtype=np.float64)
         cfg[CFG_DIST_CHI] = 1.0 if at_chi else 0.0
-        policy_batch(ids, PP, cfg, *args, tables, target, np.zeros(3), n_ctrl, n_sub, DT, X, acc, none)
+        policy_batch(ids, PP, cfg, *args, tables, target, start, n_ctrl, n_sub, DT, X, acc, rec)
+    return X, acc
+
+
+def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Task function: :func:`run_held` of ``chunk`` on plants ``chunk["plant"]`` of ``shared``, 10 s
+    (``saturated``: the share of the 1 ms samples commanding beyond the limit)."""
+    from arm3dof.agents._kernels import ACC_PEAK
+
+    idx = np.asarray(chunk["plant"], dtype=np.int64)
+    plants = _models(np.asarray(shared["params"])[idx])
+    tables = np.asarray(shared["tables"])[idx]
+    X, acc = run_held(chunk, plants, tables, _initial(shared, idx), SECONDS, chunk.get("disturbance_at", "torque"))
     return {
         "iae": acc[:, 0].copy(),
         "peak_excursion": acc[:, ACC_PEAK : ACC_PEAK + 3].copy(),
         "last_outside_band": acc[:, 7:10].copy(),
         "final_error": _TARGET - X[:, :3],
         "tau_peak": acc[:, 10:13].copy(),
-        "saturated": acc[:, 2] / (n_ctrl * n_sub),
+        "saturated": acc[:, 2] / (tables.shape[1] - 1),
         "diverged": acc[:, 3] != 0,
     }
 

@@ -140,33 +140,13 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
 
 
 def _run_policy(policy: dict, plants, tables, q0, seconds, disturbance_at) -> _Recorded:
-    """A policy (``policy["arguments"]``) or a sampled classical law (``policy["law"]``), compiled, recorded."""
-    from arm3dof.agents._kernels import ACC_DIVERGED, ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
-    from arm3dof.model._kernels import sampled_law_batch
+    """A policy (``policy["policy"]``) or a sampled classical law (``policy["law"]``), compiled, recorded."""
+    from arm3dof.agents._kernels import ACC_DIVERGED
+    from arm3dof.robust.evaluate import run_held
 
-    m = len(plants)
-    period = float(policy["period"])
-    n_sub = round(period / DT)
-    n_ctrl = round(seconds / period)
-    ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
-    PP = np.stack([p._P for p in plants])
-    X = np.zeros((m, 6))
-    X[:, :3] = q0
-    acc = np.zeros((m, ACC_SIZE))
-    acc[:, ACC_PREV_AE] = np.abs(_TARGET - X[:, :3]).sum(axis=1)
-    rec = np.full((m, n_ctrl * n_sub + 1, 6), np.nan)
-    tables = np.ascontiguousarray(tables, dtype=np.float64)
-    q0 = np.asarray(q0, dtype=np.float64)
-    at_chi = disturbance_at == "chi"
-    if "law" in policy:
-        ctrl, nom_id, NP = policy["law"]
-        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, _TARGET.copy(), q0, n_ctrl, n_sub, DT, X, acc, rec, at_chi)
-    else:
-        cfg, *args = policy["arguments"]
-        cfg = np.array(cfg, dtype=np.float64)
-        cfg[CFG_DIST_CHI] = 1.0 if at_chi else 0.0
-        policy_batch(ids, PP, cfg, *args, tables, _TARGET.copy(), q0, n_ctrl, n_sub, DT, X, acc, rec)
-    lim = PP[:, 10][:, None, None]
+    rec = np.full((len(plants), tables.shape[1], 6), np.nan)
+    _, acc = run_held(policy, plants, tables, q0, seconds, disturbance_at, rec)
+    lim = np.array([p.params.torque_limit for p in plants])[:, None, None]
     cmd = rec[:, :, 3:]
     return _Recorded(rec[:, :, :3].copy(), cmd.copy(), np.clip(cmd, -lim, lim), acc[:, ACC_DIVERGED] != 0)
 
@@ -285,15 +265,16 @@ class SpecV2Result:
 def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
     """Task function: both spec v2 experiments for the plants ``chunk["plant"]`` of ``shared``
     (:func:`arm3dof.robust.evaluate.shared_plants`), a kernel controller (``chunk["ctrl"]``,
-    ``chunk["nominal"]``) or a policy (``chunk["policy"]``), at ``chunk["disturbance_at"]``."""
+    ``chunk["nominal"]``) or a policy or sampled law (``chunk["held"]``: :func:`arm3dof.robust.evaluate.run_held`'s
+    ``what``), at ``chunk["disturbance_at"]``."""
     from arm3dof.robust.evaluate import _models, _Packed
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
     tables = np.asarray(shared["tables"])[idx]
     at = chunk["disturbance_at"]
-    if "policy" in chunk:
-        who, run = chunk["policy"], _run_policy
+    if "held" in chunk:
+        who, run = chunk["held"], _run_policy
     else:
         nominal = _models(np.asarray(chunk["nominal"])[None])[0]
         who, run = [_Packed(np.array(chunk["ctrl"], dtype=np.float64), nominal)] * idx.size, _run_kernel
@@ -325,9 +306,9 @@ def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: i
         nominal = controller.model if controller.model is not None else ThesisModel()
         what = {"ctrl": controller.kernel_vector(), "nominal": nominal.params.to_array()}
     elif hasattr(controller, "kernel_law"):  # SampledLaw
-        what = {"policy": {"law": controller.kernel_law(), "period": controller.control_period}}
+        what = {"held": {"law": controller.kernel_law(), "period": controller.control_period}}
     elif hasattr(controller, "kernel_arguments"):
-        what = {"policy": {"arguments": controller.kernel_arguments(), "period": controller.control_period}}
+        what = {"held": {"policy": controller.kernel_arguments(), "period": controller.control_period}}
     else:
         raise TypeError(f"spec v2 runs kernel controllers, sampled laws and compiled RL policies, not {controller!r}")
     return [{**what, "plant": b, "disturbance_at": disturbance_at} for b in blocks]
