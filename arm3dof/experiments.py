@@ -275,12 +275,13 @@ def run_experiment(
             seed=seed if d.is_random else None,
         )
 
+    if at_chi:  # the acceleration table d_k [rad/s^2], drawn once
+        n = int(round(kw["seconds"] / dt))
+        accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
     if at_chi and hasattr(controller, "kernel_vector"):
         # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
         from arm3dof.simulation import simulate_batch
 
-        n = int(round(kw["seconds"] / dt))
-        accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
         result = simulate_batch(
             [controller],
             plant=model,
@@ -295,8 +296,6 @@ def run_experiment(
         result.disturbance[:] = accel
         result.info.update(chi_fixed_point_iterations=0, chi_fixed_point_change=0.0)
     elif at_chi:
-        n = int(round(kw["seconds"] / dt))
-        accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
         nominal = getattr(controller, "model", None)
         nominal = model if nominal is None else make_model(nominal)
         q_traj = np.broadcast_to(np.asarray(q0, dtype=np.float64), (n + 1, 3))

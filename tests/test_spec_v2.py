@@ -218,3 +218,10 @@ def test_policy_saturation_is_the_share_of_samples_as_for_kernel_controllers():
     over = np.any(np.abs(rec.tau_command[:, :-1]) > 40.0, axis=2)  # the held command over each step
     assert np.array_equal(ev.saturated_fraction, over.mean(axis=1))
     assert np.all((ev.saturated_fraction > 0) & (ev.saturated_fraction < 1))
+
+
+def test_worst_joint_keeps_infinite_and_undefined_joints_failed():
+    from arm3dof.robust.spec_v2 import worst_joint
+
+    v = np.array([[1.0, np.inf, 0.0], [np.nan, 1.0, 2.0], [0.5, -3.0, 1.0]])
+    assert worst_joint(v).tolist() == [np.inf, np.inf, 3.0]

@@ -165,12 +165,10 @@ def _run(argv: list[str] | None) -> int:
         doc = ev.summary()
         files = evaluation_files(ev, title) if out is not None else {}
     else:
-        from arm3dof.reports.spec_v2 import spec_v2_files
+        from arm3dof.reports.spec_v2 import spec_v2_files, spec_v2_summary
 
-        files = spec_v2_files(ev, sample.draws, title)
-        import json
-
-        doc = json.loads(files["robustness.json"])
+        doc = spec_v2_summary(ev)
+        files = spec_v2_files(ev, sample.draws, title) if out is not None else {}
     if out is not None:
         try:
             write_result_set(out, files, OUTPUT_FILES, command="robustness")

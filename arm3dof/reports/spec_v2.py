@@ -18,9 +18,9 @@ from arm3dof.model import ThesisModel
 from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.reports.common import fmt, md_table, save_figure
 from arm3dof.robust.plants import PlantSample
-from arm3dof.robust.spec_v2 import SPEC_V2, SPEC_V2_TEXT, SpecV2Result, evaluate_spec_v2
+from arm3dof.robust.spec_v2 import SPEC_V2, SPEC_V2_TEXT, SpecV2Result, evaluate_spec_v2, worst_joint
 
-__all__ = ["POINTS", "build_spec_v2", "joint_pulse_response", "spec_v2_files"]
+__all__ = ["POINTS", "build_spec_v2", "joint_pulse_response", "spec_v2_files", "spec_v2_summary"]
 
 #: the injection points, in the order the report lists them
 POINTS = ("torque", "chi")
@@ -30,12 +30,6 @@ _CDF_LABELS = {
     "peak_deflection": "rejection: max peak deflection [rad]",
     "recovery_time": "rejection: max recovery time [s]",
 }
-
-
-def _worst(values: np.ndarray) -> np.ndarray:
-    """Worst joint per plant; a NaN joint (never settled, diverged) makes it +inf."""
-    v = np.abs(np.asarray(values, dtype=np.float64))
-    return np.where(np.isnan(v).any(axis=1), np.inf, np.max(np.nan_to_num(v, nan=0.0), axis=1))
 
 
 def _quantile(values: np.ndarray, q: float) -> float:
@@ -60,10 +54,10 @@ def joint_pulse_response(omega0: float = 7.5) -> dict[str, Any]:
     }
 
 
-def _summary(r: SpecV2Result) -> dict[str, Any]:
+def spec_v2_summary(r: SpecV2Result) -> dict[str, Any]:
     doc = r.summary()
     doc["worst_joint_quantiles"] = {
-        key: {q: _quantile(_worst(getattr(r, key)), p) for q, p in (("median", 50), ("p95", 95))}
+        key: {q: _quantile(worst_joint(getattr(r, key)), p) for q, p in (("median", 50), ("p95", 95))}
         for key in ("overshoot", "settling_time", "tracking_error", "peak_deflection", "recovery_time", "final_error")
     }
     return doc
@@ -72,7 +66,7 @@ def _summary(r: SpecV2Result) -> dict[str, Any]:
 def _rows(results: dict[str, SpecV2Result]) -> list[list[str]]:
     rows = []
     for name, r in results.items():
-        q = {k: [_quantile(_worst(getattr(r, k)), p) for p in (50, 95)] for k in _CDF_LABELS}
+        q = {k: [_quantile(worst_joint(getattr(r, k)), p) for p in (50, 95)] for k in _CDF_LABELS}
         rows.append(
             [
                 name,
@@ -98,7 +92,8 @@ def build_spec_v2(out: Path, controllers: dict[str, Any], sample: PlantSample, s
     n = len(sample.plants)
     for at in POINTS:
         worst = {
-            name: SimpleNamespace(**{k: _worst(getattr(r, k)) for k in _CDF_LABELS}) for name, r in results[at].items()
+            name: SimpleNamespace(**{k: worst_joint(getattr(r, k)) for k in _CDF_LABELS})
+            for name, r in results[at].items()
         }
         fig = _cdf(worst, f"Spec v2 over {n} plants, disturbance at {at}: empirical CDFs (worst joint)")
         save_figure(fig, out / f"spec_v2_{at}.png")
@@ -155,7 +150,7 @@ def build_spec_v2(out: Path, controllers: dict[str, Any], sample: PlantSample, s
     doc = {
         "spec": {**SPEC_V2, "text": SPEC_V2_TEXT},
         "pulse_response": pulse,
-        **{at: {name: _summary(r) for name, r in results[at].items()} for at in POINTS},
+        **{at: {name: spec_v2_summary(r) for name, r in results[at].items()} for at in POINTS},
     }
     return doc, text
 
@@ -235,13 +230,13 @@ def spec_v2_files(r: SpecV2Result, draws: np.ndarray, title: str) -> dict[str, b
         row += [str(int(x)) for x in (r.diverged[i], r.meets_tracking[i], r.meets_rejection[i])]
         row += [repr(float(x)) for x in draws[i]]
         lines.append(",".join(row))
-    worst = SimpleNamespace(**{k: _worst(getattr(r, k)) for k in _CDF_LABELS})
+    worst = SimpleNamespace(**{k: worst_joint(getattr(r, k)) for k in _CDF_LABELS})
     fig = _cdf({title: worst}, f"Spec v2 over {r.n_plants} plants (seed {r.seed}), disturbance at {r.disturbance_at}")
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
     plt.close(fig)
     return {
-        "robustness.json": dumps_json(_summary(r)).encode(),
+        "robustness.json": dumps_json(spec_v2_summary(r)).encode(),
         "plants.csv": ("\n".join(lines) + "\n").encode(),
         "cdf.png": buf.getvalue(),
     }

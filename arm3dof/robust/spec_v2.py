@@ -71,6 +71,7 @@ __all__ = [
     "spec_v2_chunks",
     "tracking_metrics",
     "verdicts",
+    "worst_joint",
 ]
 
 #: Specification v2: tracking and rejection, judged apart (module documentation)
@@ -157,6 +158,13 @@ def _limit_shares(r: _Recorded, limits: np.ndarray) -> tuple[np.ndarray, np.ndar
     at = np.any(np.abs(r.tau) >= lim * (1 - AT_LIMIT_RTOL), axis=2)
     n = r.q.shape[1]
     return np.count_nonzero(over, axis=1) / n, np.count_nonzero(at, axis=1) / n
+
+
+def worst_joint(values: np.ndarray) -> np.ndarray:
+    """The worst joint's |value| per plant, (N,), of (N, 3); a NaN joint (never settled, diverged) makes
+    it +inf, so that it counts as failed, not dropped."""
+    v = np.abs(np.asarray(values, dtype=np.float64))
+    return np.where(np.isnan(v).any(axis=1), np.inf, np.max(np.nan_to_num(v, nan=0.0, posinf=np.inf), axis=1))
 
 
 def tracking_metrics(q: np.ndarray, dt: float = DT, band: float = 0.02) -> dict[str, np.ndarray]:
@@ -248,9 +256,7 @@ class SpecV2Result:
             "rejection_pass_rate": float(np.mean(self.meets_rejection)),
         }
         for key in WORST_JOINT_KEYS:
-            values = np.abs(getattr(self, key)) if key.endswith("error") else getattr(self, key)
-            # a NaN joint (never settled) makes the worst joint NaN: counted as unsettled, not dropped
-            worst = np.where(np.isnan(values).any(axis=1), np.inf, np.nanmax(np.nan_to_num(values, nan=0.0), axis=1))
+            worst = worst_joint(getattr(self, key))
             doc[key] = _stats(worst)
             doc[key]["unsettled_plants" if key == "settling_time" else "non_finite_plants"] = int(
                 np.sum(~np.isfinite(worst))
