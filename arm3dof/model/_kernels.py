@@ -239,6 +239,13 @@ def batch_terms(model, Q, QD, SG, P, M_out, h_out):
 
 
 @njit(cache=True, inline="always")
+def inertia_times(model, P, c2, s2, c3, s3, a1, a2, a3):
+    """M(q) a of either model, from the sines and cosines of q2 and q3 (the block structure written out)."""
+    m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms_trig(model, c2, s2, c3, s3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, P)
+    return m11 * a1, m22 * a2 + m23 * a3, m32 * a2 + m33 * a3
+
+
+@njit(cache=True, inline="always")
 def plant_accel(model, P, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, t1, t2, t3):
     m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P)
     return solve_block(m11, m22, m23, m32, m33, t1 - h1, t2 - h2, t3 - h3)
@@ -502,14 +509,10 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         sq2 = math.sin(x[1])
         cq3 = math.cos(x[2])
         sq3 = math.sin(x[2])
-        if dist_chi:
-            # an acceleration added to chi: the torque M_nom(q_k) d_k, held over the step
-            m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms_trig(
-                nom_model, cq2, sq2, cq3, sq3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
+        if dist_chi:  # an acceleration added to chi: the torque M_nom(q_k) d_k, held over the step
+            dchi[0], dchi[1], dchi[2] = inertia_times(
+                nom_model, NP, cq2, sq2, cq3, sq3, dist[k, 0], dist[k, 1], dist[k, 2]
             )
-            dchi[0] = m11 * dist[k, 0]
-            dchi[1] = m22 * dist[k, 1] + m23 * dist[k, 2]
-            dchi[2] = m32 * dist[k, 1] + m33 * dist[k, 2]
             d = dchi
         else:
             d = dist[k]
@@ -664,12 +667,10 @@ def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec
     for s in range(n_sub):
         k = k0 + s
         if dist_chi:
-            m11, m22, m23, m32, m33, _h1, _h2, _h3 = model_terms(
-                nom_model, X[i, 1], X[i, 2], 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, NP
+            c2, s2, c3, s3 = math.cos(X[i, 1]), math.sin(X[i, 1]), math.cos(X[i, 2]), math.sin(X[i, 2])
+            dbuf[0, 0], dbuf[0, 1], dbuf[0, 2] = inertia_times(
+                nom_model, NP, c2, s2, c3, s3, tables[i, k, 0], tables[i, k, 1], tables[i, k, 2]
             )
-            dbuf[0, 0] = m11 * tables[i, k, 0]
-            dbuf[0, 1] = m22 * tables[i, k, 1] + m23 * tables[i, k, 2]
-            dbuf[0, 2] = m32 * tables[i, k, 1] + m33 * tables[i, k, 2]
         else:
             for j in range(3):
                 dbuf[0, j] = tables[i, k, j]
