@@ -63,21 +63,23 @@ def spec_v2_summary(r: SpecV2Result) -> dict[str, Any]:
     return doc
 
 
-def _rows(results: dict[str, SpecV2Result]) -> list[list[str]]:
+def _rows(results: dict[str, SpecV2Result], docs: dict[str, dict]) -> list[list[str]]:
+    """The table rows, from each controller's :func:`spec_v2_summary` (and its per-plant time at the limit)."""
     rows = []
     for name, r in results.items():
-        q = {k: [_quantile(worst_joint(getattr(r, k)), p) for p in (50, 95)] for k in _CDF_LABELS}
+        d = docs[name]
+        q = d["worst_joint_quantiles"]
         rows.append(
             [
                 name,
-                f"{100 * np.mean(r.meets_spec):.1f} %",
-                f"{100 * np.mean(r.meets_tracking):.1f} %",
-                f"{100 * np.mean(r.meets_rejection):.1f} %",
-                *(f"{fmt(a)} / {fmt(b)}" for a, b in q.values()),
-                str(int(np.sum(r.saturated_fraction > 0))),
-                str(int(np.sum(r.time_at_limit_fraction > 0))),
+                f"{100 * d['pass_rate']:.1f} %",
+                f"{100 * d['tracking_pass_rate']:.1f} %",
+                f"{100 * d['rejection_pass_rate']:.1f} %",
+                *(f"{fmt(q[k]['median'])} / {fmt(q[k]['p95'])}" for k in _CDF_LABELS),
+                str(d["saturated_plants"]),
+                str(d["at_limit_plants"]),
                 f"{100 * _quantile(r.time_at_limit_fraction, 50):.2f} %",
-                str(int(np.sum(r.diverged))),
+                str(d["diverged_plants"]),
             ]
         )
     return rows
@@ -142,15 +144,16 @@ def build_spec_v2(out: Path, controllers: dict[str, Any], sample: PlantSample, s
         f"{fmt(pulse['static_deflection_chi'][0])} rad. The wrist (m33 = {fmt(ThesisModel().inertia(np.asarray(THESIS_TARGET))[2, 2])} "
         "kg m^2) is what an 8 N m joint pulse throws furthest.\n\n"
     )
+    docs = {at: {name: spec_v2_summary(r) for name, r in results[at].items()} for at in POINTS}
     for at in POINTS:
-        text += f"### Disturbance at {at}\n\n" + md_table(head, _rows(results[at]))
+        text += f"### Disturbance at {at}\n\n" + md_table(head, _rows(results[at], docs[at]))
         text += f"\n![Spec v2, disturbance at {at}: empirical CDFs](spec_v2_{at}.png)\n\n"
     text += _findings(results)
     text += _viscous_table(results["torque"], np.asarray(sample.draws)[:, 4])
     doc = {
         "spec": {**SPEC_V2, "text": SPEC_V2_TEXT},
         "pulse_response": pulse,
-        **{at: {name: spec_v2_summary(r) for name, r in results[at].items()} for at in POINTS},
+        **docs,
     }
     return doc, text
 
