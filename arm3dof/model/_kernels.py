@@ -36,6 +36,7 @@ import math
 
 import numpy as np
 from numba import njit, prange
+from numba.np.unsafe.ndarray import to_fixed_tuple
 
 from arm3dof._jit import notify_if_compiling
 from arm3dof.model._rigid_body_terms import rb_terms
@@ -340,31 +341,21 @@ def step_held(model, P, x, tau, dist, dt, n_sub):
 
 
 @njit(cache=True, inline="always")
-def control_law(ctrl, nom_model, NP, x, c2, s2, c3, s3, r1, r2, r3, rd1, rd2, rd3, sg1, sg2, sg3):
-    """Synthetic control chi and commanded torque of one controller at state ``x``.
+def _linearizing_torque(C, m11, m22, m23, m32, m33, h1, h2, h3, x, r1, r2, r3, rd1, rd2, rd3):
+    """Synthetic control chi and commanded torque from the nominal terms ``M``, ``h`` at state ``x``.
 
     ``MODE_FL_LINEAR``: chi_i = kp_i e_i + ki_i z_i + kd_i (derr * rd_i - qd_i) with
     e = r - q and z = int e (eq. 4.32 for derr = 1, the MPC law of eq. 4.22 for
     kp = alpha, ki = 0, kd = beta, derr = 0), then feedback linearization with the
-    nominal model (eq. 4.2): tau = M_nom(q) chi + h_nom(q, qd).
+    nominal model (eq. 4.2): tau = M_nom(q) chi + h_nom(q, qd). ``MODE_OPEN_LOOP``: tau = u0.
     """
-    if ctrl[CTRL_MODE] == MODE_OPEN_LOOP:
-        return 0.0, 0.0, 0.0, ctrl[CTRL_U0], ctrl[CTRL_U0 + 1], ctrl[CTRL_U0 + 2]
-    derr = ctrl[CTRL_DERR]
-    chi1 = ctrl[CTRL_KP] * (r1 - x[0]) + ctrl[CTRL_KI] * x[6] + ctrl[CTRL_KD] * (derr * rd1 - x[3])
-    chi2 = ctrl[CTRL_KP + 1] * (r2 - x[1]) + ctrl[CTRL_KI + 1] * x[7] + ctrl[CTRL_KD + 1] * (derr * rd2 - x[4])
-    chi3 = ctrl[CTRL_KP + 2] * (r3 - x[2]) + ctrl[CTRL_KI + 2] * x[8] + ctrl[CTRL_KD + 2] * (derr * rd3 - x[5])
-    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-        nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, NP
-    )
-    return (
-        chi1,
-        chi2,
-        chi3,
-        m11 * chi1 + h1,
-        m22 * chi2 + m23 * chi3 + h2,
-        m32 * chi2 + m33 * chi3 + h3,
-    )
+    if C[CTRL_MODE] == MODE_OPEN_LOOP:
+        return 0.0, 0.0, 0.0, C[CTRL_U0], C[CTRL_U0 + 1], C[CTRL_U0 + 2]
+    derr = C[CTRL_DERR]
+    chi1 = C[CTRL_KP] * (r1 - x[0]) + C[CTRL_KI] * x[6] + C[CTRL_KD] * (derr * rd1 - x[3])
+    chi2 = C[CTRL_KP + 1] * (r2 - x[1]) + C[CTRL_KI + 1] * x[7] + C[CTRL_KD + 1] * (derr * rd2 - x[4])
+    chi3 = C[CTRL_KP + 2] * (r3 - x[2]) + C[CTRL_KI + 2] * x[8] + C[CTRL_KD + 2] * (derr * rd3 - x[5])
+    return chi1, chi2, chi3, m11 * chi1 + h1, m22 * chi2 + m23 * chi3 + h2, m32 * chi2 + m33 * chi3 + h3
 
 
 @njit(cache=True, inline="always")
@@ -376,109 +367,126 @@ def _zdot(z, e, zmax):
 
 
 @njit(cache=True, inline="always")
-def _deriv(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, same, dx):
-    _deriv_trig(
-        plant_model,
-        PP,
-        nom_model,
-        NP,
-        ctrl,
-        x,
-        ref,
-        j,
-        sg,
-        d,
-        held,
-        use_held,
-        same,
-        dx,
-        math.cos(x[1]),
-        math.sin(x[1]),
-        math.cos(x[2]),
-        math.sin(x[2]),
+def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3, d, held, tau, same):
+    """State derivative of x = (q, qd, z) at one RK4 stage (a 9-tuple, as ``x``).
+
+    ``P``, ``N``, ``C`` (plant and nominal parameters, controller vector) are tuples and the
+    state is a tuple: nothing in the RK4 loop is an array, so numba's inliner adds no
+    reference counting to it (atomic operations that cost more than the arithmetic).
+    ``r`` = (r, rdot) of the stage, ``d`` the disturbance torque of the step. ``held``:
+    the plant receives ``tau`` (the torque computed at the step's start: sampled control,
+    and the first stage, which sees exactly that state). ``same`` (plant and nominal model
+    identical: same id, same parameter vector): the plant's M and h are the very numbers the
+    feedback linearization just computed, so they are reused (bit-identical, half the work).
+    """
+    if held:
+        t1, t2, t3 = tau
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, P
+        )
+    else:
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, N
+        )
+        _, _, _, u1, u2, u3 = _linearizing_torque(
+            C, m11, m22, m23, m32, m33, h1, h2, h3, x, r[0], r[1], r[2], r[3], r[4], r[5]
+        )
+        lim = P[_TAU]
+        t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
+        if not same:
+            m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+                plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, P
+            )
+    a1, a2, a3 = solve_block(m11, m22, m23, m32, m33, t1 + d[0] - h1, t2 + d[1] - h2, t3 + d[2] - h3)
+    zmax = C[CTRL_ZMAX]
+    return (
+        x[3],
+        x[4],
+        x[5],
+        a1,
+        a2,
+        a3,
+        _zdot(x[6], r[0] - x[0], zmax),
+        _zdot(x[7], r[1] - x[1], zmax),
+        _zdot(x[8], r[2] - x[2], zmax),
     )
 
 
 @njit(cache=True, inline="always")
-def _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j, sg, d, held, use_held, same, dx, c2, s2, c3, s3):
-    """State derivative of (q, qd, z) at one RK4 stage.
+def _stage_at(plant_model, P, nom_model, N, C, x, r, sg1, sg2, sg3, d, held, tau, same):
+    """:func:`_stage` at a state whose sines and cosines are not known yet."""
+    return _stage(
+        plant_model,
+        P,
+        nom_model,
+        N,
+        C,
+        x,
+        math.cos(x[1]),
+        math.sin(x[1]),
+        math.cos(x[2]),
+        math.sin(x[2]),
+        r,
+        sg1,
+        sg2,
+        sg3,
+        d,
+        held,
+        tau,
+        same,
+    )
 
-    ``same`` (plant and nominal model identical: same id, same parameter vector): the
-    plant's M and h are the very numbers the feedback linearization just computed, so
-    they are reused instead of evaluated again (bit-identical, half the work).
-    """
-    r1, r2, r3 = ref[j, 0], ref[j, 1], ref[j, 2]
-    lim = PP[_TAU]
-    if use_held:
-        t1, t2, t3 = held[0], held[1], held[2]
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], PP
-        )
-    elif same:
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-            nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], NP
-        )
-        if ctrl[CTRL_MODE] == MODE_OPEN_LOOP:
-            u1, u2, u3 = ctrl[CTRL_U0], ctrl[CTRL_U0 + 1], ctrl[CTRL_U0 + 2]
-        else:
-            derr = ctrl[CTRL_DERR]
-            chi1 = ctrl[CTRL_KP] * (r1 - x[0]) + ctrl[CTRL_KI] * x[6] + ctrl[CTRL_KD] * (derr * ref[j, 3] - x[3])
-            chi2 = (
-                ctrl[CTRL_KP + 1] * (r2 - x[1])
-                + ctrl[CTRL_KI + 1] * x[7]
-                + ctrl[CTRL_KD + 1] * (derr * ref[j, 4] - x[4])
-            )
-            chi3 = (
-                ctrl[CTRL_KP + 2] * (r3 - x[2])
-                + ctrl[CTRL_KI + 2] * x[8]
-                + ctrl[CTRL_KD + 2] * (derr * ref[j, 5] - x[5])
-            )
-            u1 = m11 * chi1 + h1
-            u2 = m22 * chi2 + m23 * chi3 + h2
-            u3 = m32 * chi2 + m33 * chi3 + h3
-        t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
-    else:
-        _, _, _, u1, u2, u3 = control_law(
-            ctrl, nom_model, NP, x, c2, s2, c3, s3, r1, r2, r3, ref[j, 3], ref[j, 4], ref[j, 5], sg[0], sg[1], sg[2]
-        )
-        t1, t2, t3 = clip(u1, lim), clip(u2, lim), clip(u3, lim)
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg[0], sg[1], sg[2], PP
-        )
-    a1, a2, a3 = solve_block(m11, m22, m23, m32, m33, t1 + d[0] - h1, t2 + d[1] - h2, t3 + d[2] - h3)
-    zmax = ctrl[CTRL_ZMAX]
-    dx[0] = x[3]
-    dx[1] = x[4]
-    dx[2] = x[5]
-    dx[3] = a1
-    dx[4] = a2
-    dx[5] = a3
-    dx[6] = _zdot(x[6], r1 - x[0], zmax)
-    dx[7] = _zdot(x[7], r2 - x[1], zmax)
-    dx[8] = _zdot(x[8], r3 - x[2], zmax)
+
+@njit(cache=True, inline="always")
+def _plus(x, a, k):
+    """x + a k for 9-tuples (the RK4 stage states, x + (a) k in this order of operations)."""
+    return (
+        x[0] + a * k[0],
+        x[1] + a * k[1],
+        x[2] + a * k[2],
+        x[3] + a * k[3],
+        x[4] + a * k[4],
+        x[5] + a * k[5],
+        x[6] + a * k[6],
+        x[7] + a * k[7],
+        x[8] + a * k[8],
+    )
+
+
+@njit(cache=True, inline="always")
+def _rk4_sum(x, w, k1, k2, k3, k4):
+    """x + w (k1 + 2 k2 + 2 k3 + k4) for 9-tuples."""
+    return (
+        x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
+        x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
+        x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
+        x[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
+        x[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
+        x[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
+        x[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
+        x[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
+        x[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+    )
+
+
+@njit(cache=True, inline="always")
+def _ref_at(ref, j):
+    return ref[j, 0], ref[j, 1], ref[j, 2], ref[j, 3], ref[j, 4], ref[j, 5]
 
 
 @njit(cache=True)
 def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, record, rec, met):
-    x = np.empty(9)
-    xs = np.empty(9)
-    k1 = np.empty(9)
-    k2 = np.empty(9)
-    k3 = np.empty(9)
-    k4 = np.empty(9)
-    sg = np.empty(3)
-    held = np.empty(3)
-    dchi = np.empty(3)
-    dist_chi = ctrl[CTRL_DIST_CHI] != 0.0
-    for j in range(3):
-        x[j] = q0[j]
-        x[3 + j] = qd0[j]
-        x[6 + j] = 0.0
-    lim = PP[_TAU]
-    use_held = ctrl[CTRL_SAMPLED] != 0.0
+    # Parameters, controller and state as tuples (see _stage): values in registers, no arrays.
+    P = to_fixed_tuple(PP, KERNEL_PARAM_SIZE)
+    N = to_fixed_tuple(NP, KERNEL_PARAM_SIZE)
+    C = to_fixed_tuple(ctrl, CTRL_SIZE)
+    x = (q0[0], q0[1], q0[2], qd0[0], qd0[1], qd0[2], 0.0, 0.0, 0.0)
+    dist_chi = C[CTRL_DIST_CHI] != 0.0
+    lim = P[_TAU]
+    use_held = C[CTRL_SAMPLED] != 0.0
     same = plant_model == nom_model
-    for j in range(PP.shape[0]):
-        if PP[j] != NP[j]:
+    for j in range(KERNEL_PARAM_SIZE):
+        if P[j] != N[j]:
             same = False
     # Running metrics live in locals (registers) and are stored into met once at the end.
     iae = 0.0
@@ -499,51 +507,33 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     prev_tae = 0.0
     steps = n
     diverged = 0.0
+    h = dt
     for k in range(n + 1):
         t = k * dt
         j0 = 2 * k
-        r1, r2, r3 = ref[j0, 0], ref[j0, 1], ref[j0, 2]
-        for j in range(3):
-            sg[j] = sgn(x[3 + j])
+        r0 = _ref_at(ref, j0)
+        sg1, sg2, sg3 = sgn(x[3]), sgn(x[4]), sgn(x[5])
         cq2 = math.cos(x[1])
         sq2 = math.sin(x[1])
         cq3 = math.cos(x[2])
         sq3 = math.sin(x[2])
         if dist_chi:  # an acceleration added to chi: the torque M_nom(q_k) d_k, held over the step
-            dchi[0], dchi[1], dchi[2] = inertia_times(
-                nom_model, NP, cq2, sq2, cq3, sq3, dist[k, 0], dist[k, 1], dist[k, 2]
-            )
-            d = dchi
+            d = inertia_times(nom_model, N, cq2, sq2, cq3, sq3, dist[k, 0], dist[k, 1], dist[k, 2])
         else:
-            d = dist[k]
-        chi1, chi2, chi3, c1, c2, c3 = control_law(
-            ctrl,
-            nom_model,
-            NP,
-            x,
-            cq2,
-            sq2,
-            cq3,
-            sq3,
-            r1,
-            r2,
-            r3,
-            ref[j0, 3],
-            ref[j0, 4],
-            ref[j0, 5],
-            sg[0],
-            sg[1],
-            sg[2],
+            d = (dist[k, 0], dist[k, 1], dist[k, 2])
+        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+            nom_model, cq2, sq2, cq3, sq3, x[3], x[4], x[5], sg1, sg2, sg3, N
         )
-        t1, t2, t3 = clip(c1, lim), clip(c2, lim), clip(c3, lim)
-        held[0] = t1
-        held[1] = t2
-        held[2] = t3
+        chi1, chi2, chi3, c1, c2, c3 = _linearizing_torque(
+            C, m11, m22, m23, m32, m33, h1, h2, h3, x, r0[0], r0[1], r0[2], r0[3], r0[4], r0[5]
+        )
+        tau = (clip(c1, lim), clip(c2, lim), clip(c3, lim))
+        t1, t2, t3 = tau
         if record:
             for j in range(3):
                 rec[0, k, j] = x[j]
                 rec[1, k, j] = x[3 + j]
-                rec[2, k, j] = ref[j0, j]
+                rec[2, k, j] = r0[j]
                 rec[3, k, j] = d[j]
             rec[4, k, 0] = chi1
             rec[4, k, 1] = chi2
@@ -556,7 +546,7 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             rec[6, k, 2] = t3
         # Running metrics (trapezoid rule as the thesis's EvalObj, eq. 4.31).
         q1, q2, q3 = x[0], x[1], x[2]
-        e1, e2, e3 = r1 - q1, r2 - q2, r3 - q3
+        e1, e2, e3 = r0[0] - q1, r0[1] - q2, r0[2] - q3
         ae = abs(e1) + abs(e2) + abs(e3)
         se = e1 * e1 + e2 * e2 + e3 * e3
         tae = t * ae
@@ -584,23 +574,22 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             lo3 = t
         if k == n:
             break
-        # RK4 over (q, qd, z); sign of qd and the disturbance held over the step.
-        h = dt
-        # Stage 1 sees exactly the state and reference the controller was just evaluated
-        # at, so its (saturated) torque is reused rather than computed again.
-        _deriv_trig(plant_model, PP, nom_model, NP, ctrl, x, ref, j0, sg, d, held, True, same, k1, cq2, sq2, cq3, sq3)
-        for j in range(9):
-            xs[j] = x[j] + 0.5 * h * k1[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, same, k2)
-        for j in range(9):
-            xs[j] = x[j] + 0.5 * h * k2[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 1, sg, d, held, use_held, same, k3)
-        for j in range(9):
-            xs[j] = x[j] + h * k3[j]
-        _deriv(plant_model, PP, nom_model, NP, ctrl, xs, ref, j0 + 2, sg, d, held, use_held, same, k4)
+        # RK4 over (q, qd, z); sign of qd and the disturbance held over the step. Stage 1
+        # sees exactly the state and reference the controller was just evaluated at, so
+        # its (saturated) torque is reused rather than computed again.
+        r1 = _ref_at(ref, j0 + 1)
+        r2 = _ref_at(ref, j0 + 2)
+        k1 = _stage(plant_model, P, nom_model, N, C, x, cq2, sq2, cq3, sq3, r0, sg1, sg2, sg3, d, True, tau, same)
+        k2 = _stage_at(
+            plant_model, P, nom_model, N, C, _plus(x, 0.5 * h, k1), r1, sg1, sg2, sg3, d, use_held, tau, same
+        )
+        k3 = _stage_at(
+            plant_model, P, nom_model, N, C, _plus(x, 0.5 * h, k2), r1, sg1, sg2, sg3, d, use_held, tau, same
+        )
+        k4 = _stage_at(plant_model, P, nom_model, N, C, _plus(x, h, k3), r2, sg1, sg2, sg3, d, use_held, tau, same)
+        x = _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
         bad = False
         for j in range(9):
-            x[j] = x[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
             if not math.isfinite(x[j]):
                 bad = True
         for j in range(3, 6):
@@ -866,6 +855,10 @@ def closed_loop_batch(
     for name, out in (("rec", rec), ("met", met)):
         if out.dtype != np.float64 or not out.flags.c_contiguous:
             raise ValueError(f"{name} must be a C-contiguous float64 array (it is written in place)")
+    # _run_one reads these rows as fixed-size tuples (no bounds check): their widths are checked here.
+    for name, a, width in (("PP", PP, KERNEL_PARAM_SIZE), ("NP", NP, KERNEL_PARAM_SIZE), ("ctrl", ctrl, CTRL_SIZE)):
+        if np.ndim(a) != 2 or np.shape(a)[1] != width:
+            raise ValueError(f"{name} must have shape (N, {width}), got {np.shape(a)}")
     dt, n, record = float(dt), int(n), bool(record)
     ref = as_kernel_array(ref)
     dist = as_kernel_array(dist)
