@@ -3,7 +3,7 @@
 ``python tests/_repro_probe.py OUT.npz`` writes them; ``tests/test_reproducibility.py`` runs
 that in a subprocess with ``NUMBA_CPU_NAME=generic`` and a fresh ``NUMBA_CACHE_DIR`` and
 compares the bits with :func:`probe` run in its own process on the host-compiled kernels.
-Only our own float64 code is exercised: no torch, no BLAS.
+Only our own float64 code is exercised (and OSQP's, plain C): no torch, no BLAS.
 """
 
 from __future__ import annotations
@@ -75,6 +75,19 @@ def probe() -> dict[str, np.ndarray]:
         v2 = evaluate_spec_v2(policy, sample=draw_plants(4, seed=6), disturbance_at="chi")
         for key in ("overshoot", "settling_time", "peak_deflection", "recovery_time", "final_error"):
             out[f"{d.name}_v2_{key}"] = np.asarray(getattr(v2, key), dtype=np.float64)
+    # The GA (its operators' powers), the OSQP MPC (its prediction products) and a sine reference
+    # (its table): the paths that went through numpy's vectorised maths or BLAS before.
+    from arm3dof.control import ConstrainedMPC
+    from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+
+    ga = tune_pid(TunePIDConfig(population=8, generations=3, seed=4))
+    out["ga_gains"] = np.array([ga.gains["kp"], ga.gains["ki"], ga.gains["kd"]])
+    out["ga_history"] = np.array(ga.history_best + ga.history_mean)
+    cmpc = run_experiment(ConstrainedMPC(horizon=10), "step", plant=mismatched, disturbance="both", seconds=0.6, seed=1)
+    out["cmpc_q"] = cmpc.q
+    out["cmpc_tau"] = cmpc.tau
+    sine = arm3dof.simulate_batch([MPCController(7.5, 0.74)], reference="sine", seconds=2.0, record=True)
+    out["sine_q"] = sine.recordings[0].q
     return out
 
 

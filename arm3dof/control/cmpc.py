@@ -57,13 +57,49 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+from numba import njit
 
+from arm3dof.model._kernels import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
 
 __all__ = ["ConstrainedMPC"]
 
 #: default horizon [control periods] (0.25 s at the default 10 ms; see the module docstring)
 DEFAULT_HORIZON = 25
+
+
+# The prediction's matrix products, with sums in index order: numpy's ``@`` goes to BLAS,
+# whose kernels (and so the last bits of every QP) differ from one CPU to another.
+@njit(cache=True)
+def _gram(S):
+    """S^T S."""
+    n, m = S.shape
+    out = np.zeros((m, m))
+    for a in range(m):
+        for b in range(m):
+            acc = 0.0
+            for k in range(n):
+                acc += S[k, a] * S[k, b]
+            out[a, b] = acc
+    return out
+
+
+@njit(cache=True)
+def _transposed_times(S, v):
+    """S^T v."""
+    n, m = S.shape
+    out = np.zeros(m)
+    for a in range(m):
+        acc = 0.0
+        for k in range(n):
+            acc += S[k, a] * v[k]
+        out[a] = acc
+    return out
+
+
+def _times(M: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """M x for 3 x 3 M, each row summed left to right."""
+    return np.array([M[a, 0] * x[0] + M[a, 1] * x[1] + M[a, 2] * x[2] for a in range(3)])
 
 
 def _positive(name: str, value: Any) -> float:
@@ -216,13 +252,16 @@ class ConstrainedMPC:
         self._Sq = np.where(i < k, T * T * (k - i - 0.5), 0.0)
         self._Sv = np.where(i < k, T, 0.0)
         self._kT = k[:, 0] * T
+        # Row sums (the free response to a constant d), exactly rounded: math.fsum.
+        self._Sq_rows = np.array([math.fsum(row) for row in self._Sq.tolist()])
+        self._Sv_rows = np.array([math.fsum(row) for row in self._Sv.tolist()])
         D = np.eye(N) - np.eye(N, k=-1)
         self._hess = []  # one N x N block per joint
         for j in range(3):
             H = 2.0 * (
-                self.position_weight[j] * self._Sq.T @ self._Sq
-                + self.velocity_weight[j] * self._Sv.T @ self._Sv
-                + self.move_weight[j] * D.T @ D
+                self.position_weight[j] * _gram(self._Sq)
+                + self.velocity_weight[j] * _gram(self._Sv)
+                + self.move_weight[j] * _gram(D)
             )
             self._hess.append(H)
         # Variable index of chi_k on joint j: 3 k + j.
@@ -317,13 +356,13 @@ class ConstrainedMPC:
         h = self.model.bias(q, qd)
 
         # Free response (chi = 0) of the prediction, per joint: (N, 3).
-        q_free = q + np.outer(self._kT, qd) + np.outer(self._Sq.sum(axis=1), d)
-        qd_free = qd + np.outer(self._Sv.sum(axis=1), d)
+        q_free = q + np.outer(self._kT, qd) + np.outer(self._Sq_rows, d)
+        qd_free = qd + np.outer(self._Sv_rows, d)
         r_pred = r + np.outer(self._kT, rd)
         lin = np.empty((N, 3))
         for j in range(3):
-            g = self.position_weight[j] * self._Sq.T @ (q_free[:, j] - r_pred[:, j])
-            g += self.velocity_weight[j] * self._Sv.T @ (qd_free[:, j] - rd[j])
+            g = self.position_weight[j] * _transposed_times(self._Sq, q_free[:, j] - r_pred[:, j])
+            g += self.velocity_weight[j] * _transposed_times(self._Sv, qd_free[:, j] - rd[j])
             g[0] -= self.move_weight[j] * self.chi[j]
             lin[:, j] = 2.0 * g
         lo = np.tile(-self.torque_limit - h, N)
@@ -348,11 +387,12 @@ class ConstrainedMPC:
             # Fallback: the previous plan shifted by one period (its last move repeated).
             self.qp_failures += 1
             self._plan = np.vstack([self._plan[1:], self._plan[-1:]])
-        tau_raw = M @ self._plan[0] + h
+        tau_raw = _times(M, self._plan[0]) + h
         tau = np.clip(tau_raw, -self.torque_limit, self.torque_limit)
         self.max_clip = max(self.max_clip, float(np.max(np.abs(tau_raw - tau))))
         # The move actually applied (after the clip), for the observer and the move-size cost.
-        self.chi = np.linalg.solve(M, tau - h)
+        # M's block structure (M01 = M02 = M10 = M20 = 0, both models), solved as the kernels solve it
+        self.chi = np.array(solve_block(M[0, 0], M[1, 1], M[1, 2], M[2, 1], M[2, 2], *(tau - h).tolist()))
         self._prev_qd = qd.copy()
         return tau
 

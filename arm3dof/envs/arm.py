@@ -374,7 +374,10 @@ class Arm3DOFEnv(gym.Env):
         if self._accel is not None:  # disturbance at chi: the torque M_nom(q_k) d over this action's steps
             j0 = int(self._st[E.S_K]) * self.n_sub
             window = slice(j0, min(j0 + self.n_sub, self._accel.shape[0]))
-            self._dist[window] = self._accel[window] @ self.nominal_model.inertia(self._st[0:3]).T
+            acc = self._accel[window]
+            M = self.nominal_model.inertia(self._st[0:3])
+            # M d row by row, in a fixed order (a BLAS product rounds differently on other CPUs)
+            self._dist[window] = acc[:, 0:1] * M[:, 0] + acc[:, 1:2] * M[:, 1] + acc[:, 2:3] * M[:, 2]
         code = E.env_step(self._cfg, self._st, a, self._ref, self._dist, obs, out)
         if code < 0:
             raise self._step_error(code, action)

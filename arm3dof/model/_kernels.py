@@ -28,6 +28,20 @@ is kept for the RK4 stage functions; the model terms are ordinary calls that LLV
 inlines. The float64 operations are the same, in the same order, as a single generic
 kernel's, so the results are too, bit for bit (``arm3dof report --check`` and
 ``tests/test_reproducibility.py`` check it).
+
+Speed
+-----
+Two things decide the speed of the RK4 loop (:func:`_run_one`), both measured by
+``benchmarks/bench_core.py`` and ``benchmarks/bench_tune_pid.py``:
+
+* **No arrays inside the loop.** Parameters, controller vector and state are tuples
+  (``to_fixed_tuple``) and each stage returns a tuple: an array handed to an inlined
+  function is reference counted with atomic instructions at every stage, which cost more
+  than the arithmetic and stalled the pipeline.
+* **No libm calls.** The sines and cosines of q2 and q3 come from :func:`sincos`, fdlibm's
+  polynomials in plain float64 operations: a call to libm's ``sincos`` clobbers every vector
+  register, so the loop spilled its state around each of its eight calls per step. The
+  result is within 1 ulp, as libm's, and the same on every CPU and C library.
 """
 
 from __future__ import annotations
@@ -168,9 +182,9 @@ def thesis_terms(c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
 @njit(cache=True)
 def model_terms(model, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, P):
     """``(m11, m22, m23, m32, m33, h1, h2, h3)`` of either model at one state."""
-    return model_terms_trig(
-        model, math.cos(q2), math.sin(q2), math.cos(q3), math.sin(q3), qd1, qd2, qd3, sg1, sg2, sg3, P
-    )
+    c2, s2 = sincos(q2)
+    c3, s3 = sincos(q3)
+    return model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P)
 
 
 @njit(cache=True)
@@ -198,6 +212,75 @@ def solve_block(m11, m22, m23, m32, m33, r1, r2, r3):
     """Solve M x = r for the block-structured inertia matrix."""
     det = m22 * m33 - m23 * m32
     return r1 / m11, (m33 * r2 - m23 * r3) / det, (m22 * r3 - m32 * r2) / det
+
+
+# sin and cos of a joint angle, compiled into the kernels (no libm call): fdlibm's kernels
+# k_sin.c and k_cos.c (FreeBSD msun) and the medium-size argument reduction of e_rem_pio2.c,
+#   Copyright (C) 1993 by Sun Microsystems, Inc. All rights reserved.
+#   Developed at SunPro, a Sun Microsystems, Inc. business.
+#   Permission to use, copy, modify, and distribute this software is freely granted,
+#   provided that this notice is preserved.
+# A call to libm's sincos clobbers every vector register, so the RK4 loop spilled and reloaded
+# its whole state around each of its eight calls per step; these are plain float64 operations,
+# the same on every CPU and C library. Error below 1 ulp, as libm's, for |x| < 1e5 rad (a
+# runaway angle beyond that falls back to libm).
+_S1, _S2, _S3 = -1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04
+_S4, _S5, _S6 = 2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10
+_C1, _C2, _C3 = 4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05
+_C4, _C5, _C6 = -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11
+_INVPIO2 = 6.36619772367581382433e-01  # 2/pi
+_PIO2_1 = 1.57079632673412561417e00  # first 33 bits of pi/2
+_PIO2_2 = 6.07710050630396597660e-11  # next 33 bits
+_PIO2_2T = 2.02226624879595063154e-21  # pi/2 - (_PIO2_1 + _PIO2_2)
+_PIO4 = 7.85398163397448278999e-01
+_SINCOS_LIBM = 1.0e5  # [rad] beyond this (or not finite): libm
+
+
+@njit(cache=True, inline="always")
+def _ksin(x, y):
+    """sin(x + y) for |x| <= pi/4, y the tail of x (fdlibm __kernel_sin, iy = 1)."""
+    z = x * x
+    v = z * x
+    r = _S2 + z * (_S3 + z * (_S4 + z * (_S5 + z * _S6)))
+    return x - ((z * (0.5 * y - v * r) - y) - v * _S1)
+
+
+@njit(cache=True, inline="always")
+def _kcos(x, y):
+    """cos(x + y) for |x| <= pi/4, y the tail of x (fdlibm __kernel_cos)."""
+    z = x * x
+    w = z * z
+    r = z * (_C1 + z * (_C2 + z * _C3)) + w * w * (_C4 + z * (_C5 + z * _C6))
+    hz = 0.5 * z
+    w = 1.0 - hz
+    return w + (((1.0 - w) - hz) + (z * r - x * y))
+
+
+@njit(cache=True, inline="always")
+def sincos(x):
+    """``(cos(x), sin(x))`` of a float64, in plain float64 operations (see the note above)."""
+    if abs(x) <= _PIO4:
+        return _kcos(x, 0.0), _ksin(x, 0.0)
+    if not abs(x) < _SINCOS_LIBM:
+        return math.cos(x), math.sin(x)
+    # x = n pi/2 + (y0 + y1): Cody-Waite reduction, pi/2 in three parts (fn * _PIO2_1 is exact)
+    fn = math.floor(x * _INVPIO2 + 0.5)
+    t = x - fn * _PIO2_1
+    w = fn * _PIO2_2
+    r = t - w
+    w = fn * _PIO2_2T - ((t - r) - w)
+    y0 = r - w
+    y1 = (r - y0) - w
+    c = _kcos(y0, y1)
+    s = _ksin(y0, y1)
+    n = int(fn) & 3
+    if n == 0:
+        return c, s
+    if n == 1:
+        return -s, c
+    if n == 2:
+        return -c, -s
+    return s, -c
 
 
 @njit(cache=True, inline="always")
@@ -415,6 +498,8 @@ def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3,
 @njit(cache=True, inline="always")
 def _stage_at(plant_model, P, nom_model, N, C, x, r, sg1, sg2, sg3, d, held, tau, same):
     """:func:`_stage` at a state whose sines and cosines are not known yet."""
+    c2, s2 = sincos(x[1])
+    c3, s3 = sincos(x[2])
     return _stage(
         plant_model,
         P,
@@ -422,10 +507,10 @@ def _stage_at(plant_model, P, nom_model, N, C, x, r, sg1, sg2, sg3, d, held, tau
         N,
         C,
         x,
-        math.cos(x[1]),
-        math.sin(x[1]),
-        math.cos(x[2]),
-        math.sin(x[2]),
+        c2,
+        s2,
+        c3,
+        s3,
         r,
         sg1,
         sg2,
@@ -513,10 +598,8 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         j0 = 2 * k
         r0 = _ref_at(ref, j0)
         sg1, sg2, sg3 = sgn(x[3]), sgn(x[4]), sgn(x[5])
-        cq2 = math.cos(x[1])
-        sq2 = math.sin(x[1])
-        cq3 = math.cos(x[2])
-        sq3 = math.sin(x[2])
+        cq2, sq2 = sincos(x[1])
+        cq3, sq3 = sincos(x[2])
         if dist_chi:  # an acceleration added to chi: the torque M_nom(q_k) d_k, held over the step
             d = inertia_times(nom_model, N, cq2, sq2, cq3, sq3, dist[k, 0], dist[k, 1], dist[k, 2])
         else:
@@ -656,7 +739,8 @@ def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec
     for s in range(n_sub):
         k = k0 + s
         if dist_chi:
-            c2, s2, c3, s3 = math.cos(X[i, 1]), math.sin(X[i, 1]), math.cos(X[i, 2]), math.sin(X[i, 2])
+            c2, s2 = sincos(X[i, 1])
+            c3, s3 = sincos(X[i, 2])
             dbuf[0, 0], dbuf[0, 1], dbuf[0, 2] = inertia_times(
                 nom_model, NP, c2, s2, c3, s3, tables[i, k, 0], tables[i, k, 1], tables[i, k, 2]
             )

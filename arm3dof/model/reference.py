@@ -110,7 +110,11 @@ class SineReference(Reference):
         t = np.asarray(t, dtype=np.float64)[:, None]
         w = 2.0 * math.pi * self.frequency
         amp = np.asarray(self.amplitude)
-        return np.asarray(self.offset) + amp * np.sin(w * t), amp * w * np.cos(w * t)
+        # math.sin/math.cos per sample, not numpy's (vectorised differently on AVX-512 CPUs)
+        wt = (w * t).ravel().tolist()
+        sin = np.fromiter(map(math.sin, wt), dtype=np.float64, count=len(wt)).reshape(t.shape)
+        cos = np.fromiter(map(math.cos, wt), dtype=np.float64, count=len(wt)).reshape(t.shape)
+        return np.asarray(self.offset) + amp * sin, amp * w * cos
 
 
 class CallableReference(Reference):

@@ -5,13 +5,26 @@ Simulated binary crossover (Deb and Agrawal 1995) and polynomial mutation (Deb a
 arrays: pygad's own versions loop over genes in Python, about 25 ms per generation, as long
 as simulating the generation. Both keep every gene inside its bounds, like the feasible
 mutation of MATLAB's ``ga``; every draw comes from the ``numpy.random.Generator`` passed in.
+
+Powers go through :func:`_power` (the C library's ``pow``, element by element), not numpy's
+``**``: on AVX-512 CPUs numpy evaluates float64 powers with its own vectorised routine,
+whose last bits differ from ``pow``'s, and the GA's gains then differed between CPUs.
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["polynomial_mutation", "sbx_crossover"]
+
+
+def _power(base: np.ndarray, exponent: float) -> np.ndarray:
+    """``base ** exponent`` element by element with ``math.pow`` (the same bits on every CPU)."""
+    b = np.asarray(base, dtype=np.float64)
+    e = float(exponent)
+    return np.fromiter((math.pow(v, e) for v in b.ravel().tolist()), dtype=np.float64, count=b.size).reshape(b.shape)
 
 
 def sbx_crossover(
@@ -31,11 +44,11 @@ def sbx_crossover(
     same = span < 1e-14
     span_safe = np.where(same, 1.0, span)
     beta = 1.0 + 2.0 * np.minimum(y1 - lower, upper - y2) / span_safe
-    alpha = 2.0 - beta ** -(eta + 1.0)
+    alpha = 2.0 - _power(beta, -(eta + 1.0))
     u = rng.random((n_offspring, n_genes))
     inner = u <= 1.0 / alpha
     # u < 1 and alpha <= 2, so 2 - u alpha > 0
-    beta_q = np.where(inner, u * alpha, 1.0 / (2.0 - u * alpha)) ** (1.0 / (eta + 1.0))
+    beta_q = _power(np.where(inner, u * alpha, 1.0 / (2.0 - u * alpha)), 1.0 / (eta + 1.0))
     side = np.where(rng.random((n_offspring, n_genes)) < 0.5, -1.0, 1.0)
     child = np.clip(0.5 * ((y1 + y2) + side * beta_q * span), lower, upper)
     return np.where(same, p1, child)
@@ -63,8 +76,10 @@ def polynomial_mutation(
     low_side = u <= 0.5
     dist = np.where(low_side, 1.0 - (x - lower) / w, 1.0 - (upper - x) / w)
     e1 = eta + 1.0
-    spread = np.where(low_side, 2.0 * u + (1.0 - 2.0 * u) * dist**e1, 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * dist**e1)
-    change = np.where(low_side, spread ** (1.0 / e1) - 1.0, 1.0 - spread ** (1.0 / e1))
+    dist_e1 = _power(dist, e1)
+    spread = np.where(low_side, 2.0 * u + (1.0 - 2.0 * u) * dist_e1, 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * dist_e1)
+    root = _power(spread, 1.0 / e1)
+    change = np.where(low_side, root - 1.0, 1.0 - root)
     mutated = np.clip(x + change * w, lower, upper)
     out = np.where(mutate, mutated, x)
     return np.where(fixed, lower, out)
