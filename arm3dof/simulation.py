@@ -441,33 +441,38 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
     x = np.concatenate([_vec3("q0", q0), _vec3("qd0", qd0)])
     out = {name: np.full((n + 1, 3), np.nan) for name in _RECORDED}
     controller.reset()
-    tau_cmd = np.zeros(3)
-    tau = np.zeros(3)
     nan3 = np.full(3, np.nan)
-    chi = nan3
     diverged = False
     lim = model.params.torque_limit
-    for k in range(n + 1):
-        r, rd = rtab[2 * k, :3], rtab[2 * k, 3:]
-        if k % n_sub == 0:
-            tau_cmd = np.asarray(controller(k * dt, x[:3].copy(), x[3:].copy(), r.copy(), rd.copy()), dtype=np.float64)
-            if tau_cmd.shape != (3,) or not np.all(np.isfinite(tau_cmd)):
-                raise ValueError(f"controller returned an invalid torque {tau_cmd!r} at t = {k * dt}")
-            tau = np.clip(tau_cmd, -lim, lim)
-            chi = np.asarray(getattr(controller, "chi", nan3), dtype=np.float64)
-            chi = chi if chi.shape == (3,) else nan3
-        out["chi"][k] = chi
-        out["q"][k], out["qd"][k], out["reference"][k] = x[:3], x[3:], r
-        out["disturbance"][k], out["tau_command"][k], out["tau"][k] = dtab[k], tau_cmd, tau
-        if k == n:
-            break
+    # One controller call per period, then the period's n_sub plant steps in one kernel call
+    # (K.run_held_steps: K.step_held step by step, recording q and qd after each step).
+    for k0 in range(0, n + 1, n_sub):
+        r, rd = rtab[2 * k0, :3], rtab[2 * k0, 3:]
+        tau_cmd = np.asarray(controller(k0 * dt, x[:3].copy(), x[3:].copy(), r.copy(), rd.copy()), dtype=np.float64)
+        if tau_cmd.shape != (3,) or not np.all(np.isfinite(tau_cmd)):
+            raise ValueError(f"controller returned an invalid torque {tau_cmd!r} at t = {k0 * dt}")
+        tau = np.clip(tau_cmd, -lim, lim)
+        chi = np.asarray(getattr(controller, "chi", nan3), dtype=np.float64)
+        chi = chi if chi.shape == (3,) else nan3
+        end = min(k0 + n_sub, n + 1)  # rows k0 .. end - 1 are this period's samples
+        out["chi"][k0:end], out["tau_command"][k0:end], out["tau"][k0:end] = chi, tau_cmd, tau
+        out["q"][k0], out["qd"][k0] = x[:3], x[3:]
         with _kernel_errors():
-            K.step_held(int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab[k : k + 1], float(dt), 1)
-        if not np.all(np.isfinite(x)) or np.any(np.abs(x[3:]) > K.DIVERGENCE_RATE):
+            done, bad = K.run_held_steps(
+                int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab, k0, min(n_sub, n - k0),
+                float(dt), out["q"], out["qd"],
+            )  # fmt: skip
+        if bad:  # the state after step k0 + done ran away: that sample and everything after are NaN
             diverged = True
-            for name in _RECORDED:
-                out[name][k + 1 :] = np.nan
+            last = k0 + done
             break
+    else:
+        last = n
+    out["reference"][: last + 1] = rtab[0 : 2 * last + 1 : 2, :3]
+    out["disturbance"][: last + 1] = dtab[: last + 1]
+    if diverged:
+        for name in _RECORDED:
+            out[name][last + 1 :] = np.nan
     result = SimulationResult(times, **out, torque_limit=float(lim), diverged=diverged)
     run_info = getattr(controller, "run_info", None)
     if callable(run_info):  # e.g. ConstrainedMPC's qp_failures, so that the metrics carry them

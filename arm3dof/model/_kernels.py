@@ -712,6 +712,34 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
     met[MET_STEPS] = steps
 
 
+@njit(cache=True)
+def run_held_steps(model, P, x, tau, dist, k0, m, dt, q_out, qd_out):
+    """``m`` steps of :func:`step_held` from step ``k0``, torque ``tau`` held, disturbance ``dist[k]`` in step k.
+
+    ``x`` (q, qd) is updated in place and recorded after each step k into ``q_out[k + 1]``,
+    ``qd_out[k + 1]``. Returns ``(steps, diverged)``: ``m`` and False, or the number of steps
+    done before a step whose state is not finite or whose rate exceeds ``DIVERGENCE_RATE``
+    (that state is not recorded) and True. Used by :func:`arm3dof.simulation.simulate` for
+    controllers evaluated in Python, one call per control period.
+    """
+    for s in range(m):
+        k = k0 + s
+        step_held(model, P, x, tau, dist[k : k + 1], dt, 1)
+        bad = False
+        for j in range(6):
+            if not math.isfinite(x[j]):
+                bad = True
+        for j in range(3, 6):
+            if abs(x[j]) > DIVERGENCE_RATE:
+                bad = True
+        if bad:
+            return s, True
+        for j in range(3):
+            q_out[k + 1, j] = x[j]
+            qd_out[k + 1, j] = x[3 + j]
+    return m, False
+
+
 @njit(cache=True, inline="always")
 def advance_held(i, ids, PP, X, TAU, tables, target, q0, k0, n_sub, dt, acc, rec, dist_chi, nom_model, NP):
     """Plant i over one control period of ``n_sub`` steps with its torque TAU[i] held (sampled control).
