@@ -424,6 +424,20 @@ def step_held(model, P, x, tau, dist, dt, n_sub):
 
 
 @njit(cache=True, inline="always")
+def runaway(x, n):
+    """True when one of the first ``n`` state entries is not finite or a joint rate x[3..5]
+    exceeds ``DIVERGENCE_RATE`` (the run is then stopped and counted as diverged)."""
+    bad = False
+    for j in range(n):
+        if not math.isfinite(x[j]):
+            bad = True
+    for j in range(3, 6):
+        if abs(x[j]) > DIVERGENCE_RATE:
+            bad = True
+    return bad
+
+
+@njit(cache=True, inline="always")
 def _linearizing_torque(C, m11, m22, m23, m32, m33, h1, h2, h3, x, r1, r2, r3, rd1, rd2, rd3):
     """Synthetic control chi and commanded torque from the nominal terms ``M``, ``h`` at state ``x``.
 
@@ -671,14 +685,7 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         )
         k4 = _stage_at(plant_model, P, nom_model, N, C, _plus(x, h, k3), r2, sg1, sg2, sg3, d, use_held, tau, same)
         x = _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
-        bad = False
-        for j in range(9):
-            if not math.isfinite(x[j]):
-                bad = True
-        for j in range(3, 6):
-            if abs(x[j]) > DIVERGENCE_RATE:
-                bad = True
-        if bad:
+        if runaway(x, 9):
             diverged = 1.0
             steps = k + 1
             if record:
@@ -725,14 +732,7 @@ def run_held_steps(model, P, x, tau, dist, k0, m, dt, q_out, qd_out):
     for s in range(m):
         k = k0 + s
         step_held(model, P, x, tau, dist[k : k + 1], dt, 1)
-        bad = False
-        for j in range(6):
-            if not math.isfinite(x[j]):
-                bad = True
-        for j in range(3, 6):
-            if abs(x[j]) > DIVERGENCE_RATE:
-                bad = True
-        if bad:
+        if runaway(x, 6):
             return s, True
         for j in range(3):
             q_out[k + 1, j] = x[j]
