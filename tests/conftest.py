@@ -5,3 +5,9 @@ import pytest
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Run the longest test, the full ``report --check``, first (xdist hands out files in collection order)."""
+    first = [item for item in items if item.nodeid.startswith("tests/test_report_check.py")]
+    items[:] = first + [item for item in items if item not in first]
