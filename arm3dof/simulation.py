@@ -446,6 +446,7 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
     lim = model.params.torque_limit
     # One controller call per period, then the period's n_sub plant steps in one kernel call
     # (K.run_held_steps: K.step_held step by step, recording q and qd after each step).
+    out["q"][0], out["qd"][0] = x[:3], x[3:]  # later rows: the kernel, after each step
     for k0 in range(0, n + 1, n_sub):
         r, rd = rtab[2 * k0, :3], rtab[2 * k0, 3:]
         tau_cmd = np.asarray(controller(k0 * dt, x[:3].copy(), x[3:].copy(), r.copy(), rd.copy()), dtype=np.float64)
@@ -456,7 +457,6 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
         chi = chi if chi.shape == (3,) else nan3
         end = min(k0 + n_sub, n + 1)  # rows k0 .. end - 1 are this period's samples
         out["chi"][k0:end], out["tau_command"][k0:end], out["tau"][k0:end] = chi, tau_cmd, tau
-        out["q"][k0], out["qd"][k0] = x[:3], x[3:]
         with _kernel_errors():
             done, bad = K.run_held_steps(
                 int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab, k0, min(n_sub, n - k0),

@@ -112,7 +112,8 @@ def _command(cfg, x, a1, a2, a3, tau):
         chi2 = a2 * chi_lim
         chi3 = a3 * chi_lim
         # Feedback linearization (eq. 4.2) with the nominal model and the friction sign of
-        # qd now (the plant's first integration step uses the same sign), as control_law.
+        # qd now (the plant's first integration step uses the same sign), as the closed-loop
+        # kernel's _linearizing_torque.
         m11, m22, m23, m32, m33, h1, h2, h3 = K.model_terms(
             int(cfg[C_NOM_MODEL]),
             x[1],

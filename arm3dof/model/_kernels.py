@@ -335,12 +335,6 @@ def plant_accel(model, P, q2, q3, qd1, qd2, qd3, sg1, sg2, sg3, t1, t2, t3):
     return solve_block(m11, m22, m23, m32, m33, t1 - h1, t2 - h2, t3 - h3)
 
 
-@njit(cache=True, inline="always")
-def plant_accel_trig(model, P, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, t1, t2, t3):
-    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P)
-    return solve_block(m11, m22, m23, m32, m33, t1 - h1, t2 - h2, t3 - h3)
-
-
 @njit(cache=True)
 def step_held(model, P, x, tau, dist, dt, n_sub):
     """Advance the plant ``n_sub`` RK4 steps of ``dt`` with torque held (sampled control).
