@@ -73,7 +73,7 @@ def notify_if_compiling(dispatcher, args, what: str) -> None:
         return
     _NOTIFIED.add(what)
     sys.stderr.write(
-        f"arm3dof: compiling the {what} (numba, about 20 s); this happens once, the result is cached for later runs\n"
+        f"arm3dof: compiling the {what} (numba, about 15 s); this happens once, the result is cached for later runs\n"
     )
     sys.stderr.flush()
 

@@ -24,8 +24,11 @@ The batch kernel is built per (plant model, nominal model) pair
 literal ints, so :func:`model_terms_trig` is compiled, branch pruned, for the one model
 each call needs, and a command compiles only the pair it runs. ``inline="always"``
 (numba's own inliner, whose cost grows with the caller's size times the number of sites)
-is kept for the RK4 stage functions; the model terms are ordinary calls that LLVM
-inlines. The float64 operations are the same, in the same order, as a single generic
+is kept for the RK4 stage functions, with one call site of :func:`_stage` (the four stages
+are a loop); the model terms are ordinary calls that LLVM inlines. The parameter vector is
+handed to :func:`model_terms_trig` as a tuple everywhere (:func:`batch_terms` too), so one
+compiled version serves every caller. Cold, tune-pid compiles in about 13 s (2 cores, AMD
+EPYC Zen 2), where four inlined stage copies took 23 s. The float64 operations are the same, in the same order, as a single generic
 kernel's, so the results are too, bit for bit (``arm3dof report --check`` and
 ``tests/test_reproducibility.py`` check it).
 
@@ -118,7 +121,8 @@ def kernel_params(P):
     r1 = P[_R1]
     g = P[_G]
     out = np.empty(KERNEL_PARAM_SIZE)
-    out[:11] = P[:11]
+    for j in range(11):  # a loop, not a slice assignment: that compiles numba's shape-error path (3 s)
+        out[j] = P[j]
     out[_KA0] = m1 * r1**2
     out[_KA1] = m2 * a2**2 / 4.0 + m3 * a2**2
     out[_KA2] = m3 * a3**2 / 4.0
@@ -301,25 +305,47 @@ def clip(x, lim):
     return x
 
 
-@njit(cache=True)
+def _make_batch_terms(model: int):
+    @njit(cache=True)
+    def batch_terms_of(Q, QD, SG, P, M_out, h_out):
+        T = to_fixed_tuple(P, KERNEL_PARAM_SIZE)
+        for i in range(Q.shape[0]):
+            c2, s2 = sincos(Q[i, 1])
+            c3, s3 = sincos(Q[i, 2])
+            m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+                model, c2, s2, c3, s3, QD[i, 0], QD[i, 1], QD[i, 2], SG[i, 0], SG[i, 1], SG[i, 2], T
+            )
+            M_out[i, 0, 0] = m11
+            M_out[i, 0, 1] = 0.0
+            M_out[i, 0, 2] = 0.0
+            M_out[i, 1, 0] = 0.0
+            M_out[i, 1, 1] = m22
+            M_out[i, 1, 2] = m23
+            M_out[i, 2, 0] = 0.0
+            M_out[i, 2, 1] = m32
+            M_out[i, 2, 2] = m33
+            h_out[i, 0] = h1
+            h_out[i, 1] = h2
+            h_out[i, 2] = h3
+
+    return batch_terms_of
+
+
+_BATCH_TERMS = {THESIS: _make_batch_terms(THESIS), RIGID_BODY: _make_batch_terms(RIGID_BODY)}
+
+
 def batch_terms(model, Q, QD, SG, P, M_out, h_out):
-    """Fill ``M_out`` (n, 3, 3) and ``h_out`` (n, 3) for n states (used by the Python API)."""
-    for i in range(Q.shape[0]):
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(
-            model, Q[i, 1], Q[i, 2], QD[i, 0], QD[i, 1], QD[i, 2], SG[i, 0], SG[i, 1], SG[i, 2], P
-        )
-        M_out[i, 0, 0] = m11
-        M_out[i, 0, 1] = 0.0
-        M_out[i, 0, 2] = 0.0
-        M_out[i, 1, 0] = 0.0
-        M_out[i, 1, 1] = m22
-        M_out[i, 1, 2] = m23
-        M_out[i, 2, 0] = 0.0
-        M_out[i, 2, 1] = m32
-        M_out[i, 2, 2] = m33
-        h_out[i, 0] = h1
-        h_out[i, 1] = h2
-        h_out[i, 2] = h3
+    """Fill ``M_out`` (n, 3, 3) and ``h_out`` (n, 3) for n states (used by the Python API).
+
+    One compiled function per model, whose id is a closure constant as in
+    :func:`closed_loop_kernel`: it reuses the simulation kernels' compiled
+    :func:`model_terms_trig` (same literal model id, ``P`` as a tuple) instead of
+    compiling a generic one (2 s more on tune-pid's first run).
+    """
+    if np.shape(P) != (KERNEL_PARAM_SIZE,):
+        raise ValueError(f"P must have shape ({KERNEL_PARAM_SIZE},), got {np.shape(P)}")
+    # as_kernel_array: one signature whether or not an input is a read-only view
+    _BATCH_TERMS[int(model)](as_kernel_array(Q), as_kernel_array(QD), as_kernel_array(SG), P, M_out, h_out)
 
 
 @njit(cache=True, inline="always")
@@ -547,18 +573,18 @@ def _plus(x, a, k):
 
 
 @njit(cache=True, inline="always")
-def _rk4_sum(x, w, k1, k2, k3, k4):
-    """x + w (k1 + 2 k2 + 2 k3 + k4) for 9-tuples."""
+def _acc(a, w, k):
+    """a + w k for 9-tuples (the RK4 sum k1 + 2 k2 + 2 k3 + k4, accumulated in this order)."""
     return (
-        x[0] + w * (k1[0] + 2.0 * k2[0] + 2.0 * k3[0] + k4[0]),
-        x[1] + w * (k1[1] + 2.0 * k2[1] + 2.0 * k3[1] + k4[1]),
-        x[2] + w * (k1[2] + 2.0 * k2[2] + 2.0 * k3[2] + k4[2]),
-        x[3] + w * (k1[3] + 2.0 * k2[3] + 2.0 * k3[3] + k4[3]),
-        x[4] + w * (k1[4] + 2.0 * k2[4] + 2.0 * k3[4] + k4[4]),
-        x[5] + w * (k1[5] + 2.0 * k2[5] + 2.0 * k3[5] + k4[5]),
-        x[6] + w * (k1[6] + 2.0 * k2[6] + 2.0 * k3[6] + k4[6]),
-        x[7] + w * (k1[7] + 2.0 * k2[7] + 2.0 * k3[7] + k4[7]),
-        x[8] + w * (k1[8] + 2.0 * k2[8] + 2.0 * k3[8] + k4[8]),
+        a[0] + w * k[0],
+        a[1] + w * k[1],
+        a[2] + w * k[2],
+        a[3] + w * k[3],
+        a[4] + w * k[4],
+        a[5] + w * k[5],
+        a[6] + w * k[6],
+        a[7] + w * k[7],
+        a[8] + w * k[8],
     )
 
 
@@ -667,18 +693,30 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             break
         # RK4 over (q, qd, z); sign of qd and the disturbance held over the step. Stage 1
         # sees exactly the state and reference the controller was just evaluated at, so
-        # its (saturated) torque is reused rather than computed again.
-        r1 = _ref_at(ref, j0 + 1)
-        r2 = _ref_at(ref, j0 + 2)
-        k1 = _stage(plant_model, P, nom_model, N, C, x, cq2, sq2, cq3, sq3, r0, sg1, sg2, sg3, d, True, tau, same)
-        k2 = _stage_at(
-            plant_model, P, nom_model, N, C, _plus(x, 0.5 * h, k1), r1, sg1, sg2, sg3, d, use_held, tau, same
-        )
-        k3 = _stage_at(
-            plant_model, P, nom_model, N, C, _plus(x, 0.5 * h, k2), r1, sg1, sg2, sg3, d, use_held, tau, same
-        )
-        k4 = _stage_at(plant_model, P, nom_model, N, C, _plus(x, h, k3), r2, sg1, sg2, sg3, d, use_held, tau, same)
-        x = _rk4_sum(x, h / 6.0, k1, k2, k3, k4)
+        # its (saturated) torque is reused rather than computed again. The four stages are a
+        # loop with one call site of _stage: numba's inliner copies a function into every
+        # site, and four copies of it took half of this kernel's compile time (LLVM unrolls
+        # the loop again). k1 + 2 k2 + 2 k3 + k4 is accumulated left to right, as written.
+        kk = x
+        acc = x
+        for s in range(4):
+            if s == 0:
+                xs = x
+                c2_, s2_, c3_, s3_ = cq2, sq2, cq3, sq3
+                rs = r0
+                held = True
+            else:
+                xs = _plus(x, h if s == 3 else 0.5 * h, kk)
+                c2_, s2_ = sincos(xs[1])
+                c3_, s3_ = sincos(xs[2])
+                rs = _ref_at(ref, j0 + (s + 1) // 2)
+                held = use_held
+            kk = _stage(plant_model, P, nom_model, N, C, xs, c2_, s2_, c3_, s3_, rs, sg1, sg2, sg3, d, held, tau, same)
+            if s == 0:
+                acc = kk
+            else:
+                acc = _acc(acc, 1.0 if s == 3 else 2.0, kk)
+        x = _plus(x, h / 6.0, acc)
         if runaway(x, 9):
             diverged = 1.0
             steps = k + 1
