@@ -18,7 +18,6 @@ from arm3dof.control.base import (
     make_controller,
     pid_from_design,
 )
-from arm3dof.control.cmpc import ConstrainedMPC
 from arm3dof.control.laws import (
     THESIS_PID_GAINS,
     XI_MIN,
@@ -54,3 +53,13 @@ __all__ = [
     "mpc_parameters_from_horizon",
     "pid_from_design",
 ]
+
+
+def __getattr__(name: str):
+    # ConstrainedMPC on first use: its module imports scipy.sparse and osqp (0.2 s), which
+    # nothing else that imports arm3dof (the environment, tune-pid's GA) needs.
+    if name == "ConstrainedMPC":
+        from arm3dof.control.cmpc import ConstrainedMPC
+
+        return ConstrainedMPC
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
