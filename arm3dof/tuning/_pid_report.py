@@ -109,13 +109,16 @@ def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[s
     )
     tuned, thesis = runs["tuned"], runs["thesis"]
     t_end = min(float(tuned.t[-1]), STEP_WINDOW) if result.config.reference == "step" else float(tuned.t[-1])
+    # Only the samples shown are drawn (the step window is 2 s of 5): Agg's time grows with the points.
+    a = np.searchsorted(tuned.t, t_end, side="right")
+    b = np.searchsorted(thesis.t, t_end, side="right")
     for name, attr, ylabel, with_ref in panels:
         fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
         for j, ax in enumerate(axes):
-            ax.plot(tuned.t, getattr(tuned, attr)[:, j], "-", lw=1.3, label="tuned (tune-pid)")
-            ax.plot(thesis.t, getattr(thesis, attr)[:, j], "--", lw=1.1, label="thesis Table 5.1 gains")
+            ax.plot(tuned.t[:a], getattr(tuned, attr)[:a, j], "-", lw=1.3, label="tuned (tune-pid)")
+            ax.plot(thesis.t[:b], getattr(thesis, attr)[:b, j], "--", lw=1.1, label="thesis Table 5.1 gains")
             if with_ref:
-                ax.plot(tuned.t, tuned.reference[:, j], ":", color="0.4", lw=1.0, label="reference")
+                ax.plot(tuned.t[:a], tuned.reference[:a, j], ":", color="0.4", lw=1.0, label="reference")
             if attr == "tau":
                 for s in (-1, 1):
                     ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--")
