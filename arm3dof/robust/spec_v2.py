@@ -152,10 +152,15 @@ def _run_policy(policy: dict, plants, tables, q0, seconds, disturbance_at) -> _R
     return _Recorded(rec[:, :, :3].copy(), cmd.copy(), np.clip(cmd, -lim, lim), acc[:, ACC_DIVERGED] != 0)
 
 
+def _any_joint(b: np.ndarray) -> np.ndarray:
+    """``b.any(axis=2)`` for (m, n, 3): numpy's reduction over a last axis of 3 is slow (0.7 s per 1000 plants)."""
+    return b[..., 0] | b[..., 1] | b[..., 2]
+
+
 def _limit_shares(r: _Recorded, limits: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     lim = limits[:, None, None]
-    over = np.any(np.abs(r.tau_command) > lim, axis=2)
-    at = np.any(np.abs(r.tau) >= lim * (1 - AT_LIMIT_RTOL), axis=2)
+    over = _any_joint(np.abs(r.tau_command) > lim)
+    at = _any_joint(np.abs(r.tau) >= lim * (1 - AT_LIMIT_RTOL))
     n = r.q.shape[1]
     return np.count_nonzero(over, axis=1) / n, np.count_nonzero(at, axis=1) / n
 
