@@ -28,9 +28,9 @@ is kept for the RK4 stage functions, with one call site of :func:`_stage` (the f
 are a loop); the model terms are ordinary calls that LLVM inlines. The parameter vector is
 handed to :func:`model_terms_trig` as a tuple everywhere (:func:`batch_terms` too), so one
 compiled version serves every caller. Cold, tune-pid compiles in about 13 s (2 cores, AMD
-EPYC Zen 2), where four inlined stage copies took 23 s. The float64 operations are the same, in the same order, as a single generic
-kernel's, so the results are too, bit for bit (``arm3dof report --check`` and
-``tests/test_reproducibility.py`` check it).
+EPYC Zen 2), where four inlined stage copies took 23 s. The float64 operations are the
+same, in the same order, as a single generic kernel's, so the results are too, bit for
+bit (``arm3dof report --check`` and ``tests/test_reproducibility.py`` check it).
 
 Speed
 -----
@@ -526,33 +526,6 @@ def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3,
         _zdot(x[6], r[0] - x[0], zmax),
         _zdot(x[7], r[1] - x[1], zmax),
         _zdot(x[8], r[2] - x[2], zmax),
-    )
-
-
-@njit(cache=True, inline="always")
-def _stage_at(plant_model, P, nom_model, N, C, x, r, sg1, sg2, sg3, d, held, tau, same):
-    """:func:`_stage` at a state whose sines and cosines are not known yet."""
-    c2, s2 = sincos(x[1])
-    c3, s3 = sincos(x[2])
-    return _stage(
-        plant_model,
-        P,
-        nom_model,
-        N,
-        C,
-        x,
-        c2,
-        s2,
-        c3,
-        s3,
-        r,
-        sg1,
-        sg2,
-        sg3,
-        d,
-        held,
-        tau,
-        same,
     )
 
 
