@@ -531,7 +531,8 @@ def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3,
 
 @njit(cache=True, inline="always")
 def _plus(x, a, k):
-    """x + a k for 9-tuples (the RK4 stage states, x + (a) k in this order of operations)."""
+    """x + a k for 9-tuples: the RK4 stage states, x + (a) k in this order of operations, and the
+    sum k1 + 2 k2 + 2 k3 + k4, accumulated left to right."""
     return (
         x[0] + a * k[0],
         x[1] + a * k[1],
@@ -542,22 +543,6 @@ def _plus(x, a, k):
         x[6] + a * k[6],
         x[7] + a * k[7],
         x[8] + a * k[8],
-    )
-
-
-@njit(cache=True, inline="always")
-def _acc(a, w, k):
-    """a + w k for 9-tuples (the RK4 sum k1 + 2 k2 + 2 k3 + k4, accumulated in this order)."""
-    return (
-        a[0] + w * k[0],
-        a[1] + w * k[1],
-        a[2] + w * k[2],
-        a[3] + w * k[3],
-        a[4] + w * k[4],
-        a[5] + w * k[5],
-        a[6] + w * k[6],
-        a[7] + w * k[7],
-        a[8] + w * k[8],
     )
 
 
@@ -688,7 +673,7 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             if s == 0:
                 acc = kk
             else:
-                acc = _acc(acc, 1.0 if s == 3 else 2.0, kk)
+                acc = _plus(acc, 1.0 if s == 3 else 2.0, kk)
         x = _plus(x, h / 6.0, acc)
         if runaway(x, 9):
             diverged = 1.0
