@@ -121,7 +121,8 @@ def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[s
                 ax.plot(tuned.t[:a], tuned.reference[:a, j], ":", color="0.4", lw=1.0, label="reference")
             if attr == "tau":
                 for s in (-1, 1):
-                    ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--")
+                    lab = f"+-{tuned.torque_limit:g} N m limit" if s == 1 else None
+                    ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--", label=lab)
             ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
             ax.grid(True, alpha=0.3)
         axes[0].legend(loc="best", fontsize="small")
