@@ -653,8 +653,9 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
         # sees exactly the state and reference the controller was just evaluated at, so
         # its (saturated) torque is reused rather than computed again. The four stages are a
         # loop with one call site of _stage: numba's inliner copies a function into every
-        # site, and four copies of it took half of this kernel's compile time (LLVM unrolls
-        # the loop again). k1 + 2 k2 + 2 k3 + k4 is accumulated left to right, as written.
+        # site, and four copies of it took half of this kernel's compile time (the loop runs
+        # no slower: benchmarks/bench_kernel_loop.py). k1 + 2 k2 + 2 k3 + k4 is accumulated
+        # left to right, as written.
         kk = x
         acc = x
         for s in range(4):
