@@ -484,7 +484,7 @@ def _zdot(z, e, zmax):
 
 
 @njit(cache=True, inline="always")
-def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3, d, held, tau, same):
+def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3, d, held, tau, same, pre, first):
     """State derivative of x = (q, qd, z) at one RK4 stage (a 9-tuple, as ``x``).
 
     ``P``, ``N``, ``C`` (plant and nominal parameters, controller vector) are tuples and the
@@ -495,12 +495,17 @@ def _stage(plant_model, P, nom_model, N, C, x, c2, s2, c3, s3, r, sg1, sg2, sg3,
     and the first stage, which sees exactly that state). ``same`` (plant and nominal model
     identical: same id, same parameter vector): the plant's M and h are the very numbers the
     feedback linearization just computed, so they are reused (bit-identical, half the work).
+    ``first``: the first stage, whose state is the step's own; ``pre`` holds the nominal terms the
+    controller was just evaluated with at that state, and with ``same`` they are the plant's too.
     """
     if held:
         t1, t2, t3 = tau
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-            plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, P
-        )
+        if same and first:
+            m11, m22, m23, m32, m33, h1, h2, h3 = pre
+        else:
+            m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
+                plant_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, P
+            )
     else:
         m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
             nom_model, c2, s2, c3, s3, x[3], x[4], x[5], sg1, sg2, sg3, N
@@ -596,9 +601,8 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
             d = inertia_times(nom_model, N, cq2, sq2, cq3, sq3, dist[k, 0], dist[k, 1], dist[k, 2])
         else:
             d = (dist[k, 0], dist[k, 1], dist[k, 2])
-        m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
-            nom_model, cq2, sq2, cq3, sq3, x[3], x[4], x[5], sg1, sg2, sg3, N
-        )
+        pre = model_terms_trig(nom_model, cq2, sq2, cq3, sq3, x[3], x[4], x[5], sg1, sg2, sg3, N)
+        m11, m22, m23, m32, m33, h1, h2, h3 = pre
         chi1, chi2, chi3, c1, c2, c3 = _linearizing_torque(
             C, m11, m22, m23, m32, m33, h1, h2, h3, x, r0[0], r0[1], r0[2], r0[3], r0[4], r0[5]
         )
@@ -670,7 +674,9 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
                 c3_, s3_ = sincos(xs[2])
                 rs = _ref_at(ref, j0 + (s + 1) // 2)
                 held = use_held
-            kk = _stage(plant_model, P, nom_model, N, C, xs, c2_, s2_, c3_, s3_, rs, sg1, sg2, sg3, d, held, tau, same)
+            kk = _stage(
+                plant_model, P, nom_model, N, C, xs, c2_, s2_, c3_, s3_, rs, sg1, sg2, sg3, d, held, tau, same, pre, s == 0
+            )
             if s == 0:
                 acc = kk
             else:
