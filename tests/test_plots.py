@@ -103,3 +103,33 @@ def test_fitness_figure_has_no_thesis_line_where_0_5607_is_not_comparable(kwargs
     (ax,) = fig.axes
     assert ax.get_legend_handles_labels()[1] == ["best", "mean"]
     plt.close(fig)
+
+
+def _inside(fig) -> bool:
+    """Every artist's drawn extent (tick labels, axis labels, legend, title) lies inside the figure."""
+    renderer = fig.canvas.get_renderer()
+    box = fig.get_tightbbox(renderer).transformed(fig.dpi_scale_trans)  # inches -> display
+    frame = fig.bbox
+    return frame.x0 - 0.5 <= box.x0 and box.x1 <= frame.x1 + 0.5 and frame.y0 - 0.5 <= box.y0 and box.y1 <= frame.y1 + 0.5
+
+
+@pytest.mark.parametrize(
+    ("config", "kp"),
+    [
+        (TunePIDConfig(), 60.0),  # the default experiment: labels of three to four characters
+        (TunePIDConfig(kp_bounds=(0.0, 2000.0)), 2000.0),  # chi(0) near -3e3: labels such as -2000
+        (TunePIDConfig(reference="ramp"), 60.0),  # the whole 10 s run
+    ],
+)
+def test_tune_pid_figures_fixed_margins_hold_every_label(config, kp):
+    import matplotlib.pyplot as plt
+
+    from arm3dof.tuning._pid_report import _PANELS, _response_figure, response_runs
+
+    gains = {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3}
+    runs = response_runs(config, gains)
+    figures = [_fitness_figure(_result(config, np.geomspace(30.0, 1e-3, 20)))]
+    figures += [_response_figure(SimpleNamespace(config=config), runs, name) for name in _PANELS]
+    for fig in figures:
+        assert _inside(fig), fig.axes[0].get_ylabel()
+        plt.close(fig)

@@ -53,6 +53,14 @@ def response_runs(
     }
 
 
+def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
+    """Margins in inches, set once: ``tight_layout`` measured every label twice and took a third
+    of the report's drawing time. They hold tick labels of up to six characters beside a two-line
+    axis label (``tests/test_plots.py`` checks that nothing leaves the figure)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
+
+
 def _png(fig) -> bytes:
     import matplotlib.pyplot as plt
 
@@ -91,46 +99,55 @@ def _fitness_figure(result: TunePIDResult):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize="small")
     ax.set_title(f"pygad, population {cfg.population}, seed {cfg.seed}", fontsize="small")
-    fig.tight_layout()
+    _fixed_layout(fig, left=0.95, right=0.15, bottom=0.55, top=0.3)
     return fig
 
 
+#: response figure -> (SimulationResult attribute, y label, with the reference)
+_PANELS = {
+    "joints.png": ("q", "joint angle [rad]", True),
+    "torques.png": ("tau", "applied torque [N m]", False),
+    "chi.png": ("chi", "chi [rad/s^2]", False),
+}
+
+
 def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
+    images: dict[str, bytes] = {"fitness.png": _png(_fitness_figure(result))}
+    for name in _PANELS:
+        images[name] = _png(_response_figure(result, runs, name))
+    return images
+
+
+def _response_figure(result: TunePIDResult, runs: dict[str, SimulationResult], name: str):
+    """One of :data:`_PANELS`: the tuned and the Table 5.1 runs, a joint per axes."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    images: dict[str, bytes] = {"fitness.png": _png(_fitness_figure(result))}
-    panels = (
-        ("joints.png", "q", "joint angle [rad]", True),
-        ("torques.png", "tau", "applied torque [N m]", False),
-        ("chi.png", "chi", "chi [rad/s^2]", False),
-    )
+    attr, ylabel, with_ref = _PANELS[name]
     tuned, thesis = runs["tuned"], runs["thesis"]
     t_end = min(float(tuned.t[-1]), STEP_WINDOW) if result.config.reference == "step" else float(tuned.t[-1])
     # Only the samples shown are drawn (the step window is 2 s of 5): Agg's time grows with the points.
     a = np.searchsorted(tuned.t, t_end, side="right")
     b = np.searchsorted(thesis.t, t_end, side="right")
-    for name, attr, ylabel, with_ref in panels:
-        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
-        for j, ax in enumerate(axes):
-            ax.plot(tuned.t[:a], getattr(tuned, attr)[:a, j], "-", lw=1.3, label="tuned (tune-pid)")
-            ax.plot(thesis.t[:b], getattr(thesis, attr)[:b, j], "--", lw=1.1, label="thesis Table 5.1 gains")
-            if with_ref:
-                ax.plot(tuned.t[:a], tuned.reference[:a, j], ":", color="0.4", lw=1.0, label="reference")
-            if attr == "tau":
-                for s in (-1, 1):
-                    lab = f"+-{tuned.torque_limit:g} N m limit" if s == 1 else None
-                    ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--", label=lab)
-            ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
-            ax.grid(True, alpha=0.3)
-        axes[0].legend(loc="best", fontsize="small")
-        axes[-1].set_xlabel("t [s]")
-        axes[-1].set_xlim(0.0, t_end)
-        fig.tight_layout()
-        images[name] = _png(fig)
-    return images
+    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+    for j, ax in enumerate(axes):
+        ax.plot(tuned.t[:a], getattr(tuned, attr)[:a, j], "-", lw=1.3, label="tuned (tune-pid)")
+        ax.plot(thesis.t[:b], getattr(thesis, attr)[:b, j], "--", lw=1.1, label="thesis Table 5.1 gains")
+        if with_ref:
+            ax.plot(tuned.t[:a], tuned.reference[:a, j], ":", color="0.4", lw=1.0, label="reference")
+        if attr == "tau":
+            for s in (-1, 1):
+                lab = f"+-{tuned.torque_limit:g} N m limit" if s == 1 else None
+                ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--", label=lab)
+        ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlim(0.0, t_end)
+    _fixed_layout(fig, left=1.05, right=0.3, bottom=0.55, top=0.15)
+    return fig
 
 
 def _gains_table(result: TunePIDResult) -> str:
