@@ -110,7 +110,9 @@ def _inside(fig) -> bool:
     renderer = fig.canvas.get_renderer()
     box = fig.get_tightbbox(renderer).transformed(fig.dpi_scale_trans)  # inches -> display
     frame = fig.bbox
-    return frame.x0 - 0.5 <= box.x0 and box.x1 <= frame.x1 + 0.5 and frame.y0 - 0.5 <= box.y0 and box.y1 <= frame.y1 + 0.5
+    return (
+        frame.x0 - 0.5 <= box.x0 and box.x1 <= frame.x1 + 0.5 and frame.y0 - 0.5 <= box.y0 and box.y1 <= frame.y1 + 0.5
+    )
 
 
 @pytest.mark.parametrize(

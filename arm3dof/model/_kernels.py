@@ -675,8 +675,9 @@ def _run_one(plant_model, PP, nom_model, NP, ctrl, ref, dist, q0, qd0, dt, n, re
                 rs = _ref_at(ref, j0 + (s + 1) // 2)
                 held = use_held
             kk = _stage(
-                plant_model, P, nom_model, N, C, xs, c2_, s2_, c3_, s3_, rs, sg1, sg2, sg3, d, held, tau, same, pre, s == 0
-            )
+                plant_model, P, nom_model, N, C, xs, c2_, s2_, c3_, s3_, rs, sg1, sg2, sg3, d, held, tau, same, pre,
+                s == 0,
+            )  # fmt: skip
             if s == 0:
                 acc = kk
             else:
