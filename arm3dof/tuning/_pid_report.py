@@ -54,9 +54,9 @@ def response_runs(
 
 
 def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
-    """Margins in inches, set once: ``tight_layout`` measured every label twice and took a third
-    of the report's drawing time. They hold tick labels of up to six characters beside a two-line
-    axis label (``tests/test_plots.py`` checks that nothing leaves the figure)."""
+    """Margins in inches, set once: ``tight_layout`` measured every label twice, a fifth of the
+    figures' drawing time. They hold tick labels of five characters (such as -1500) beside a
+    two-line axis label (``tests/test_plots.py`` checks that nothing leaves the figure)."""
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
 
