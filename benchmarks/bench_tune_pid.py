@@ -5,8 +5,9 @@
 Prints, measured in this process (the machine may be shared, so run it on a quiet one):
 
 * the kernel load from numba's on-disk cache (done once per process, before the GA);
-* the default GA (population 40, 50 generations, 5 s at 1 ms: 40 + 50 x 38 closed-loop
-  simulations, the elite's fitness reused) driven by :func:`arm3dof.simulate_batch`, one
+* the default GA (population 40, 50 generations, 5 s at 1 ms: 1910 closed-loop simulations,
+  at most 40 + 50 x 38, as pygad reuses the fitness of the elites and of offspring it has
+  already seen) driven by :func:`arm3dof.simulate_batch`, one
   batch per generation, best of ``--repeats`` runs, split into simulation and pygad time;
 * what the kernel alone allows: one generation's batch (38 runs) on one thread, and the GA's
   simulations at that rate spread perfectly over the threads (the GA cannot go below it

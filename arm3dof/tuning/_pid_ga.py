@@ -4,8 +4,9 @@ The thesis ran MATLAB ``ga`` over Simulink: nine genes ``x = (Kp1, Kp2, Kp3, Ki1
 Kd1, Kd2, Kd3)``, population 40, 50 generations, bounds Kp in [0, 60], Ki in [0, 3],
 Kd in [0, 15], fitness the IAE of the step response (eq. 4.31). Here each generation's
 population is one call of :func:`arm3dof.simulate_batch` (pygad's ``fitness_batch_size``),
-so the default run (40 + 50 x 38 closed-loop simulations of 5 s) takes seconds, where
-pygad's own work is about 2 ms per generation.
+so the default run (1910 closed-loop simulations of 5 s: at most 40 + 50 x 38, as pygad
+simulates neither the two elites again nor an offspring it already has a fitness for)
+takes seconds, where pygad's own work is about 2 ms per generation.
 
 The pieces: the settings in :mod:`arm3dof.tuning._pid_config`, the cost (objective,
 penalties, divergence) in :mod:`arm3dof.tuning._pid_objective`, the crossover and mutation
