@@ -974,6 +974,9 @@ def closed_loop_batch(
     dist = as_kernel_array(dist)
     for pair in sorted(set(zip(plant_model.tolist(), nom_model.tolist()))):
         sel = np.flatnonzero((plant_model == pair[0]) & (nom_model == pair[1]))
+        sel = _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, dt, n, record, rec, met)
+        if sel.size == 0:
+            continue
         whole = sel.size == plant_model.size
 
         def part(a, dtype=np.float64, sel=sel, whole=whole):
@@ -1003,3 +1006,54 @@ def closed_loop_batch(
         if not whole:
             rec[sel] = rec_g
             met[sel] = met_g
+
+
+def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, dt, n, record, rec, met) -> np.ndarray:
+    """Run the runs ``sel`` of one model pair that the lane kernels take; return the others.
+
+    :mod:`arm3dof.model._lanes` advances :data:`~arm3dof.model._lanes.LANES` runs at a time in
+    vector instructions, with the same float64 operations per run as :func:`_run_one` (the same
+    metrics and recordings, bit for bit). It takes continuous control with the disturbance as a torque; the
+    runs it leaves (sampled control, the disturbance at chi, and the rare chunk that reaches an
+    angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go to :func:`_run_one`.
+    """
+    from arm3dof.model import _lanes  # imports this module
+
+    PPs, NPs, C = np.asarray(PP)[sel], np.asarray(NP)[sel], np.asarray(ctrl)[sel]
+    takes = (C[:, CTRL_SAMPLED] == 0.0) & (C[:, CTRL_DIST_CHI] == 0.0)
+    same = np.all(PPs == NPs, axis=1) & (pair[0] == pair[1])
+    rest = [sel[~takes]]
+    for flag in (True, False):
+        grp = np.flatnonzero(takes & (same == flag))
+        if grp.size == 0:
+            continue
+        rows = sel[grp]
+        out = np.empty((rows.size, met.shape[1]))
+        rec_g = np.empty((rows.size,) + rec.shape[1:]) if record else rec[:0]
+        done = np.zeros(-(-rows.size // _lanes.LANES), dtype=np.bool_)
+        args = (
+            as_kernel_array(PPs[grp]),
+            as_kernel_array(NPs[grp]),
+            as_kernel_array(C[grp]),
+            ref,
+            as_kernel_array(np.asarray(ref_idx)[rows], np.int64),
+            dist,
+            as_kernel_array(np.asarray(dist_idx)[rows], np.int64),
+            as_kernel_array(np.asarray(q0)[rows]),
+            as_kernel_array(np.asarray(qd0)[rows]),
+            dt,
+            n,
+            record,
+            rec_g,
+            out,
+            done,
+        )
+        kernel = _lanes.lane_kernel(pair[0], pair[1], flag)
+        notify_if_compiling(kernel, args, "closed-loop simulation kernel")
+        kernel(*args)
+        ran = done[np.arange(rows.size) // _lanes.LANES]
+        met[rows[ran]] = out[ran]
+        if record:
+            rec[rows[ran]] = rec_g[ran]
+        rest.append(rows[~ran])
+    return np.sort(np.concatenate(rest))
