@@ -122,7 +122,9 @@ def test_references_disturbances_and_mismatched_plants_are_identical(monkeypatch
     ):
         got = simulate_batch(ctrls, seconds=6.0, **kw)
         _assert_same(got, _scalar(monkeypatch, simulate_batch, ctrls, seconds=6.0, **kw))
-    assert all(rest == 0 for _, rest in lanes_spy)
+    # one call per model pair: the thesis pairs on lanes, the two rigid-body plants (nominal: their
+    # own model) of the last two batches on _run_one
+    assert lanes_spy == [(7, 0), (7, 0), (5, 0), (2, 2), (5, 0), (2, 2)]
 
 
 def test_single_recorded_simulation_is_identical(monkeypatch, lanes_spy):

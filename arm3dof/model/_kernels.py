@@ -27,15 +27,21 @@ each call needs, and a command compiles only the pair it runs. ``inline="always"
 is kept for the RK4 stage functions, with one call site of :func:`_stage` (the four stages
 are a loop); the model terms are ordinary calls that LLVM inlines. The parameter vector is
 handed to :func:`model_terms_trig` as a tuple everywhere (:func:`batch_terms` too), so one
-compiled version serves every caller. Cold, tune-pid compiles in about 13 s (2 cores, AMD
-EPYC Zen 2), where four inlined stage copies took 23 s. The float64 operations are the
-same, in the same order, as a single generic kernel's, so the results are too, bit for
-bit (``arm3dof report --check`` and ``tests/test_reproducibility.py`` check it).
+compiled version serves every caller. The float64 operations are the same, in the same
+order, as a single generic kernel's, so the results are too, bit for bit
+(``arm3dof report --check`` and ``tests/test_reproducibility.py`` check it).
+
+The thesis model's continuous-control runs with the disturbance as a torque (everything but
+sampled control and the disturbance at chi) go to the lane kernels of :mod:`arm3dof.model._lanes`
+(:func:`_run_lanes`): four runs side by side in vector instructions, the same operations per
+run, so the same bits, in half the time. tune-pid then compiles only those: about 12 s cold
+(2 cores, AMD EPYC Zen 2; ``benchmarks/bench_compile.py``).
 
 Speed
 -----
-Two things decide the speed of the RK4 loop (:func:`_run_one`), both measured by
-``benchmarks/bench_core.py`` and ``benchmarks/bench_tune_pid.py``:
+Three things decide the speed of the RK4 loop (:func:`_run_one`; the lanes follow the first two),
+measured by ``benchmarks/bench_core.py``, ``benchmarks/bench_lanes.py`` and
+``benchmarks/bench_tune_pid.py``:
 
 * **No arrays inside the loop.** Parameters, controller vector and state are tuples
   (``to_fixed_tuple``) and each stage returns a tuple: an array handed to an inlined
@@ -45,6 +51,8 @@ Two things decide the speed of the RK4 loop (:func:`_run_one`), both measured by
   polynomials in plain float64 operations: a call to libm's ``sincos`` clobbers every vector
   register, so the loop spilled its state around each of its eight calls per step. The
   result is within 1 ulp, as libm's, and the same on every CPU and C library.
+* **Lanes.** One run's stages are a chain of dependent scalar operations; four runs in one
+  vector loop do four times the work per instruction (:mod:`arm3dof.model._lanes`).
 """
 
 from __future__ import annotations
@@ -958,7 +966,8 @@ def closed_loop_batch(
     ``rec[i]`` (7, n + 1, 3) receives q, qd, r, tau_d, chi, commanded torque and applied
     torque at t_k = k dt when ``record``; ``met[i]`` (``MET_SIZE``) receives the running
     metrics. Each simulation is independent of the others and of the thread it runs on,
-    so the result is the same bit for bit whatever the batch composition.
+    so the result is the same bit for bit whatever the batch composition. The runs the lane
+    kernels take (:func:`_run_lanes`) are advanced four at a time, with the same bits.
     """
     plant_model = np.asarray(plant_model, dtype=np.int64)
     nom_model = np.asarray(nom_model, dtype=np.int64)
@@ -1013,12 +1022,16 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
 
     :mod:`arm3dof.model._lanes` advances :data:`~arm3dof.model._lanes.LANES` runs at a time in
     vector instructions, with the same float64 operations per run as :func:`_run_one` (the same
-    metrics and recordings, bit for bit). It takes continuous control with the disturbance as a torque; the
+    metrics and recordings, bit for bit). It takes the thesis model's runs (plant and nominal; the
+    rigid-body terms do not vectorize, and their lanes ran slower than _run_one) with continuous
+    control and the disturbance as a torque; the
     runs it leaves (sampled control, the disturbance at chi, and the rare chunk that reaches an
     angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go to :func:`_run_one`.
     """
     from arm3dof.model import _lanes  # imports this module
 
+    if pair != (THESIS, THESIS):  # the rigid-body terms do not vectorize: 0.79x (benchmarks/bench_lanes.py)
+        return sel
     PPs, NPs, C = np.asarray(PP)[sel], np.asarray(NP)[sel], np.asarray(ctrl)[sel]
     takes = (C[:, CTRL_SAMPLED] == 0.0) & (C[:, CTRL_DIST_CHI] == 0.0)
     same = np.all(PPs == NPs, axis=1) & (pair[0] == pair[1])
@@ -1028,8 +1041,9 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
         if grp.size == 0:
             continue
         rows = sel[grp]
-        out = np.empty((rows.size, met.shape[1]))
-        rec_g = np.empty((rows.size,) + rec.shape[1:]) if record else rec[:0]
+        whole = rows.size == met.shape[0]  # every run of the call, in order: written in place
+        out = met if whole else np.empty((rows.size, met.shape[1]))
+        rec_g = rec if whole or not record else np.empty((rows.size,) + rec.shape[1:])
         done = np.zeros(-(-rows.size // _lanes.LANES), dtype=np.bool_)
         args = (
             as_kernel_array(PPs[grp]),
@@ -1052,8 +1066,9 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
         notify_if_compiling(kernel, args, "closed-loop simulation kernel")
         kernel(*args)
         ran = done[np.arange(rows.size) // _lanes.LANES]
-        met[rows[ran]] = out[ran]
-        if record:
-            rec[rows[ran]] = rec_g[ran]
+        if not whole:  # (a chunk that did not run left its rows to _run_one, which writes all of them)
+            met[rows[ran]] = out[ran]
+            if record:
+                rec[rows[ran]] = rec_g[ran]
         rest.append(rows[~ran])
     return np.sort(np.concatenate(rest))

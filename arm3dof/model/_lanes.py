@@ -26,7 +26,9 @@ inertia block therefore stops and reports it, and :func:`arm3dof.model._kernels.
 runs those runs again through ``_run_one``, which then takes libm's path or raises exactly
 as it always has. Only the runs ``_run_one`` would handle the same way come here: continuous
 control (not ``CTRL_SAMPLED``) with the disturbance as a torque (not ``CTRL_DIST_CHI``), with or
-without recording. ``benchmarks/bench_lanes.py`` measures the speed.
+without recording, and, for now, the thesis model only: the generated rigid-body terms leave
+the lane loops scalar, which then ran at 0.79x ``_run_one``. ``benchmarks/bench_lanes.py``
+measures the speed (2.0-2.1x for a GA generation and for drawn plants, one thread or two).
 """
 
 from __future__ import annotations
