@@ -1023,14 +1023,14 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
     :mod:`arm3dof.model._lanes` advances :data:`~arm3dof.model._lanes.LANES` runs at a time in
     vector instructions, with the same float64 operations per run as :func:`_run_one` (the same
     metrics and recordings, bit for bit). It takes the thesis model's runs (plant and nominal; the
-    rigid-body terms do not vectorize, and their lanes ran slower than _run_one) with continuous
-    control and the disturbance as a torque; the
+    rigid-body terms left the lane loops scalar, slower than _run_one) with continuous control and
+    the disturbance as a torque; the
     runs it leaves (sampled control, the disturbance at chi, and the rare chunk that reaches an
     angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go to :func:`_run_one`.
     """
     from arm3dof.model import _lanes  # imports this module
 
-    if pair != (THESIS, THESIS):  # the rigid-body terms do not vectorize: 0.79x (benchmarks/bench_lanes.py)
+    if pair != (THESIS, THESIS):  # the rigid-body terms stay a call in the lane loop (see _lanes)
         return sel
     PPs, NPs, C = np.asarray(PP)[sel], np.asarray(NP)[sel], np.asarray(ctrl)[sel]
     takes = (C[:, CTRL_SAMPLED] == 0.0) & (C[:, CTRL_DIST_CHI] == 0.0)

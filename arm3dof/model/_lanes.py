@@ -26,9 +26,12 @@ inertia block therefore stops and reports it, and :func:`arm3dof.model._kernels.
 runs those runs again through ``_run_one``, which then takes libm's path or raises exactly
 as it always has. Only the runs ``_run_one`` would handle the same way come here: continuous
 control (not ``CTRL_SAMPLED``) with the disturbance as a torque (not ``CTRL_DIST_CHI``), with or
-without recording, and, for now, the thesis model only: the generated rigid-body terms leave
-the lane loops scalar, which then ran at 0.79x ``_run_one``. ``benchmarks/bench_lanes.py``
-measures the speed (2.0-2.1x for a GA generation and for drawn plants, one thread or two).
+without recording, and the thesis model only. The rigid-body model's terms are too large for LLVM
+to inline the call to them, and a call keeps the lane loop scalar (it ran at 0.79x ``_run_one``).
+Inlining them with numba vectorizes them (2.5x ``_run_one``, the same bits) but numba then compiles
+them into the thesis kernel too: 17-19 s cold instead of 12 for every command's first run, so they
+stay on ``_run_one``. ``benchmarks/bench_lanes.py`` measures the speed (2.0-2.2x for a GA
+generation and for drawn plants, one thread or two; 1.7-1.8x recorded).
 """
 
 from __future__ import annotations
