@@ -269,20 +269,26 @@ def _kcos(x, y):
 
 
 @njit(cache=True, inline="always")
+def rem_pio2(x, fn):
+    """``(y0, y1)`` with x = fn pi/2 + (y0 + y1): Cody-Waite reduction, pi/2 in three parts
+    (fn * _PIO2_1 is exact), for the whole number ``fn`` nearest to x / (pi/2)."""
+    t = x - fn * _PIO2_1
+    w = fn * _PIO2_2
+    r = t - w
+    w = fn * _PIO2_2T - ((t - r) - w)
+    y0 = r - w
+    return y0, (r - y0) - w
+
+
+@njit(cache=True, inline="always")
 def sincos(x):
     """``(cos(x), sin(x))`` of a float64, in plain float64 operations (see the note above)."""
     if abs(x) <= _PIO4:
         return _kcos(x, 0.0), _ksin(x, 0.0)
     if not abs(x) < _SINCOS_LIBM:
         return math.cos(x), math.sin(x)
-    # x = n pi/2 + (y0 + y1): Cody-Waite reduction, pi/2 in three parts (fn * _PIO2_1 is exact)
     fn = math.floor(x * _INVPIO2 + 0.5)
-    t = x - fn * _PIO2_1
-    w = fn * _PIO2_2
-    r = t - w
-    w = fn * _PIO2_2T - ((t - r) - w)
-    y0 = r - w
-    y1 = (r - y0) - w
+    y0, y1 = rem_pio2(x, fn)
     c = _kcos(y0, y1)
     s = _ksin(y0, y1)
     n = int(fn) & 3

@@ -43,9 +43,6 @@ from numba import njit, prange
 
 from arm3dof.model._kernels import (
     _INVPIO2,
-    _PIO2_1,
-    _PIO2_2,
-    _PIO2_2T,
     _PIO4,
     _SINCOS_LIBM,
     _TAU,
@@ -71,6 +68,7 @@ from arm3dof.model._kernels import (
     _zdot,
     clip,
     model_terms_trig,
+    rem_pio2,
     sgn,
     solve_block,
 )
@@ -92,12 +90,7 @@ def sincos_lanes(x):
     """
     fn = math.floor(x * _INVPIO2 + 0.5)
     fn = 0.0 if abs(x) <= _PIO4 else fn
-    t = x - fn * _PIO2_1
-    w = fn * _PIO2_2
-    r = t - w
-    w = fn * _PIO2_2T - ((t - r) - w)
-    y0 = r - w
-    y1 = (r - y0) - w
+    y0, y1 = rem_pio2(x, fn)
     c = _kcos(y0, y1)
     s = _ksin(y0, y1)
     n = int(fn)
@@ -182,6 +175,10 @@ def _run_chunk(
         # the controller at the step's start and the running metrics (_run_one's, lane by lane)
         for lane in range(LANES):
             act = W[R_ACT, lane] != 0.0
+            # The parameter and controller tuples are written out element by element (here and in the
+            # stage loop): a view of W, as to_fixed_tuple needs, is reference counted with atomic
+            # instructions, which cannot be vectorized (a first version that took row views of its
+            # inputs ran 13x slower than _run_one).
             P = (
                 W[R_P, lane], W[R_P + 1, lane], W[R_P + 2, lane], W[R_P + 3, lane], W[R_P + 4, lane],
                 W[R_P + 5, lane], W[R_P + 6, lane], W[R_P + 7, lane], W[R_P + 8, lane], W[R_P + 9, lane],
