@@ -1030,9 +1030,9 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
     vector instructions, with the same float64 operations per run as :func:`_run_one` (the same
     metrics and recordings, bit for bit). It takes the thesis model's runs (plant and nominal; the
     rigid-body terms left the lane loops scalar, slower than _run_one) with continuous control and
-    the disturbance as a torque; the
-    runs it leaves (sampled control, the disturbance at chi, and the rare chunk that reaches an
-    angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go to :func:`_run_one`.
+    the disturbance as a torque; the runs it leaves (sampled control, the disturbance at chi, and
+    the rare chunk that reaches an angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go
+    to :func:`_run_one`.
     """
     from arm3dof.model import _lanes  # imports this module
 
@@ -1040,7 +1040,7 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
         return sel
     PPs, NPs, C = np.asarray(PP)[sel], np.asarray(NP)[sel], np.asarray(ctrl)[sel]
     takes = (C[:, CTRL_SAMPLED] == 0.0) & (C[:, CTRL_DIST_CHI] == 0.0)
-    same = np.all(PPs == NPs, axis=1) & (pair[0] == pair[1])
+    same = np.all(PPs == NPs, axis=1)  # (one model in both: pair is (THESIS, THESIS))
     rest = [sel[~takes]]
     for flag in (True, False):
         grp = np.flatnonzero(takes & (same == flag))
