@@ -13,7 +13,9 @@ Prints, measured in this process (the machine may be shared, so run it on a quie
   simulations at that rate spread perfectly over the threads (the GA cannot go below it
   without a faster kernel or fewer simulations);
 * the whole command ``arm3dof tune-pid --quiet --out DIR`` (report included), a new process
-  each time, wall time, best of ``--command-repeats`` (3);
+  each time, wall time, best of ``--command-repeats`` (3): as it runs (its figures drawn in a
+  child process while it computes the rest of the report, :mod:`arm3dof._figure_process`)
+  and, alternately, with the figures drawn in its own process, and the ratio;
 * the same GA (same seed, operators, model and horizon) driven by the plain-Python
   simulation of ``benchmarks/_pure_python.py`` (pure Python loop, ``math`` only, checked
   against the kernel in ``tests/test_benchmarks_baseline.py``) for a few generations,
@@ -78,6 +80,53 @@ def _seconds(f) -> float:
     return time.perf_counter() - t0
 
 
+# What the `arm3dof` console script runs (arm3dof.cli:main, as a program), in a new process; with
+# IN_PROCESS, the figures are drawn in that process instead of a child (what tune-pid did before).
+_DRIVER = """
+import sys
+if sys.argv[1] == "in-process":
+    import arm3dof._figure_process
+    arm3dof._figure_process.start = lambda *args, **kw: None
+sys.argv = ["arm3dof", "tune-pid", "--quiet", "--out", sys.argv[2]]
+from arm3dof.cli import main
+sys.exit(main())
+"""
+
+
+def _time_command(repeats: int) -> None:
+    walls: dict[str, list[float]] = {"child": [], "in-process": []}
+    timing: dict[str, dict] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeats):
+            for mode in walls:  # alternately, so that both see the same machine
+                out = Path(tmp) / mode
+                t0 = time.perf_counter()
+                subprocess.run([sys.executable, "-c", _DRIVER, mode, str(out)], check=True, capture_output=True)
+                walls[mode].append(time.perf_counter() - t0)
+                timing[mode] = json.loads((out / "result.json").read_text())["timing"]
+        same = all(
+            (Path(tmp) / "child" / n).read_bytes() == (Path(tmp) / "in-process" / n).read_bytes()
+            for n in ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md")
+        )
+    best = {mode: min(w) for mode, w in walls.items()}
+    for mode, label in (
+        ("child", "figures in a child process, as tune-pid draws them"),
+        ("in-process", "figures drawn in the command's process"),
+    ):
+        t = timing[mode]
+        print(
+            f"whole command `arm3dof tune-pid --quiet --out DIR` ({label}): {best[mode]:.2f} s "
+            f"(runs: {', '.join(f'{w:.2f}' for w in walls[mode])} s); its last run: GA {t['ga_seconds']:.2f} s, "
+            f"report {t['report_seconds']:.2f} s, before the GA and after the report "
+            f"{walls[mode][-1] - t['ga_seconds'] - t['report_seconds']:.2f} s (interpreter, imports, kernel load, "
+            f"writing); figures: {t['figures']}"
+        )
+    print(
+        f"  ratio in process / child process: {best['in-process'] / best['child']:.2f}x; files the same byte for byte: "
+        f"{same}; target <= 3 s (issue 16): {'met' if best['child'] <= 3.0 else 'NOT met'} on this machine now"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--repeats", type=int, default=3, help="runs of the numba GA (best is reported)")
@@ -123,26 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     )
 
     if not args.skip_command:
-        with tempfile.TemporaryDirectory() as tmp:
-            # what the `arm3dof` console script runs (arm3dof.cli:main), in a new process each time
-            cmd = [sys.executable, "-m", "arm3dof.cli", "tune-pid", "--quiet", "--out", str(Path(tmp) / "run")]
-            walls = []
-            for _ in range(max(1, args.command_repeats)):
-                t0 = time.perf_counter()
-                subprocess.run(cmd, check=True, capture_output=True)
-                walls.append(time.perf_counter() - t0)
-            timing = json.loads((Path(tmp) / "run" / "result.json").read_text())["timing"]
-        best = min(walls)
-        print(
-            f"whole command `arm3dof tune-pid --quiet --out DIR` (new process, report included): {best:.2f} s "
-            f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); target <= 3 s (issue 16): "
-            f"{'met' if best <= 3.0 else 'NOT met'}"
-        )
-        print(
-            f"  its last run: GA {timing['ga_seconds']:.2f} s, report {timing['report_seconds']:.2f} s, "
-            f"before the GA and after the report {walls[-1] - timing['ga_seconds'] - timing['report_seconds']:.2f} s "
-            "(interpreter, imports, kernel load, writing)"
-        )
+        _time_command(max(1, args.command_repeats))
 
     g = max(1, args.python_generations)
     py_config = TunePIDConfig(generations=g)

@@ -9,8 +9,9 @@ import pytest
 
 from arm3dof import thesis_values as TV
 from arm3dof.agents.outputs import FINAL_ERROR_BOUND, _rolling_mean_per_timestep, plot_training, training_figure
+from arm3dof.tuning._pid_figures import PANELS, fitness_figure, response_figure
 from arm3dof.tuning._pid_ga import TunePIDConfig
-from arm3dof.tuning._pid_report import _fitness_figure
+from arm3dof.tuning._pid_report import figure_inputs
 
 
 def _lockstep_record(n_envs=8, rounds=5, seed=0):
@@ -83,6 +84,13 @@ def _result(config, best):
     return SimpleNamespace(config=config, history_best=list(best), history_mean=list(1.5 * best))
 
 
+def _fitness_figure(result):
+    """The fitness figure of a result-like object, from the data tune-pid passes the renderer."""
+    from arm3dof.tuning._pid_report import response_runs
+
+    return fitness_figure(*figure_inputs(result, response_runs(result.config, dict(TV.PIDGA_GAINS))))
+
+
 def test_fitness_figure_shows_the_thesis_line_it_lists():
     import matplotlib.pyplot as plt
 
@@ -126,12 +134,33 @@ def _inside(fig) -> bool:
 def test_tune_pid_figures_fixed_margins_hold_every_label(config, kp):
     import matplotlib.pyplot as plt
 
-    from arm3dof.tuning._pid_report import _PANELS, _response_figure, response_runs
+    from arm3dof.tuning._pid_report import response_runs
 
     gains = {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3}
     runs = response_runs(config, gains)
-    figures = [_fitness_figure(_result(config, np.geomspace(30.0, 1e-3, 20)))]
-    figures += [_response_figure(SimpleNamespace(config=config), runs, name) for name in _PANELS]
+    spec, arrays = figure_inputs(_result(config, np.geomspace(30.0, 1e-3, 20)), runs)
+    figures = [fitness_figure(spec, arrays)]
+    figures += [response_figure(spec, arrays, name) for name in PANELS]
     for fig in figures:
         assert _inside(fig), fig.axes[0].get_ylabel()
         plt.close(fig)
+
+
+@pytest.mark.parametrize(
+    "config",
+    [TunePIDConfig(), TunePIDConfig(reference="ramp"), TunePIDConfig(kp_bounds=(0.0, 2000.0))],
+    ids=["step", "ramp", "large-kp"],
+)
+def test_tune_pid_panels_drawn_into_one_figure_are_those_of_new_figures(config):
+    """render() draws the three response panels into one figure in turn; no pixel may differ from a new figure's."""
+    from arm3dof.tuning._pid_figures import FIGURE_NAMES, _png, render
+    from arm3dof.tuning._pid_report import response_runs
+
+    kp = config.kp_bounds[1]
+    runs = response_runs(config, {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3})
+    spec, arrays = figure_inputs(_result(config, np.geomspace(30.0, 1e-3, 20)), runs)
+    images = render(spec, arrays)
+    assert tuple(images) == FIGURE_NAMES
+    for name in PANELS:
+        assert images[name] == _png(response_figure(spec, arrays, name)), name
+    assert images["fitness.png"] == _png(fitness_figure(spec, arrays))

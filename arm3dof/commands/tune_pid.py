@@ -310,6 +310,7 @@ def _run(argv: list[str] | None, t0: float) -> int:
             started=t0,
             executor=executor if config.robust else None,
             command=command if config.robust or config.design_genes else None,
+            figure_process=True,
         )
     finally:
         progress.close()

@@ -1,12 +1,14 @@
 """``tune-pid``'s report: ``report.md`` and its PNG figures, built in memory.
 
 Every file is returned as bytes so that the command can write the whole set at once
-(see :func:`arm3dof.tuning.pid.tune_pid_outputs`).
+(see :func:`arm3dof.tuning.pid.tune_pid_outputs`). The figures are drawn by
+:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`, in this
+process or in a child process (:mod:`arm3dof._figure_process`), the same images either way.
 """
 
 from __future__ import annotations
 
-import io
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,7 +19,7 @@ from arm3dof.control import THESIS_PID_GAINS, PIDController
 from arm3dof.simulation import SimulationResult, simulate
 from arm3dof.tuning._pid_ga import TunePIDConfig, TunePIDResult
 
-__all__ = ["FIGURES", "STEP_WINDOW", "build_report", "response_runs"]
+__all__ = ["FIGURES", "STEP_WINDOW", "build_report", "figure_inputs", "render_figures", "response_runs"]
 
 #: [s] time shown in the response figures of a step (the transient is over by then)
 STEP_WINDOW = 2.0
@@ -53,101 +55,41 @@ def response_runs(
     }
 
 
-def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
-    """Margins in inches, set once: ``tight_layout`` measured every label twice, a fifth of the
-    figures' drawing time. They hold tick labels of five characters (such as -1500) beside a
-    two-line axis label (``tests/test_plots.py`` checks that nothing leaves the figure)."""
-    w, h = fig.get_size_inches()
-    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
-
-
-def _png(fig) -> bytes:
-    import matplotlib.pyplot as plt
-
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
-    plt.close(fig)
-    return buf.getvalue()
-
-
-def _fitness_figure(result: TunePIDResult):
-    """Best and mean cost per generation; the thesis's printed 0.5607 where it is comparable."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def figure_inputs(
+    result: TunePIDResult, runs: dict[str, SimulationResult]
+) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """The plain data :func:`arm3dof.tuning._pid_figures.render` draws the figures from."""
     cfg = result.config
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
-    gens = np.arange(len(result.history_best))
-    ax.semilogy(gens, result.history_best, "-", lw=1.5, label="best")
-    ax.semilogy(gens, result.history_mean, ":", lw=1.2, label="mean")
-    # The printed 0.5607 is a cost of the thesis's own experiment only; it lies below every
-    # cost reachable on the printed equations (report.md, "Why the thesis's 0.5607 is not
-    # reached"), so the axis is extended down to it: a reference line must be seen to be listed.
-    if (
+    comparable = (
         cfg.objective == "iae"
         and not cfg.robust
         and not cfg.has_constraints
         and (cfg.model, cfg.reference, cfg.disturbance) == ("thesis", "step", "none")
-    ):
-        ax.axhline(TV.PIDGA_FITNESS, color="0.3", ls="--", lw=0.9, label=f"thesis's printed best {TV.PIDGA_FITNESS}")
-        low, high = ax.get_ylim()
-        ax.set_ylim(min(low, 0.97 * TV.PIDGA_FITNESS), high)
-    ax.set_xlabel("generation")
-    ax.set_ylabel(f"cost ({cfg.objective.upper()})")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize="small")
-    ax.set_title(f"pygad, population {cfg.population}, seed {cfg.seed}", fontsize="small")
-    _fixed_layout(fig, left=0.95, right=0.15, bottom=0.55, top=0.3)
-    return fig
+    )
+    spec = {
+        "objective": cfg.objective,
+        "population": cfg.population,
+        "seed": cfg.seed,
+        "thesis_line": TV.PIDGA_FITNESS if comparable else None,
+        "step": cfg.reference == "step",
+        "step_window": STEP_WINDOW,
+        "torque_limit": float(runs["tuned"].torque_limit),
+    }
+    arrays = {
+        "history_best": np.asarray(result.history_best, dtype=np.float64),
+        "history_mean": np.asarray(result.history_mean, dtype=np.float64),
+    }
+    for run in ("tuned", "thesis"):
+        for attr in ("t", "q", "tau", "chi", "reference"):
+            arrays[f"{run}_{attr}"] = getattr(runs[run], attr)
+    return spec, arrays
 
 
-#: response figure -> (SimulationResult attribute, y label, with the reference)
-_PANELS = {
-    "joints.png": ("q", "joint angle [rad]", True),
-    "torques.png": ("tau", "applied torque [N m]", False),
-    "chi.png": ("chi", "chi [rad/s^2]", False),
-}
+def render_figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
+    """The figures of :data:`FIGURES`, drawn in this process."""
+    from arm3dof.tuning._pid_figures import render
 
-
-def _figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
-    images: dict[str, bytes] = {"fitness.png": _png(_fitness_figure(result))}
-    for name in _PANELS:
-        images[name] = _png(_response_figure(result, runs, name))
-    return images
-
-
-def _response_figure(result: TunePIDResult, runs: dict[str, SimulationResult], name: str):
-    """One of :data:`_PANELS`: the tuned and the Table 5.1 runs, a joint per axes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    attr, ylabel, with_ref = _PANELS[name]
-    tuned, thesis = runs["tuned"], runs["thesis"]
-    t_end = min(float(tuned.t[-1]), STEP_WINDOW) if result.config.reference == "step" else float(tuned.t[-1])
-    # Only the samples shown are drawn (the step window is 2 s of 5): Agg's time grows with the points.
-    a = np.searchsorted(tuned.t, t_end, side="right")
-    b = np.searchsorted(thesis.t, t_end, side="right")
-    fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
-    for j, ax in enumerate(axes):
-        ax.plot(tuned.t[:a], getattr(tuned, attr)[:a, j], "-", lw=1.3, label="tuned (tune-pid)")
-        ax.plot(thesis.t[:b], getattr(thesis, attr)[:b, j], "--", lw=1.1, label="thesis Table 5.1 gains")
-        if with_ref:
-            ax.plot(tuned.t[:a], tuned.reference[:a, j], ":", color="0.4", lw=1.0, label="reference")
-        if attr == "tau":
-            for s in (-1, 1):
-                lab = f"+-{tuned.torque_limit:g} N m limit" if s == 1 else None
-                ax.axhline(s * tuned.torque_limit, color="0.6", lw=0.8, ls="--", label=lab)
-        ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
-        ax.grid(True, alpha=0.3)
-    axes[0].legend(loc="best", fontsize="small")
-    axes[-1].set_xlabel("t [s]")
-    axes[-1].set_xlim(0.0, t_end)
-    _fixed_layout(fig, left=1.05, right=0.3, bottom=0.55, top=0.15)
-    return fig
+    return render(*figure_inputs(result, runs))
 
 
 def _gains_table(result: TunePIDResult) -> str:
@@ -325,16 +267,24 @@ def build_report(
     versions: dict[str, str],
     timing: dict[str, float],
     gap: dict[str, Any] | None,
+    runs: dict[str, SimulationResult] | None = None,
+    figures: Callable[[], dict[str, bytes]] | None = None,
 ) -> dict[str, bytes]:
-    """``report.md`` and the figures of :data:`FIGURES`, as bytes by file name."""
+    """``report.md`` and the figures of :data:`FIGURES`, as bytes by file name.
+
+    ``runs``: :func:`response_runs` of the result, if the caller has them; ``figures``: what
+    returns the images once the metrics are computed (default :func:`render_figures` here;
+    ``tune_pid_outputs`` passes a child process's, :mod:`arm3dof._figure_process`).
+    """
     from arm3dof.metrics import compute_metrics
     from arm3dof.model.disturbance import make_disturbance
 
     cfg = result.config
-    runs = response_runs(cfg, result.gains, result.design)
+    if runs is None:
+        runs = response_runs(cfg, result.gains, result.design)
     m_tuned = compute_metrics(runs["tuned"])
     m_thesis = compute_metrics(runs["thesis"])
-    files = _figures(result, runs)
+    files = figures() if figures is not None else render_figures(result, runs)
     random_noise = make_disturbance(cfg.disturbance).is_random
     thesis_experiment = cfg.model == "thesis" and cfg.reference == "step" and cfg.disturbance == "none"
     lines = [

@@ -10,8 +10,9 @@ Appendix B). :func:`tune_pid_outputs` does the same in three steps:
    the common random numbers of the noise disturbance);
 2. on the thesis's own experiment, :func:`arm3dof.tuning._pid_gap.thesis_gap` explains the
    difference between the tuned IAE and the printed 0.5607;
-3. :func:`arm3dof.tuning._pid_report.build_report` draws ``report.md`` and its figures,
-   and :func:`result_document` is ``result.json``.
+3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md`` and
+   :mod:`arm3dof.tuning._pid_figures` draws its figures (``tune-pid``: in a child process,
+   meanwhile), and :func:`result_document` is ``result.json``.
 
 Every file comes back as bytes, so the caller (``tune-pid``, ``arm3dof report``) writes the
 whole set at once (:func:`arm3dof._io.write_file_set`, in the order :data:`OUTPUT_FILES`).
@@ -111,6 +112,7 @@ def tune_pid_outputs(
     started: float | None = None,
     executor: Any = None,
     command: str | None = None,
+    figure_process: bool = False,
 ) -> TunePIDOutputs:
     """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
 
@@ -125,6 +127,12 @@ def tune_pid_outputs(
         Where a robust run's chunks go (:mod:`arm3dof.distributed`; default local).
     command
         The command line, recorded as ``command`` in ``result.json``.
+    figure_process
+        Draw the figures in a child process (:mod:`arm3dof._figure_process`) while this one
+        computes the thesis gap and the metrics, as ``tune-pid`` does: on two cores the
+        report then takes about the longer of the two instead of their sum. The images are
+        the same either way; where no child can run, or it fails, they are drawn here.
+        ``timing["figures"]`` says where they were drawn.
 
     Returns
     -------
@@ -135,7 +143,7 @@ def tune_pid_outputs(
 
     from arm3dof._io import dumps_json
     from arm3dof.tuning._pid_gap import thesis_gap
-    from arm3dof.tuning._pid_report import build_report
+    from arm3dof.tuning._pid_report import build_report, figure_inputs, render_figures, response_runs
 
     t0 = time.perf_counter() if started is None else started
     config = TunePIDConfig() if config is None else config
@@ -143,10 +151,10 @@ def tune_pid_outputs(
     threads = workers if workers is not None else numba.get_num_threads()
 
     t_report = time.perf_counter()
+    runs = response_runs(config, result.gains, result.design)
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
     plain = default_experiment and config.objective == "iae" and not config.robust and not config.design_genes
-    gap = thesis_gap(result.gains if plain else None)
     timing: dict[str, Any] = {
         "kernel_load_seconds": result.warmup_seconds,
         "ga_seconds": result.ga_seconds,
@@ -156,7 +164,27 @@ def tune_pid_outputs(
     }
     if executor is not None and hasattr(executor, "describe"):
         timing["backend"] = executor.describe()
-    files = build_report(result, versions=found, timing=timing, gap=gap)
+    job = None  # the child process drawing the figures, if any
+
+    def figures() -> dict[str, bytes]:
+        images = job.result() if job is not None else None
+        if images is not None:
+            timing["figures"] = "child process"
+            return images
+        timing["figures"] = "in process" + (f" (the child process failed: {job.error})" if job is not None else "")
+        return render_figures(result, runs)
+
+    try:
+        if figure_process:
+            from arm3dof import _figure_process
+            from arm3dof.tuning import _pid_figures
+
+            job = _figure_process.start(_pid_figures.__file__, *figure_inputs(result, runs))
+        gap = thesis_gap(result.gains if plain else None)
+        files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs, figures=figures)
+    finally:
+        if job is not None:
+            job.close()
     timing["report_seconds"] = time.perf_counter() - t_report
     timing["total_seconds"] = time.perf_counter() - t0
     files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
