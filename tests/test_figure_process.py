@@ -135,3 +135,15 @@ def test_an_interrupted_report_kills_the_child(monkeypatch):
         pid.tune_pid_outputs(TunePIDConfig(population=4, generations=1), figure_process=True)
     (job,) = jobs
     assert job._proc.poll() is not None  # killed and reaped, not left drawing
+
+
+@pytest.mark.parametrize("module", [_figure_process, _pid_figures], ids=lambda m: m.__name__)
+def test_what_the_child_loads_imports_only_the_standard_library_numpy_and_matplotlib(module):
+    import ast
+    from pathlib import Path
+
+    tree = ast.parse(Path(module.__file__).read_text())
+    names = {a.name.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names}
+    names |= {n.module.split(".")[0] for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.level == 0}
+    assert not any(isinstance(n, ast.ImportFrom) and n.level > 0 for n in ast.walk(tree))  # no relative imports
+    assert names - set(sys.stdlib_module_names) <= {"numpy", "matplotlib"}, names
