@@ -193,8 +193,11 @@ def _serve(renderer: str) -> int:
     import traceback
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent gets Ctrl-C too and kills this process
-    out = sys.stdout.buffer
-    sys.stdout = sys.stderr  # whatever the drawing prints must not reach the reply
+    # The reply goes to a copy of stdout; stdout itself becomes stderr, so that whatever the
+    # drawing prints (Python or C) cannot reach the reply.
+    out = os.fdopen(os.dup(sys.stdout.fileno()), "wb")
+    sys.stdout.flush()
+    os.dup2(sys.stderr.fileno(), sys.stdout.fileno())
     try:
         spec_ = importlib.util.spec_from_file_location("_arm3dof_renderer", renderer)
         module = importlib.util.module_from_spec(spec_)  # type: ignore[arg-type]

@@ -61,18 +61,24 @@ def test_the_child_draws_the_same_images_as_this_process():
     images = job.result()
     assert job.error is None
     assert images == _pid_figures.render(spec, arrays)
-    assert tuple(images) == _pid_figures.FIGURE_NAMES
+    from arm3dof.tuning._pid_report import FIGURES
+
+    assert tuple(images) == _pid_figures.FIGURE_NAMES == tuple(FIGURES)
 
 
 @needs_two_cores
-def test_the_child_loads_neither_arm3dof_nor_numba_and_not_the_current_folder(tmp_path, monkeypatch):
+def test_the_child_loads_neither_arm3dof_nor_numba_and_not_the_current_folder(tmp_path, monkeypatch, capsys):
     # A module named like a dependency in the current folder must not be picked up by the child.
     (tmp_path / "numpy.py").write_text("raise SystemExit('the current folder was searched')\n")
     monkeypatch.chdir(tmp_path)
-    body = "    return {'modules': json.dumps(sorted(sys.modules)).encode(), 'path': json.dumps(sys.path).encode()}\n"
+    body = (
+        "    print('drawn')\n"  # what the drawing prints goes to stderr, not into the reply
+        "    return {'modules': json.dumps(sorted(sys.modules)).encode(), 'path': json.dumps(sys.path).encode()}\n"
+    )
     job = _figure_process.start(_renderer(tmp_path, body), {}, {"x": np.zeros(1)})
     images = job.result()
     assert job.error is None, job.error
+    assert capsys.readouterr().err == "drawn\n"  # passed on, as drawing in process would have printed it
     modules = json.loads(images["modules"])
     assert "numpy" in modules
     assert not [m for m in modules if m.split(".")[0] in ("arm3dof", "numba", "scipy", "control", "torch")]
