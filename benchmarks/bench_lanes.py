@@ -9,7 +9,8 @@ call with the lane kernels bypassed (``closed_loop_batch`` handing every run to 
   5 s step, 1 ms RK4;
 * the same gains on ``--runs`` plants drawn by :func:`arm3dof.robust.plants.draw_plants` (masses and
   friction off nominal: the plant's terms are computed apart from the controller's) with their
-  disturbance tables, 10 s, as the robust tuner's chunks;
+  disturbance tables, 10 s, as the robust tuner's chunks; and again with the tables at chi (the
+  torque M_nom(q_k) d_k, as the robustness report's second injection point);
 * the GA batch recorded (``record=True``: every sample written, as the reports' figures need);
 * the GA batch on the rigid-body model (plant and nominal).
 
@@ -58,6 +59,9 @@ def main(argv: list[str] | None = None) -> int:
         "GA generation (thesis, 5 s)": dict(seconds=5.0),
         "drawn plants (10 s, disturbance tables)": dict(
             plant=sample.plants, seconds=10.0, disturbance_tables=sample.tables
+        ),
+        "drawn plants, disturbance at chi": dict(
+            plant=sample.plants, seconds=10.0, disturbance_tables=sample.tables, disturbance_at="chi"
         ),
         "GA generation recorded": dict(seconds=5.0, record=True),
         "GA generation, rigid-body model": dict(plant=RigidBodyModel(), seconds=5.0),  # nominal = plant's model

@@ -144,15 +144,30 @@ class _HeldPID(PIDController):
         return v
 
 
-def test_held_torque_and_chi_disturbance_stay_on_run_one(monkeypatch, lanes_spy):
+def test_held_torque_stays_on_run_one_and_chi_disturbance_runs_on_lanes(monkeypatch, lanes_spy):
     ctrls = [MPCController(), PIDController(), _HeldPID()]
     kw = dict(seconds=1.0, disturbance="both", seeds=1)
     chi = simulate_batch(ctrls, disturbance_at="chi", **kw)
     _assert_same(chi, _scalar(monkeypatch, simulate_batch, ctrls, disturbance_at="chi", **kw))
     held = simulate_batch(ctrls, **kw)
     _assert_same(held, _scalar(monkeypatch, simulate_batch, ctrls, **kw))
-    assert lanes_spy == [(3, 3), (3, 1)]
+    assert lanes_spy == [(3, 1), (3, 1)]  # the held torque's run on _run_one, at chi or not
     assert not np.array_equal(held.iae[1], held.iae[2])  # the held torque is another loop
+    assert not np.array_equal(chi.iae[:2], held.iae[:2])  # at chi, the disturbance is another input
+
+
+def test_chi_disturbance_on_drawn_plants_is_identical(monkeypatch, lanes_spy):
+    # the Monte Carlo's case: perturbed thesis plants (nominal: the thesis default), payload + noise at
+    # chi, mixed with torque-disturbed runs in one batch, recorded (the recorded d is M_nom(q_k) d_k)
+    heavy = ThesisModel(ArmParams(m2=0.62, m3=0.63, viscous=3.6, coulomb=0.055))
+    light = ThesisModel(ArmParams(m2=0.37, m3=0.41, viscous=1.4, coulomb=0.022))
+    ctrls = [MPCController(), PIDController(), MPCController(omega0=12.0)] + _random_pids(5, seed=11)
+    plants = [heavy, light] * 4
+    for record in (False, True):
+        kw = dict(plant=plants, disturbance="both", seeds=list(range(8)), seconds=10.0, record=record)
+        got = simulate_batch(ctrls, disturbance_at="chi", **kw)
+        _assert_same(got, _scalar(monkeypatch, simulate_batch, ctrls, disturbance_at="chi", **kw))
+    assert lanes_spy == [(8, 0), (8, 0)]
 
 
 def test_far_angles_fall_back_to_run_one(monkeypatch, lanes_spy):

@@ -31,8 +31,8 @@ compiled version serves every caller. The float64 operations are the same, in th
 order, as a single generic kernel's, so the results are too, bit for bit
 (``arm3dof report --check`` and ``tests/test_reproducibility.py`` check it).
 
-The thesis model's continuous-control runs with the disturbance as a torque (everything but
-sampled control and the disturbance at chi) go to the lane kernels of :mod:`arm3dof.model._lanes`
+The thesis model's continuous-control runs (everything but sampled control), with the
+disturbance as a torque or at chi, go to the lane kernels of :mod:`arm3dof.model._lanes`
 (:func:`_run_lanes`): four runs side by side in vector instructions, the same operations per
 run, so the same bits, in half the time. tune-pid then compiles only those: about 12 s cold
 (2 cores, AMD EPYC Zen 2; ``benchmarks/bench_compile.py``).
@@ -1029,17 +1029,17 @@ def _run_lanes(pair, sel, PP, NP, ctrl, ref, ref_idx, dist, dist_idx, q0, qd0, d
     :mod:`arm3dof.model._lanes` advances :data:`~arm3dof.model._lanes.LANES` runs at a time in
     vector instructions, with the same float64 operations per run as :func:`_run_one` (the same
     metrics and recordings, bit for bit). It takes the thesis model's runs (plant and nominal; the
-    rigid-body terms left the lane loops scalar, slower than _run_one) with continuous control and
-    the disturbance as a torque; the runs it leaves (sampled control, the disturbance at chi, and
-    the rare chunk that reaches an angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go
-    to :func:`_run_one`.
+    rigid-body terms left the lane loops scalar, slower than _run_one) with continuous control, the
+    disturbance as a torque or at chi; the runs it leaves (sampled control, and the rare chunk
+    that reaches an angle beyond ``_SINCOS_LIBM`` or a singular inertia block) go to
+    :func:`_run_one`.
     """
     from arm3dof.model import _lanes  # imports this module
 
     if pair != (THESIS, THESIS):  # the rigid-body terms stay a call in the lane loop (see _lanes)
         return sel
     PPs, NPs, C = np.asarray(PP)[sel], np.asarray(NP)[sel], np.asarray(ctrl)[sel]
-    takes = (C[:, CTRL_SAMPLED] == 0.0) & (C[:, CTRL_DIST_CHI] == 0.0)
+    takes = C[:, CTRL_SAMPLED] == 0.0
     same = np.all(PPs == NPs, axis=1)  # (one model in both: pair is (THESIS, THESIS))
     rest = [sel[~takes]]
     for flag in (True, False):

@@ -25,8 +25,9 @@ A chunk in which an active run reaches an angle beyond ``_SINCOS_LIBM`` or a sin
 inertia block therefore stops and reports it, and :func:`arm3dof.model._kernels.closed_loop_batch`
 runs those runs again through ``_run_one``, which then takes libm's path or raises exactly
 as it always has. Only the runs ``_run_one`` would handle the same way come here: continuous
-control (not ``CTRL_SAMPLED``) with the disturbance as a torque (not ``CTRL_DIST_CHI``), with or
-without recording, and the thesis model only. The rigid-body model's terms are too large for LLVM
+control (not ``CTRL_SAMPLED``), with the disturbance as a torque or at chi (``CTRL_DIST_CHI``:
+the torque M_nom(q_k) d_k, as ``_run_one`` adds it), with or without recording, and the thesis
+model only. The rigid-body model's terms are too large for LLVM
 to inline the call to them, and a call keeps the lane loop scalar (it ran at 0.79x ``_run_one``).
 Inlining them with numba vectorizes them (2.5x ``_run_one``, the same bits) but numba then compiles
 them into the thesis kernel too: 17-19 s cold instead of 12 for every command's first run, so they
@@ -46,6 +47,7 @@ from arm3dof.model._kernels import (
     _PIO4,
     _SINCOS_LIBM,
     _TAU,
+    CTRL_DIST_CHI,
     CTRL_SIZE,
     CTRL_ZMAX,
     DIVERGENCE_RATE,
@@ -211,6 +213,13 @@ def _run_chunk(
             m11, m22, m23, m32, m33, h1, h2, h3 = model_terms_trig(
                 nominal, cq2, sq2, cq3, sq3, x[3], x[4], x[5], sg1, sg2, sg3, N
             )
+            # The disturbance at chi (CTRL_DIST_CHI) is an acceleration: the torque M_nom(q_k) d_k, held
+            # over the step, as _run_one's inertia_times (the same products; M does not depend on qd).
+            dc = C[CTRL_DIST_CHI] != 0.0
+            d1, d2, d3 = W[R_D, lane], W[R_D + 1, lane], W[R_D + 2, lane]
+            W[R_D, lane] = m11 * d1 if dc else d1
+            W[R_D + 1, lane] = m22 * d2 + m23 * d3 if dc else d2
+            W[R_D + 2, lane] = m32 * d2 + m33 * d3 if dc else d3
             r1, r2, r3 = W[R_REF, lane], W[R_REF + 1, lane], W[R_REF + 2, lane]
             chi1, chi2, chi3, c1, c2, c3 = _linearizing_torque(
                 C, m11, m22, m23, m32, m33, h1, h2, h3, x, r1, r2, r3,
