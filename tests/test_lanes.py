@@ -186,3 +186,10 @@ def test_lane_kernels_have_one_signature():
     simulate_batch([PIDController()] * 40, seconds=0.01, q0=np.zeros((40, 3)), record=True)
     simulate(PIDController(), seconds=0.01, q0=np.zeros(3)[::-1])
     assert L._LANE_KERNELS and all(len(k.signatures) == 1 for k in L._LANE_KERNELS.values())
+
+
+def test_tuple_readers_list_every_element():
+    W = np.arange(L.ROWS, dtype=np.float64)[:, None] * np.ones((1, L.LANES))
+    assert L._params.py_func(W, L.R_P, 2) == tuple(W[L.R_P : L.R_P + K.KERNEL_PARAM_SIZE, 2])
+    assert L._params.py_func(W, L.R_N, 1) == tuple(W[L.R_N : L.R_N + K.KERNEL_PARAM_SIZE, 1])
+    assert L._controller.py_func(W, 3) == tuple(W[L.R_C : L.R_C + K.CTRL_SIZE, 3])

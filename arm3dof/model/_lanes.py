@@ -125,6 +125,33 @@ R_CMD = R_CHI + 3  # commanded torque at the step's start, 3 (recorded)
 ROWS = R_CMD + 3
 
 
+@njit(cache=True, inline="always")
+def _params(W, r, lane):
+    """Kernel parameters ``W[r:r + KERNEL_PARAM_SIZE, lane]`` as a tuple, element by element.
+
+    The lane loops read their parameter and controller tuples through these two readers: a view of
+    W, as ``to_fixed_tuple`` needs, is reference counted with atomic instructions, which cannot be
+    vectorized (a first version that took row views of its inputs ran 13x slower than _run_one).
+    """
+    return (
+        W[r, lane], W[r + 1, lane], W[r + 2, lane], W[r + 3, lane], W[r + 4, lane], W[r + 5, lane],
+        W[r + 6, lane], W[r + 7, lane], W[r + 8, lane], W[r + 9, lane], W[r + 10, lane], W[r + 11, lane],
+        W[r + 12, lane], W[r + 13, lane], W[r + 14, lane], W[r + 15, lane], W[r + 16, lane], W[r + 17, lane],
+        W[r + 18, lane], W[r + 19, lane], W[r + 20, lane], W[r + 21, lane], W[r + 22, lane],
+    )  # fmt: skip
+
+
+@njit(cache=True, inline="always")
+def _controller(W, lane):
+    """The controller vector ``W[R_C:R_C + CTRL_SIZE, lane]`` as a tuple (see :func:`_params`)."""
+    return (
+        W[R_C, lane], W[R_C + 1, lane], W[R_C + 2, lane], W[R_C + 3, lane], W[R_C + 4, lane], W[R_C + 5, lane],
+        W[R_C + 6, lane], W[R_C + 7, lane], W[R_C + 8, lane], W[R_C + 9, lane], W[R_C + 10, lane],
+        W[R_C + 11, lane], W[R_C + 12, lane], W[R_C + 13, lane], W[R_C + 14, lane], W[R_C + 15, lane],
+        W[R_C + 16, lane],
+    )  # fmt: skip
+
+
 @njit(cache=True, error_model="numpy")
 def _run_chunk(
     plant, nominal, same, PP, NP, ctrl, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, record, rec, met, i0, m
@@ -177,30 +204,9 @@ def _run_chunk(
         # the controller at the step's start and the running metrics (_run_one's, lane by lane)
         for lane in range(LANES):
             act = W[R_ACT, lane] != 0.0
-            # The parameter and controller tuples are written out element by element (here and in the
-            # stage loop): a view of W, as to_fixed_tuple needs, is reference counted with atomic
-            # instructions, which cannot be vectorized (a first version that took row views of its
-            # inputs ran 13x slower than _run_one).
-            P = (
-                W[R_P, lane], W[R_P + 1, lane], W[R_P + 2, lane], W[R_P + 3, lane], W[R_P + 4, lane],
-                W[R_P + 5, lane], W[R_P + 6, lane], W[R_P + 7, lane], W[R_P + 8, lane], W[R_P + 9, lane],
-                W[R_P + 10, lane], W[R_P + 11, lane], W[R_P + 12, lane], W[R_P + 13, lane], W[R_P + 14, lane],
-                W[R_P + 15, lane], W[R_P + 16, lane], W[R_P + 17, lane], W[R_P + 18, lane], W[R_P + 19, lane],
-                W[R_P + 20, lane], W[R_P + 21, lane], W[R_P + 22, lane],
-            )  # fmt: skip
-            N = (
-                W[R_N, lane], W[R_N + 1, lane], W[R_N + 2, lane], W[R_N + 3, lane], W[R_N + 4, lane],
-                W[R_N + 5, lane], W[R_N + 6, lane], W[R_N + 7, lane], W[R_N + 8, lane], W[R_N + 9, lane],
-                W[R_N + 10, lane], W[R_N + 11, lane], W[R_N + 12, lane], W[R_N + 13, lane], W[R_N + 14, lane],
-                W[R_N + 15, lane], W[R_N + 16, lane], W[R_N + 17, lane], W[R_N + 18, lane], W[R_N + 19, lane],
-                W[R_N + 20, lane], W[R_N + 21, lane], W[R_N + 22, lane],
-            )  # fmt: skip
-            C = (
-                W[R_C, lane], W[R_C + 1, lane], W[R_C + 2, lane], W[R_C + 3, lane], W[R_C + 4, lane],
-                W[R_C + 5, lane], W[R_C + 6, lane], W[R_C + 7, lane], W[R_C + 8, lane], W[R_C + 9, lane],
-                W[R_C + 10, lane], W[R_C + 11, lane], W[R_C + 12, lane], W[R_C + 13, lane], W[R_C + 14, lane],
-                W[R_C + 15, lane], W[R_C + 16, lane],
-            )  # fmt: skip
+            P = _params(W, R_P, lane)
+            N = _params(W, R_N, lane)
+            C = _controller(W, lane)
             lim = P[_TAU]
             x = (
                 W[R_X, lane], W[R_X + 1, lane], W[R_X + 2, lane], W[R_X + 3, lane], W[R_X + 4, lane],
@@ -318,28 +324,9 @@ def _run_chunk(
             rr = R_REF + 6 * ((s + 1) // 2)
             for lane in range(LANES):
                 act = W[R_ACT, lane] != 0.0
-                P = (
-                    W[R_P, lane], W[R_P + 1, lane], W[R_P + 2, lane], W[R_P + 3, lane], W[R_P + 4, lane],
-                    W[R_P + 5, lane], W[R_P + 6, lane], W[R_P + 7, lane], W[R_P + 8, lane], W[R_P + 9, lane],
-                    W[R_P + 10, lane], W[R_P + 11, lane], W[R_P + 12, lane], W[R_P + 13, lane],
-                    W[R_P + 14, lane], W[R_P + 15, lane], W[R_P + 16, lane], W[R_P + 17, lane],
-                    W[R_P + 18, lane], W[R_P + 19, lane], W[R_P + 20, lane], W[R_P + 21, lane],
-                    W[R_P + 22, lane],
-                )  # fmt: skip
-                N = (
-                    W[R_N, lane], W[R_N + 1, lane], W[R_N + 2, lane], W[R_N + 3, lane], W[R_N + 4, lane],
-                    W[R_N + 5, lane], W[R_N + 6, lane], W[R_N + 7, lane], W[R_N + 8, lane], W[R_N + 9, lane],
-                    W[R_N + 10, lane], W[R_N + 11, lane], W[R_N + 12, lane], W[R_N + 13, lane],
-                    W[R_N + 14, lane], W[R_N + 15, lane], W[R_N + 16, lane], W[R_N + 17, lane],
-                    W[R_N + 18, lane], W[R_N + 19, lane], W[R_N + 20, lane], W[R_N + 21, lane],
-                    W[R_N + 22, lane],
-                )  # fmt: skip
-                C = (
-                    W[R_C, lane], W[R_C + 1, lane], W[R_C + 2, lane], W[R_C + 3, lane], W[R_C + 4, lane],
-                    W[R_C + 5, lane], W[R_C + 6, lane], W[R_C + 7, lane], W[R_C + 8, lane], W[R_C + 9, lane],
-                    W[R_C + 10, lane], W[R_C + 11, lane], W[R_C + 12, lane], W[R_C + 13, lane],
-                    W[R_C + 14, lane], W[R_C + 15, lane], W[R_C + 16, lane],
-                )  # fmt: skip
+                P = _params(W, R_P, lane)
+                N = _params(W, R_N, lane)
+                C = _controller(W, lane)
                 lim = P[_TAU]
                 xs = (
                     W[R_X, lane] + hs * W[R_K, lane],
