@@ -185,7 +185,8 @@ def test_lane_kernels_have_one_signature():
     simulate_batch([PIDController()] * 40, seconds=0.01)
     simulate_batch([PIDController()] * 40, seconds=0.01, q0=np.zeros((40, 3)), record=True)
     simulate(PIDController(), seconds=0.01, q0=np.zeros(3)[::-1])
-    assert L._LANE_KERNELS and all(len(k.signatures) == 1 for k in L._LANE_KERNELS.values())
+    assert len(L.lane_kernel(K.THESIS, K.THESIS, True).signatures) == 1
+    assert all(len(k.signatures) == 1 for k in L._LANE_KERNELS.values())
 
 
 def test_tuple_readers_list_every_element():
