@@ -26,8 +26,11 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import socket
-from collections.abc import Callable, Sequence
+import threading
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from typing import Any, Protocol
 
 __all__ = [
@@ -120,6 +123,25 @@ def _import_ray():
     return ray
 
 
+@contextmanager
+def _keeping_sigterm_handler() -> Iterator[None]:
+    """Keep a SIGTERM handler the caller installed across ``ray.init``.
+
+    ``ray.init`` (run in the main thread) replaces SIGTERM's handler with its own, which calls
+    ``sys.exit(15)`` (``ray/_private/worker.py``). A command's handler
+    (:func:`arm3dof.commands._cli.run_command`: clean up, one line, exit 143) would be lost for
+    the rest of the run. A handler written in Python is put back; where there was none
+    (``SIG_DFL``, ``SIG_IGN``, or one set outside Python), Ray's stays, as Ray means it to.
+    """
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.getsignal(signal.SIGTERM) if main else None
+    try:
+        yield
+    finally:
+        if callable(previous):
+            signal.signal(signal.SIGTERM, previous)
+
+
 def _run_task(fn: TaskFunction, shared: Any, chunk: Any, threads: int) -> Any:
     """What a Ray worker runs: the task function with numba limited to the task's CPUs."""
     try:
@@ -173,10 +195,11 @@ class RayExecutor:
             env = {k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}
             if env:
                 kw["runtime_env"] = {"env_vars": env}
-            if address is not None:
-                ray.init(address=address, **kw)
-            else:  # "local": a new instance, never one found in Ray's temp files
-                ray.init(address="local", num_cpus=num_cpus, **kw)
+            with _keeping_sigterm_handler():
+                if address is not None:
+                    ray.init(address=address, **kw)
+                else:  # "local": a new instance, never one found in Ray's temp files
+                    ray.init(address="local", num_cpus=num_cpus, **kw)
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_task)
 
     def put(self, shared: Any) -> Any:

@@ -333,6 +333,7 @@ def test_run_command_turns_sigterm_into_cleanup_and_exit_143(tmp_path, capsys):
     from arm3dof.commands._cli import run_command
 
     dest = _setup(tmp_path)
+    before = signal.getsignal(signal.SIGTERM)  # SIG_DFL, or what an earlier test left (ray.init's)
 
     def body():
         with _io.staged_result(dest, OWN, command="test") as stage:
@@ -344,7 +345,7 @@ def test_run_command_turns_sigterm_into_cleanup_and_exit_143(tmp_path, capsys):
     assert capsys.readouterr().err == "arm3dof test: terminated; no result written\n"
     assert _state(dest) == OLD
     assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
-    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+    assert signal.getsignal(signal.SIGTERM) is before  # put back as it was
 
 
 def test_report_swaps_each_section_whole(tmp_path, monkeypatch, capsys):

@@ -16,6 +16,7 @@ import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -107,11 +108,26 @@ def cluster():
                 os.environ[k] = v
 
 
+def _callers_sigterm(signum, frame):  # pragma: no cover - installed, never delivered
+    raise AssertionError("SIGTERM was not expected")
+
+
+#: SIGTERM's handler just after RayExecutor ran ray.init (see the executor fixture)
+_SIGTERM_AFTER_INIT: dict[str, object] = {}
+
+
 @pytest.fixture(scope="module")
 def executor(cluster):
     from arm3dof.distributed import RayExecutor
 
-    ex = RayExecutor(cluster, max_retries=2)
+    # ray.init replaces SIGTERM's handler with its own sys.exit(15); RayExecutor keeps the
+    # caller's (a command's: clean up, exit 143). This process's own handler is put back after.
+    before = signal.signal(signal.SIGTERM, _callers_sigterm)
+    try:
+        ex = RayExecutor(cluster, max_retries=2)
+        _SIGTERM_AFTER_INIT["handler"] = signal.getsignal(signal.SIGTERM)
+    finally:
+        signal.signal(signal.SIGTERM, before)
     yield ex
     ex.close()
     if ray.is_initialized():
@@ -122,6 +138,30 @@ def test_connects_by_address_to_the_local_cluster(executor, cluster):
     assert executor.node_addresses() == ["127.0.0.1"]
     assert ray.get_runtime_context().gcs_address == cluster
     assert executor.describe()["cpus"] == 2.0
+
+
+def test_ray_init_keeps_the_callers_sigterm_handler(executor):
+    assert ray.is_initialized() and executor._owns  # the executor ran ray.init itself
+    assert _SIGTERM_AFTER_INIT["handler"] is _callers_sigterm
+
+
+def test_sigterm_handler_kept_only_where_the_caller_installed_one():
+    from arm3dof.distributed import _keeping_sigterm_handler
+
+    def rays(signum, frame):  # pragma: no cover - never delivered
+        raise SystemExit(signum)
+
+    before = signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    try:
+        with _keeping_sigterm_handler():  # no handler of the caller's: Ray's stays
+            signal.signal(signal.SIGTERM, rays)
+        assert signal.getsignal(signal.SIGTERM) is rays
+        signal.signal(signal.SIGTERM, _callers_sigterm)
+        with _keeping_sigterm_handler():
+            signal.signal(signal.SIGTERM, rays)
+        assert signal.getsignal(signal.SIGTERM) is _callers_sigterm
+    finally:
+        signal.signal(signal.SIGTERM, before)
 
 
 def test_evaluation_local_equals_ray_bit_for_bit(executor):
@@ -161,3 +201,35 @@ def test_a_dead_worker_is_retried(executor, tmp_path):
     ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
     assert executor.map(_dies_once, str(tmp_path), [1, 2, 3]) == [10, 20, 30]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["chunk1", "chunk2", "chunk3"]
+
+
+def test_sigterm_during_a_ray_run_cleans_up_and_exits_143(cluster, tmp_path):
+    # Before RayExecutor kept the command's handler, ray.init's sys.exit(15) took SIGTERM:
+    # exit code 15, no line of ours, and Ray's stack dump on stderr.
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "arm3dof.cli", "tune-pid", "--backend", "ray", "--ray-address", cluster]
+    cmd += ["--plants", "4", "--generations", "1000", "--out", str(out)]
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    watchdog = threading.Timer(180, proc.kill)
+    watchdog.start()
+    try:
+        seen = []
+        for line in proc.stderr:  # one line per generation without a terminal
+            seen.append(line)
+            if line.startswith("generation"):
+                break
+        assert any(line.startswith("generation") for line in seen), "".join(seen)
+        proc.send_signal(signal.SIGTERM)
+        stdout, rest = proc.communicate(timeout=120)
+    finally:
+        watchdog.cancel()
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    err = "".join(seen) + rest
+    assert proc.returncode == 143, err
+    assert err.endswith("tune-pid: terminated; no result written\n"), err
+    assert stdout == ""
+    assert not out.exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no staging folder left either
