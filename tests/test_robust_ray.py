@@ -219,7 +219,7 @@ def test_sigterm_during_a_ray_run_cleans_up_and_exits_143(cluster, tmp_path):
             seen.append(line)
             if line.startswith("generation"):
                 break
-        assert any(line.startswith("generation") for line in seen), "".join(seen)
+        assert seen and seen[-1].startswith("generation"), "".join(seen)  # the loop stops at the first
         proc.send_signal(signal.SIGTERM)
         stdout, rest = proc.communicate(timeout=120)
     finally:
