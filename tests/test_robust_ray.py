@@ -203,9 +203,13 @@ def test_a_dead_worker_is_retried(executor, tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["chunk1", "chunk2", "chunk3"]
 
 
-def test_sigterm_during_a_ray_run_cleans_up_and_exits_143(cluster, tmp_path):
+@pytest.mark.parametrize(
+    ("signum", "code", "word"), [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")]
+)
+def test_a_signal_during_a_ray_run_cleans_up_with_its_exit_code(cluster, tmp_path, signum, code, word):
     # Before RayExecutor kept the command's handler, ray.init's sys.exit(15) took SIGTERM:
-    # exit code 15, no line of ours, and Ray's stack dump on stderr.
+    # exit code 15, no line of ours, and Ray's stack dump on stderr. ray.init leaves SIGINT's
+    # handler alone today; the second case holds it to that.
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "arm3dof.cli", "tune-pid", "--backend", "ray", "--ray-address", cluster]
     cmd += ["--plants", "4", "--generations", "1000", "--out", str(out)]
@@ -220,7 +224,7 @@ def test_sigterm_during_a_ray_run_cleans_up_and_exits_143(cluster, tmp_path):
             if line.startswith("generation"):
                 break
         assert seen and seen[-1].startswith("generation"), "".join(seen)  # the loop stops at the first
-        proc.send_signal(signal.SIGTERM)
+        proc.send_signal(signum)
         stdout, rest = proc.communicate(timeout=120)
     finally:
         watchdog.cancel()
@@ -228,8 +232,8 @@ def test_sigterm_during_a_ray_run_cleans_up_and_exits_143(cluster, tmp_path):
             proc.kill()
             proc.wait()
     err = "".join(seen) + rest
-    assert proc.returncode == 143, err
-    assert err.endswith("tune-pid: terminated; no result written\n"), err
+    assert proc.returncode == code, err
+    assert err.endswith(f"tune-pid: {word}; no result written\n"), err
     assert stdout == ""
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no staging folder left either
