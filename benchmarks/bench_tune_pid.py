@@ -13,9 +13,10 @@ Prints, measured in this process (the machine may be shared, so run it on a quie
   simulations at that rate spread perfectly over the threads (the GA cannot go below it
   without a faster kernel or fewer simulations);
 * the whole command ``arm3dof tune-pid --quiet --out DIR`` (report included), a new process
-  each time, wall time, best of ``--command-repeats`` (3): as it runs (its figures drawn in a
-  child process while it computes the rest of the report, :mod:`arm3dof._figure_process`)
-  and, alternately, with the figures drawn in its own process, and the ratio;
+  each time, wall time, best of ``--command-repeats`` (3): as it runs (its figures and step
+  metrics made by its report worker, a child process it starts before it loads the
+  simulator, :mod:`arm3dof._figure_process`) and, alternately, with both made in its own
+  process, and the ratio;
 * the same GA (same seed, operators, model and horizon) driven by the plain-Python
   simulation of ``benchmarks/_pure_python.py`` (pure Python loop, ``math`` only, checked
   against the kernel in ``tests/test_benchmarks_baseline.py``) for a few generations,
@@ -81,7 +82,7 @@ def _seconds(f) -> float:
 
 
 # What the `arm3dof` console script runs (arm3dof.cli:main, as a program), in a new process; with
-# IN_PROCESS, the figures are drawn in that process instead of a child (what tune-pid did before).
+# "in-process", the figures and metrics are made in that process instead of a child (no worker).
 _DRIVER = """
 import sys
 if sys.argv[1] == "in-process":
@@ -110,8 +111,8 @@ def _time_command(repeats: int) -> None:
         )
     best = {mode: min(w) for mode, w in walls.items()}
     for mode, label in (
-        ("child", "figures in a child process, as tune-pid draws them"),
-        ("in-process", "figures drawn in the command's process"),
+        ("child", "figures and metrics by the report worker, as tune-pid makes them"),
+        ("in-process", "figures and metrics made in the command's process"),
     ):
         t = timing[mode]
         print(

@@ -48,6 +48,11 @@ def _pyplot():
     return plt
 
 
+def _preload() -> None:
+    """Import pyplot (the report worker's child process calls this while it waits for its request)."""
+    _pyplot()
+
+
 def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
     """Margins in inches, set once: ``tight_layout`` measured every label twice, a fifth of the
     figures' drawing time. They hold tick labels of five characters (such as -1500) beside a

@@ -21,7 +21,7 @@ whole set at once (:func:`arm3dof._io.write_file_set`, in the order :data:`OUTPU
 from __future__ import annotations
 
 import time
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 from arm3dof.tuning._pid_ga import (
     PIDObjective,
@@ -31,6 +31,10 @@ from arm3dof.tuning._pid_ga import (
     genes_to_gains,
     tune_pid,
 )
+from arm3dof.tuning._pid_options import OUTPUT_FILES
+
+if TYPE_CHECKING:
+    from arm3dof._figure_process import FigureJob
 
 __all__ = [
     "OUTPUT_FILES",
@@ -44,9 +48,6 @@ __all__ = [
     "tune_pid_outputs",
     "versions",
 ]
-
-#: the files of a run, in the order they are moved into place (result.json last)
-OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json")
 
 
 class TunePIDOutputs(NamedTuple):
@@ -112,7 +113,7 @@ def tune_pid_outputs(
     started: float | None = None,
     executor: Any = None,
     command: str | None = None,
-    figure_process: bool = False,
+    figure_process: bool | FigureJob = False,
 ) -> TunePIDOutputs:
     """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
 
@@ -128,30 +129,72 @@ def tune_pid_outputs(
     command
         The command line, recorded as ``command`` in ``result.json``.
     figure_process
-        Draw the figures in a child process (:mod:`arm3dof._figure_process`) while this one
-        computes the thesis gap and the metrics, as ``tune-pid`` does: on two cores the
-        report then takes about the longer of the two instead of their sum. The images are
-        the same either way; where no child can run, or it fails, they are drawn here.
-        ``timing["figures"]`` says where they were drawn.
+        Draw the figures and compute the step metrics in a child process
+        (:mod:`arm3dof._figure_process`) while this one computes the thesis gap, as
+        ``tune-pid`` does: True starts the child here, before the GA, so that its imports
+        (pyplot, python-control) overlap the GA (after it for a robust run, whose GA is
+        long); ``tune-pid`` passes the
+        :class:`~arm3dof._figure_process.FigureJob` it started before loading the simulator
+        (this call sends its request and closes it). The images and the numbers are the same
+        either way; where no child can run, or it fails, they are made here.
+        ``timing["figures"]`` says where they were made.
 
     Returns
     -------
     TunePIDOutputs
         ``(result, files, timing)``.
     """
-    import numba
-
-    from arm3dof._io import dumps_json
-    from arm3dof.tuning._pid_gap import thesis_gap
-    from arm3dof.tuning._pid_report import build_report, figure_inputs, render_figures, response_runs
+    from arm3dof import _figure_process
+    from arm3dof.tuning import _pid_figures
 
     t0 = time.perf_counter() if started is None else started
     config = TunePIDConfig() if config is None else config
+    jobs: list[FigureJob] = []  # the child process making the figures and metrics, if any; closed on the way out
+    if figure_process is not True and figure_process:
+        jobs.append(figure_process)
+    elif figure_process and not config.robust:  # a robust run's GA is long: its child starts after it
+        job = _figure_process.start(_pid_figures.__file__, metrics=True)
+        jobs += [job] if job is not None else []
+    try:
+        return _outputs(
+            config, jobs, figure_process is True and config.robust, t0, progress, workers, executor, command
+        )
+    finally:
+        for job in jobs:
+            job.close()
+
+
+def _outputs(
+    config: TunePIDConfig,
+    jobs: list[FigureJob],
+    start_late: bool,
+    t0: float,
+    progress: ProgressCallback | None,
+    workers: int | None,
+    executor: Any,
+    command: str | None,
+) -> TunePIDOutputs:
+    import numba
+
+    from arm3dof._io import dumps_json
+    from arm3dof.metrics import run_record
+    from arm3dof.tuning._pid_gap import thesis_gap
+    from arm3dof.tuning._pid_report import build_report, figure_inputs, metric_runs, render_figures, response_runs
+
     result = tune_pid(config, progress=progress, workers=workers, executor=executor)
     threads = workers if workers is not None else numba.get_num_threads()
 
     t_report = time.perf_counter()
+    if start_late:
+        from arm3dof import _figure_process
+        from arm3dof.tuning import _pid_figures
+
+        late = _figure_process.start(_pid_figures.__file__, metrics=True)
+        jobs += [late] if late is not None else []
+    job = jobs[0] if jobs else None
     runs = response_runs(config, result.gains, result.design)
+    if job is not None:  # first, so that the child draws while this process computes the gap
+        job.send(*figure_inputs(result, runs), runs={name: run_record(r) for name, r in metric_runs(runs).items()})
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
     plain = default_experiment and config.objective == "iae" and not config.robust and not config.design_genes
@@ -164,27 +207,17 @@ def tune_pid_outputs(
     }
     if executor is not None and hasattr(executor, "describe"):
         timing["backend"] = executor.describe()
-    job = None  # the child process drawing the figures, if any
 
-    def figures() -> dict[str, bytes]:
+    def figures() -> tuple[dict[str, bytes], dict[str, Any] | None]:
         images = job.result() if job is not None else None
         if images is not None:
             timing["figures"] = "child process"
-            return images
+            return images, job.metrics
         timing["figures"] = "in process" + (f" (the child process failed: {job.error})" if job is not None else "")
-        return render_figures(result, runs)
+        return render_figures(result, runs), None
 
-    try:
-        if figure_process:
-            from arm3dof import _figure_process
-            from arm3dof.tuning import _pid_figures
-
-            job = _figure_process.start(_pid_figures.__file__, *figure_inputs(result, runs))
-        gap = thesis_gap(result.gains if plain else None)
-        files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs, figures=figures)
-    finally:
-        if job is not None:
-            job.close()
+    gap = thesis_gap(result.gains if plain else None)
+    files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs, figures=figures)
     timing["report_seconds"] = time.perf_counter() - t_report
     timing["total_seconds"] = time.perf_counter() - t0
     files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
