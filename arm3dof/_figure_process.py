@@ -50,7 +50,8 @@ __all__ = [
     "usable_cores",
 ]
 
-#: [s] a child that has not answered this long after its request is killed (it takes about a second)
+#: [s] a child that has not answered this long after the caller asks for the result is killed
+#: (it takes about a second)
 TIMEOUT = 120.0
 
 #: the metrics module the child loads with ``metrics=True`` (:mod:`arm3dof.metrics`, by path)
@@ -199,18 +200,17 @@ class FigureJob:
         drain = threading.Thread(target=lambda: errors.append(proc.stderr.read()), daemon=True)
         drain.start()
         try:
-            # One os.write for as much as the pipe takes, the GIL released while it waits (the
-            # 4 KiB writes of Popen.communicate each wait for the GIL, which the caller holds while
-            # it computes, and a request of a few MB then takes a tenth of a second or more).
-            view = memoryview(payload)
-            while view:
-                view = view[os.write(proc.stdin.fileno(), view) :]
+            try:
+                # One os.write for as much as the pipe takes, the GIL released while it waits (the
+                # 4 KiB writes of Popen.communicate each wait for the GIL, which the caller holds
+                # while it computes: a request of a few MB then took a fifth of a second).
+                view = memoryview(payload)
+                while view:
+                    view = view[os.write(proc.stdin.fileno(), view) :]
+            except OSError:  # a broken pipe: the child has gone (or was killed); its exit code says why
+                pass
             proc.stdin.close()
             out = proc.stdout.read()
-        except OSError as exc:  # a broken pipe: the child died (or was killed) before it read the request
-            proc.kill()
-            self.error = f"{type(exc).__name__}: {exc}"
-            return
         finally:
             drain.join()
             proc.wait()

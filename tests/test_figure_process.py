@@ -97,6 +97,17 @@ def test_the_child_computes_the_same_metrics_as_this_process():
 
 
 @needs_two_cores
+def test_a_child_that_fails_before_reading_its_request_says_why(tmp_path):
+    path = tmp_path / "broken.py"
+    path.write_text("raise ImportError('no renderer today')\n")
+    job = _figure_process.start(path)
+    job.send({}, {"x": np.zeros(1_000_000)})  # 8 MB: more than the pipe holds, so the write breaks
+    assert job.result() is None
+    assert job.error.startswith("exit code 1") and "no renderer today" in job.error, job.error
+    job.close()
+
+
+@needs_two_cores
 def test_a_job_never_sent_is_killed_and_reaped_by_close():
     job = _figure_process.start(_pid_figures.__file__, metrics=True)
     assert job.result() is None and job.error == "no request was sent"
