@@ -294,3 +294,58 @@ def test_the_worker_makes_the_report_this_process_would_byte_for_byte(plants):
     a, b = (json.loads(o.files["result.json"]) for o in (worker, here))
     a.pop("timing"), b.pop("timing")
     assert a == b
+
+
+def _children(pid: int) -> list[int]:
+    from pathlib import Path
+
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:  # gone meanwhile
+            continue
+        if int(fields[1]) == pid:
+            found.append(int(stat.parent.name))
+    return found
+
+
+def _alive(pid: int) -> bool:
+    """Running (a zombie that init has not reaped yet counts as gone)."""
+    from pathlib import Path
+
+    try:
+        state = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return False
+    return state != "Z"
+
+
+@needs_two_cores
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGKILL"])
+def test_a_signal_during_the_ga_leaves_no_worker_behind(tmp_path, signame):
+    import signal
+    import subprocess
+    import time
+
+    code = "import sys; from arm3dof.commands.tune_pid import main; sys.exit(main())"
+    argv = ["--generations", "400", "--out", str(tmp_path / "out")]  # a GA of several seconds
+    proc = subprocess.Popen([sys.executable, "-c", code, *argv], stderr=subprocess.PIPE, text=True)
+    try:
+        line = proc.stderr.readline()  # one line per generation off a terminal: the GA is running
+        assert line.startswith("generation   0/400"), line
+        workers = _children(proc.pid)
+        assert len(workers) == 1, workers  # the report worker, waiting for its request
+        proc.send_signal(getattr(signal, signame))
+        proc.stderr.read()
+        rc = proc.wait(timeout=60)
+    finally:
+        proc.kill()
+        proc.wait()
+    assert rc == (143 if signame == "SIGTERM" else -9)
+    deadline = time.monotonic() + 30  # SIGKILL: the orphan reads the end of its input and exits
+    while _alive(workers[0]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(workers[0])
+    assert not (tmp_path / "out").exists()
