@@ -2,8 +2,9 @@
 
 Every file is returned as bytes so that the command can write the whole set at once
 (see :func:`arm3dof.tuning.pid.tune_pid_outputs`). The figures are drawn by
-:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`, in this
-process or in a child process (:mod:`arm3dof._figure_process`), the same images either way.
+:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`, and the
+metrics of the runs of :data:`METRIC_RUNS` computed, in this process or in a child process
+(:mod:`arm3dof._figure_process`), the same images and numbers either way.
 """
 
 from __future__ import annotations

@@ -10,9 +10,10 @@ Appendix B). :func:`tune_pid_outputs` does the same in three steps:
    the common random numbers of the noise disturbance);
 2. on the thesis's own experiment, :func:`arm3dof.tuning._pid_gap.thesis_gap` explains the
    difference between the tuned IAE and the printed 0.5607;
-3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md`` and
-   :mod:`arm3dof.tuning._pid_figures` draws its figures (``tune-pid``: in a child process,
-   meanwhile), and :func:`result_document` is ``result.json``.
+3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md``,
+   :mod:`arm3dof.tuning._pid_figures` draws its figures and :mod:`arm3dof.metrics` gives its
+   step metrics (``tune-pid``: both in its report worker, a child process started before
+   the GA, while step 2 runs), and :func:`result_document` is ``result.json``.
 
 Every file comes back as bytes, so the caller (``tune-pid``, ``arm3dof report``) writes the
 whole set at once (:func:`arm3dof._io.write_file_set`, in the order :data:`OUTPUT_FILES`).
