@@ -187,13 +187,12 @@ class FigureJob:
         payload = encode_request(
             {"render": spec, "runs": {name: scalars for name, (scalars, _) in runs.items()}}, request_arrays
         )
-        # communicate() feeds the request and drains both pipes without deadlock; it waits in
-        # system calls, so this thread leaves the interpreter to the caller.
-        thread = threading.Thread(target=self._talk, args=(payload, self._timeout), daemon=True)
+        # The exchange waits in system calls on its own thread, leaving the interpreter to the caller.
+        thread = threading.Thread(target=self._talk, args=(payload,), daemon=True)
         thread.start()
         self._thread = thread
 
-    def _talk(self, payload: bytes, timeout: float) -> None:
+    def _talk(self, payload: bytes) -> None:
         proc = self._proc
         errors: list[bytes] = []
         # stderr is drained beside the exchange, so that a child printing a lot cannot block it
@@ -218,7 +217,7 @@ class FigureJob:
                 pipe.close()
         err = errors[0] if errors else b""
         if self._killed:
-            self.error = f"no answer in {timeout:g} s"
+            self.error = f"no answer in {self._timeout:g} s"
             return
         if proc.returncode != 0:
             lines = err.decode("utf-8", "replace").strip().splitlines()

@@ -145,36 +145,42 @@ def tune_pid_outputs(
     TunePIDOutputs
         ``(result, files, timing)``.
     """
+    t0 = time.perf_counter() if started is None else started
+    config = TunePIDConfig() if config is None else config
+    # the child process making the figures and metrics, if any; a robust run's GA is long, its child starts after it
+    job = None if isinstance(figure_process, bool) else figure_process
+    if figure_process is True and not config.robust:
+        job = _start_worker()
+    try:
+        result = tune_pid(config, progress=progress, workers=workers, executor=executor)
+        t_report = time.perf_counter()
+        if figure_process is True and config.robust:
+            job = _start_worker()
+        return _outputs(config, result, job, t0, t_report, workers, executor, command)
+    finally:
+        if job is not None:
+            job.close()
+
+
+def _start_worker() -> FigureJob | None:
+    """The report worker (figures and step metrics in a child process), or None where none can run."""
     from arm3dof import _figure_process
     from arm3dof.tuning import _pid_figures
 
-    t0 = time.perf_counter() if started is None else started
-    config = TunePIDConfig() if config is None else config
-    jobs: list[FigureJob] = []  # the child process making the figures and metrics, if any; closed on the way out
-    if figure_process is not True and figure_process:
-        jobs.append(figure_process)
-    elif figure_process and not config.robust:  # a robust run's GA is long: its child starts after it
-        job = _figure_process.start(_pid_figures.__file__, metrics=True)
-        jobs += [job] if job is not None else []
-    try:
-        return _outputs(
-            config, jobs, figure_process is True and config.robust, t0, progress, workers, executor, command
-        )
-    finally:
-        for job in jobs:
-            job.close()
+    return _figure_process.start(_pid_figures.__file__, metrics=True)
 
 
 def _outputs(
     config: TunePIDConfig,
-    jobs: list[FigureJob],
-    start_late: bool,
+    result: TunePIDResult,
+    job: FigureJob | None,
     t0: float,
-    progress: ProgressCallback | None,
+    t_report: float,
     workers: int | None,
     executor: Any,
     command: str | None,
 ) -> TunePIDOutputs:
+    """The files of a tuned ``result``; ``job`` (if not None) makes the figures and metrics."""
     import numba
 
     from arm3dof._io import dumps_json
@@ -182,17 +188,7 @@ def _outputs(
     from arm3dof.tuning._pid_gap import thesis_gap
     from arm3dof.tuning._pid_report import build_report, figure_inputs, metric_runs, render_figures, response_runs
 
-    result = tune_pid(config, progress=progress, workers=workers, executor=executor)
     threads = workers if workers is not None else numba.get_num_threads()
-
-    t_report = time.perf_counter()
-    if start_late:
-        from arm3dof import _figure_process
-        from arm3dof.tuning import _pid_figures
-
-        late = _figure_process.start(_pid_figures.__file__, metrics=True)
-        jobs += [late] if late is not None else []
-    job = jobs[0] if jobs else None
     runs = response_runs(config, result.gains, result.design)
     if job is not None:  # first, so that the child draws while this process computes the gap
         job.send(*figure_inputs(result, runs), runs={name: run_record(r) for name, r in metric_runs(runs).items()})
