@@ -4,83 +4,43 @@ Reproduces and extends *Model Predictive Control of 3-DOF Articulated Robotic
 Manipulator* (2022). Importing the package registers the Gymnasium environment
 ``Arm3DOF-v0``.
 
-The names below are imported on first use (``from arm3dof import simulate`` or
+The names of ``__all__`` are imported on first use (``from arm3dof import simulate`` or
 ``arm3dof.simulate``), as :mod:`arm3dof.envs` does with its classes: ``import arm3dof``
-loads neither numba nor the kernels, so that a command can start its helper process (the
-``tune-pid`` report worker, :mod:`arm3dof._figure_process`) before it loads them.
+(which registers the environment) and the ``arm3dof`` command's help and argument errors
+load neither numba nor the kernels.
 """
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 # First, before numba is imported: a read-only install caches its kernels under ~/.cache/arm3dof.
 from arm3dof import _jit  # noqa: F401  (runs arm3dof._jit.configure_cache())
 
 __version__ = "0.1.0"
 
-#: public name -> the module that defines it
-_LAZY = {
-    "MPCController": "arm3dof.control",
-    "OpenLoop": "arm3dof.control",
-    "PIDController": "arm3dof.control",
-    "mpc_parameters": "arm3dof.control",
-    "ArmParams": "arm3dof.model",
-    "BandLimitedWhiteNoise": "arm3dof.model",
-    "Disturbance": "arm3dof.model",
-    "PayloadPulse": "arm3dof.model",
-    "RigidBodyModel": "arm3dof.model",
-    "ThesisModel": "arm3dof.model",
-    "fk": "arm3dof.model",
-    "ik": "arm3dof.model",
-    "jacobian": "arm3dof.model",
-    "make_disturbance": "arm3dof.model",
-    "make_model": "arm3dof.model",
-    "BatchResult": "arm3dof.simulation",
-    "SimulationResult": "arm3dof.simulation",
-    "simulate": "arm3dof.simulation",
-    "simulate_batch": "arm3dof.simulation",
+#: the module that defines them -> public names, each loaded on first use
+_LAZY_MODULES = {
+    "arm3dof.control": ("MPCController", "OpenLoop", "PIDController", "mpc_parameters"),
+    "arm3dof.model": (
+        "ArmParams",
+        "BandLimitedWhiteNoise",
+        "Disturbance",
+        "PayloadPulse",
+        "RigidBodyModel",
+        "ThesisModel",
+        "fk",
+        "ik",
+        "jacobian",
+        "make_disturbance",
+        "make_model",
+    ),
+    "arm3dof.simulation": ("BatchResult", "SimulationResult", "simulate", "simulate_batch"),
 }
+#: public name -> the module that defines it
+_LAZY = {name: module for module, names in _LAZY_MODULES.items() for name in names}
 
-__all__ = [
-    "ArmParams",
-    "BandLimitedWhiteNoise",
-    "BatchResult",
-    "Disturbance",
-    "MPCController",
-    "OpenLoop",
-    "PIDController",
-    "PayloadPulse",
-    "RigidBodyModel",
-    "SimulationResult",
-    "ThesisModel",
-    "__version__",
-    "fk",
-    "ik",
-    "jacobian",
-    "make_disturbance",
-    "make_model",
-    "mpc_parameters",
-    "simulate",
-    "simulate_batch",
-]
-
-if TYPE_CHECKING:  # what the names are, for type checkers and IDEs
-    from arm3dof.control import MPCController, OpenLoop, PIDController, mpc_parameters
-    from arm3dof.model import (
-        ArmParams,
-        BandLimitedWhiteNoise,
-        Disturbance,
-        PayloadPulse,
-        RigidBodyModel,
-        ThesisModel,
-        fk,
-        ik,
-        jacobian,
-        make_disturbance,
-        make_model,
-    )
-    from arm3dof.simulation import BatchResult, SimulationResult, simulate, simulate_batch
+__all__ = ["__version__", *sorted(_LAZY)]
 
 
 def __getattr__(name: str) -> Any:

@@ -26,7 +26,6 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    program = argv is None  # the console script itself: the process exits after the command
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
@@ -41,10 +40,6 @@ def main(argv: list[str] | None = None) -> int:
         print(f"arm3dof: error: unknown command {name!r}; expected one of {', '.join(COMMANDS)}", file=sys.stderr)
         return 2
     module = importlib.import_module(COMMANDS[name][0])
-    if program:
-        from arm3dof.commands._cli import as_program
-
-        return as_program(lambda: int(module.main(rest) or 0))
     return int(module.main(rest) or 0)
 
 

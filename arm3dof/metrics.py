@@ -53,17 +53,12 @@ import numpy as np
 if TYPE_CHECKING:
     from arm3dof.simulation import SimulationResult
 
-# This module imports only the standard library, numpy and (in step_metrics) python-control:
-# tune-pid's report worker loads it by path in a child process (arm3dof._figure_process).
-
 __all__ = [
     "AT_LIMIT_RTOL",
     "JOINT_KEYS",
-    "RUN_ARRAYS",
     "TORQUE_KEYS",
     "compute_metrics",
     "is_step",
-    "run_record",
     "step_metrics",
     "torque_metrics",
 ]
@@ -77,27 +72,6 @@ TORQUE_KEYS = ("start", "min", "max", "peak", "amplitude", "rms")
 AT_LIMIT_RTOL = 1e-6
 
 _NAN = float("nan")
-
-
-#: the arrays of a run that :func:`compute_metrics` reads (besides ``torque_limit``, ``diverged``, ``info``)
-RUN_ARRAYS = ("t", "q", "reference", "tau", "tau_command", "chi")
-
-
-def _preload() -> None:
-    """Import python-control ahead of :func:`step_metrics` (the report worker's child process
-    calls this while it waits for its request)."""
-    import control  # noqa: F401
-
-
-def run_record(result: SimulationResult) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """What :func:`compute_metrics` reads of ``result``, as plain data: (JSON-able scalars, arrays).
-
-    ``compute_metrics(types.SimpleNamespace(**scalars, **arrays))`` is ``compute_metrics(result)``;
-    tune-pid's report worker gets a run this way (:mod:`arm3dof._figure_process`).
-    """
-    info = {"qp_failures": int(result.info["qp_failures"])} if "qp_failures" in result.info else {}
-    scalars = {"torque_limit": float(result.torque_limit), "diverged": bool(result.diverged), "info": info}
-    return scalars, {name: np.asarray(getattr(result, name)) for name in RUN_ARRAYS}
 
 
 def _trapezoid(y: np.ndarray, t: np.ndarray) -> float:

@@ -13,10 +13,7 @@ Prints, measured in this process (the machine may be shared, so run it on a quie
   simulations at that rate spread perfectly over the threads (the GA cannot go below it
   without a faster kernel or fewer simulations);
 * the whole command ``arm3dof tune-pid --quiet --out DIR`` (report included), a new process
-  each time, wall time, best of ``--command-repeats`` (3): as it runs (its figures and step
-  metrics made by its report worker, a child process it starts before it loads the
-  simulator, :mod:`arm3dof._figure_process`) and, alternately, with both made in its own
-  process, and the ratio;
+  each time, wall time, best of ``--command-repeats`` (3);
 * the same GA (same seed, operators, model and horizon) driven by the plain-Python
   simulation of ``benchmarks/_pure_python.py`` (pure Python loop, ``math`` only, checked
   against the kernel in ``tests/test_benchmarks_baseline.py``) for a few generations,
@@ -81,50 +78,24 @@ def _seconds(f) -> float:
     return time.perf_counter() - t0
 
 
-# What the `arm3dof` console script runs (arm3dof.cli:main, as a program), in a new process; with
-# "in-process", the figures and metrics are made in that process instead of a child (no worker).
-_DRIVER = """
-import sys
-if sys.argv[1] == "in-process":
-    import arm3dof._figure_process
-    arm3dof._figure_process.start = lambda *args, **kw: None
-sys.argv = ["arm3dof", "tune-pid", "--quiet", "--out", sys.argv[2]]
-from arm3dof.cli import main
-sys.exit(main())
-"""
-
-
 def _time_command(repeats: int) -> None:
-    walls: dict[str, list[float]] = {"child": [], "in-process": []}
-    timing: dict[str, dict] = {}
+    walls = []
     with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "run"
         for _ in range(repeats):
-            for mode in walls:  # alternately, so that both see the same machine
-                out = Path(tmp) / mode
-                t0 = time.perf_counter()
-                subprocess.run([sys.executable, "-c", _DRIVER, mode, str(out)], check=True, capture_output=True)
-                walls[mode].append(time.perf_counter() - t0)
-                timing[mode] = json.loads((out / "result.json").read_text())["timing"]
-        same = all(
-            (Path(tmp) / "child" / n).read_bytes() == (Path(tmp) / "in-process" / n).read_bytes()
-            for n in ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md")
-        )
-    best = {mode: min(w) for mode, w in walls.items()}
-    for mode, label in (
-        ("child", "figures and metrics by the report worker, as tune-pid makes them"),
-        ("in-process", "figures and metrics made in the command's process"),
-    ):
-        t = timing[mode]
-        print(
-            f"whole command `arm3dof tune-pid --quiet --out DIR` ({label}): {best[mode]:.2f} s "
-            f"(runs: {', '.join(f'{w:.2f}' for w in walls[mode])} s); its last run: GA {t['ga_seconds']:.2f} s, "
-            f"report {t['report_seconds']:.2f} s, before the GA and after the report "
-            f"{walls[mode][-1] - t['ga_seconds'] - t['report_seconds']:.2f} s (interpreter, imports, kernel load, "
-            f"writing); figures: {t['figures']}"
-        )
+            t0 = time.perf_counter()
+            subprocess.run(
+                [sys.executable, "-m", "arm3dof.cli", "tune-pid", "--quiet", "--out", str(out)],
+                check=True,
+                capture_output=True,
+            )
+            walls.append(time.perf_counter() - t0)
+        t = json.loads((out / "result.json").read_text())["timing"]
     print(
-        f"  ratio in process / child process: {best['in-process'] / best['child']:.2f}x; files the same byte for byte: "
-        f"{same}; target <= 3 s (issue 16): {'met' if best['child'] <= 3.0 else 'NOT met'} on this machine now"
+        f"whole command `arm3dof tune-pid --quiet --out DIR`: {min(walls):.2f} s "
+        f"(runs: {', '.join(f'{w:.2f}' for w in walls)} s); its last run: GA {t['ga_seconds']:.2f} s, "
+        f"report {t['report_seconds']:.2f} s, before the GA and after the report "
+        f"{walls[-1] - t['ga_seconds'] - t['report_seconds']:.2f} s (interpreter, imports, kernel load, writing)"
     )
 
 

@@ -1,10 +1,9 @@
-"""``import arm3dof`` is light: its public names load on first use (issue 16, the warm tune-pid).
+"""``import arm3dof`` is light: its public names load on first use.
 
 The package root imports only ``arm3dof._jit`` (the numba cache folder, set before numba is
 imported) and registers the Gymnasium environment; the names of ``__all__`` come from
-:mod:`arm3dof.control`, :mod:`arm3dof.model` and :mod:`arm3dof.simulation` on first use. So
-does ``tune-pid``'s module: it starts its report worker before numba is loaded
-(tests/test_figure_process.py checks the order in the command itself).
+:mod:`arm3dof.control`, :mod:`arm3dof.model` and :mod:`arm3dof.simulation` on first use, so
+that ``arm3dof --help`` and the command-line errors the dispatcher reports load no numba.
 """
 
 from __future__ import annotations
@@ -28,7 +27,7 @@ print(json.dumps({{"loaded": [m for m in {heavy!r} if m in sys.modules],
 """
 
 
-@pytest.mark.parametrize("module", ["arm3dof", "arm3dof.commands.tune_pid", "arm3dof.cli"])
+@pytest.mark.parametrize("module", ["arm3dof", "arm3dof.cli"])
 def test_importing_the_package_or_a_command_loads_no_heavy_dependency(module):
     run = subprocess.run(
         [sys.executable, "-c", _PROBE.format(module=module, heavy=HEAVY)],
@@ -42,12 +41,14 @@ def test_importing_the_package_or_a_command_loads_no_heavy_dependency(module):
 
 
 def test_every_public_name_resolves_and_is_listed():
+    import importlib
+
     from arm3dof.simulation import simulate
 
     assert arm3dof.simulate is simulate
-    assert set(arm3dof.__all__) == set(arm3dof._LAZY) | {"__version__"}  # the literal list and the lazy table agree
     for name in arm3dof.__all__:
-        assert getattr(arm3dof, name) is not None, name
+        if name != "__version__":  # each name is the object its module defines, and dir() lists it
+            assert getattr(arm3dof, name) is getattr(importlib.import_module(arm3dof._LAZY[name]), name), name
         assert name in dir(arm3dof)
     from arm3dof import PIDController, RigidBodyModel  # noqa: F401  (the from-import form too)
 

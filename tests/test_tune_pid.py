@@ -56,9 +56,6 @@ def test_files_written_and_valid(small_run):
     assert doc["fitness"] == best[-1]
     assert doc["seed"] == 0 and doc["config"]["population"] == 8 and doc["config"]["horizon"] == 0.5
     assert doc["timing"]["simulations"] <= 8 + 3 * 7
-    from arm3dof._figure_process import usable_cores
-
-    assert doc["timing"]["figures"] == ("child process" if usable_cores() >= 2 else "in process")
     report = (out / "report.md").read_text()
     for name in ("fitness.png", "joints.png", "torques.png", "chi.png"):
         assert f"]({name})" in report

@@ -10,7 +10,6 @@ any work. Only ``arm3dof/commands/`` imports argparse (``tests/test_architecture
 from __future__ import annotations
 
 import argparse
-import gc
 import math
 import os
 import signal
@@ -22,7 +21,6 @@ from pathlib import Path
 __all__ = [
     "ArgumentParser",
     "CommandError",
-    "as_program",
     "check_steps",
     "check_writable_dir",
     "finite_float",
@@ -86,24 +84,6 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return 0 if rc is None else int(rc)
-
-
-def as_program(run: Callable[[], int]) -> int:
-    """``run()`` as the process's own command (a console entry point), with the collector told so.
-
-    Only for ``main(None)``, the program's argv, never for a ``main([...])`` called from Python.
-    ``gc.freeze`` moves every object tracked so far out of the garbage collector's reach: first
-    the modules the command imported (numba, numpy: objects that live as long as the process, which
-    every full collection would traverse again, about 0.1 s of collections in a warm
-    ``tune-pid``), then, after the command, the whole heap, which Python's shutdown would otherwise
-    traverse in its final collections (about 200,000 objects, a quarter of a second) before the
-    operating system frees it. Objects created during the command are collected as usual; atexit
-    handlers, the flushing of stdout and stderr and the files already written are unaffected.
-    """
-    gc.freeze()
-    rc = run()
-    gc.freeze()
-    return rc
 
 
 def finite_float(text: str) -> float:

@@ -42,13 +42,12 @@ import shlex
 import sys
 import time
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
-    as_program,
     check_writable_dir,
     integer,
     non_negative_float,
@@ -57,13 +56,9 @@ from arm3dof.commands._cli import (
     run_command,
     spread,
 )
-
-# Only what parsing needs at the top: the simulator, numba and pygad load after the report
-# worker has started (see _run).
-from arm3dof.tuning._pid_options import CONSTRAINT_MODES, OBJECTIVES, OUTPUT_FILES, ROBUST_OBJECTIVES, THESIS_BOUNDS
-
-if TYPE_CHECKING:
-    from arm3dof.tuning.pid import TunePIDConfig, TunePIDResult
+from arm3dof.tuning._pid_config import CONSTRAINT_MODES, OBJECTIVES, ROBUST_OBJECTIVES, THESIS_BOUNDS
+from arm3dof.tuning._pid_ga import _num_threads
+from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, TunePIDResult, tune_pid_outputs
 
 __all__ = ["DEFAULT_OUT", "OUTPUT_FILES", "build_parser", "config_from_args", "main", "write_outputs"]
 
@@ -163,8 +158,6 @@ def build_parser() -> ArgumentParser:
 
 def config_from_args(args: argparse.Namespace) -> TunePIDConfig:
     """A validated :class:`TunePIDConfig` from parsed options (raises CommandError / ValueError)."""
-    from arm3dof.tuning.pid import TunePIDConfig
-
     bounds = dict(THESIS_BOUNDS)
     per_gain = [g for g in ("kp", "ki", "kd") if getattr(args, f"{g}_bounds") is not None]
     if args.bounds is not None:
@@ -291,53 +284,10 @@ def _summary(result: TunePIDResult, timing: dict[str, Any], written: list[Path] 
     return "\n".join(lines)
 
 
-def _report_worker(args: argparse.Namespace) -> Any:
-    """The child process that will draw the figures and compute the step metrics, started now.
-
-    It spends about 1.5 s of one core importing pyplot and python-control, while this process
-    imports the simulator and loads its kernels on the other (:mod:`arm3dof._figure_process`).
-    None for a robust run (its GA is long enough for the child to start after it) or where no
-    child can run. It starts once the options parse, before they are validated (validating
-    loads the simulator, which is what it overlaps): on bad input it is killed, having
-    computed and written nothing, and the command exits 2 as before.
-    """
-    if args.plants is not None:
-        return None
-    from arm3dof import _figure_process
-    from arm3dof.tuning import _pid_figures
-
-    return _figure_process.start(_pid_figures.__file__, metrics=True)
-
-
 def _run(argv: list[str] | None, t0: float) -> int:
     args = build_parser().parse_args(argv)
-    worker = _report_worker(args)
-    if worker is not None:
-        # The worker imports on one core while the GA's batches run on numba's OpenMP threads:
-        # threads that spin at every barrier (OpenMP's default) take the core from it and from
-        # each other (the GA then took 1.55 s instead of 1.18 s). Passive threads sleep at once,
-        # which costs a GA alone nothing measurable. Read once, when numba starts its threads
-        # (the GA's first batch); a value the user set is kept.
-        os.environ.setdefault("OMP_WAIT_POLICY", "passive")
-    try:
-        return _tune(argv, args, worker, t0)
-    finally:
-        if worker is not None:  # killed if it has not answered (bad input, Ctrl-C)
-            worker.close()
-
-
-def tune_pid_outputs(*args: Any, **kwargs: Any) -> Any:
-    """:func:`arm3dof.tuning.pid.tune_pid_outputs`, imported when called: after the report worker has started."""
-    from arm3dof.tuning.pid import tune_pid_outputs as outputs
-
-    return outputs(*args, **kwargs)
-
-
-def _tune(argv: list[str] | None, args: argparse.Namespace, worker: Any, t0: float) -> int:
     # Validate everything before simulating or writing anything.
     config = config_from_args(args)
-    from arm3dof.tuning._pid_ga import _num_threads
-
     workers = _num_threads(args.workers)
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-pid")
     if args.ray_address is not None and args.backend != "ray":
@@ -357,7 +307,6 @@ def _tune(argv: list[str] | None, args: argparse.Namespace, worker: Any, t0: flo
             started=t0,
             executor=executor if config.robust else None,
             command=command if config.robust or config.design_genes else None,
-            figure_process=True if worker is None else worker,
         )
     finally:
         progress.close()
@@ -373,8 +322,6 @@ def _tune(argv: list[str] | None, args: argparse.Namespace, worker: Any, t0: flo
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``tune-pid``; returns the exit code (2 for bad input, 130 on Ctrl-C)."""
     t0 = time.perf_counter()
-    if argv is None:  # the tune-pid console script itself
-        return as_program(lambda: run_command(PROG, lambda: _run(argv, t0)))
     return run_command(PROG, lambda: _run(argv, t0))
 
 

@@ -21,7 +21,6 @@ from arm3dof.model.disturbance import DISTURBANCE_NAMES, make_disturbance
 from arm3dof.model.dynamics import MODEL_NAMES, make_model
 from arm3dof.model.reference import REFERENCE_NAMES
 from arm3dof.simulation import check_dt
-from arm3dof.tuning._pid_options import CONSTRAINT_MODES, OBJECTIVES, ROBUST_OBJECTIVES, THESIS_BOUNDS
 
 __all__ = [
     "CONSTRAINT_MODES",
@@ -34,6 +33,12 @@ __all__ = [
     "TunePIDConfig",
 ]
 
+#: Thesis Appendix B: LB = 0, UB = (60, 60, 60, 3, 3, 3, 15, 15, 15).
+THESIS_BOUNDS = {"kp": (0.0, 60.0), "ki": (0.0, 3.0), "kd": (0.0, 15.0)}
+OBJECTIVES = ("iae", "ise", "itae")
+CONSTRAINT_MODES = ("penalize", "reject")
+#: scores of a candidate over N plants (``tune-pid --robust-objective``, see :mod:`arm3dof.tuning._pid_robust`)
+ROBUST_OBJECTIVES = ("mean", "cvar", "pass")
 #: the fields that only a robust or extended-design run sets; left out of ``config`` otherwise,
 #: so that a nominal run's result.json is what it has always been
 _ROBUST_FIELDS = (

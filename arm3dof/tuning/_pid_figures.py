@@ -1,10 +1,7 @@
 """``tune-pid``'s four figures, drawn from plain data: a spec of numbers and strings, and arrays.
 
-This module imports nothing but the standard library, numpy and matplotlib, not even
-``arm3dof`` (whose package import loads numba): ``tune-pid`` loads it by path in a child
-process (:mod:`arm3dof._figure_process`) that starts drawing about half a second after it
-is spawned, while the command computes the rest of its report. The same :func:`render`
-draws them in process, byte for byte the same images.
+Drawing from plain data keeps the figures apart from the simulator: the tests draw them
+from made-up histories and runs, and :func:`render` gives the same bytes for the same data.
 
 ``spec`` (JSON-able): ``objective``, ``population``, ``seed``, ``thesis_line`` (the thesis's
 printed best cost where it is comparable, else None), ``step`` (the reference is a step),
@@ -46,11 +43,6 @@ def _pyplot():
     import matplotlib.pyplot as plt
 
     return plt
-
-
-def _preload() -> None:
-    """Import pyplot (the report worker's child process calls this while it waits for its request)."""
-    _pyplot()
 
 
 def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:

@@ -2,14 +2,11 @@
 
 Every file is returned as bytes so that the command can write the whole set at once
 (see :func:`arm3dof.tuning.pid.tune_pid_outputs`). The figures are drawn by
-:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`, and the
-metrics of the runs of :data:`METRIC_RUNS` computed, in this process or in a child process
-(:mod:`arm3dof._figure_process`), the same images and numbers either way.
+:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -148,30 +145,12 @@ def _metrics_table(m_tuned: dict, m_thesis: dict) -> str:
     return md_table(header, rows)
 
 
-#: the runs whose metrics the report shows: the two of FIGURES' experiment, then the two of the
-#: settling-time check (:func:`arm3dof.tuning._printed_checks.pid_settling_runs`), here "settling_" + label
-METRIC_RUNS = ("tuned", "thesis", "settling_with_ki", "settling_ki_zero")
-
-
-def metric_runs(runs: dict[str, SimulationResult]) -> dict[str, SimulationResult]:
-    """The runs of :data:`METRIC_RUNS`: ``runs`` (:func:`response_runs`) and the settling check's."""
-    from arm3dof.tuning._printed_checks import pid_settling_runs
-
-    return {"tuned": runs["tuned"], "thesis": runs["thesis"]} | {
-        f"settling_{label}": run for label, run in pid_settling_runs().items()
-    }
-
-
-def _printed_mpc_text(metrics: dict[str, dict[str, Any]] | None = None) -> str:
-    """Why the printed MPC step figures (Tables 5.3-5.5) are not the xi = 0.74 loop's, computed.
-
-    ``metrics``: the documents of :data:`METRIC_RUNS`, if the caller has them."""
+def _printed_mpc_text() -> str:
+    """Why the printed MPC step figures (Tables 5.3-5.5) are not the xi = 0.74 loop's, computed."""
     from arm3dof.tuning._printed_checks import mpc_printed_check, pid_settling_without_integral
 
     c = mpc_printed_check()
-    p = pid_settling_without_integral(
-        None if metrics is None else {label: metrics[f"settling_{label}"] for label in ("with_ki", "ki_zero")}
-    )
+    p = pid_settling_without_integral()
     lo, hi = c["above_printed_level"]
     return (
         "The printed PIDGA overshoots and settling times are lower than the equations give for the same gains, while "
@@ -287,15 +266,10 @@ def build_report(
     timing: dict[str, float],
     gap: dict[str, Any] | None,
     runs: dict[str, SimulationResult] | None = None,
-    figures: Callable[[], tuple[dict[str, bytes], dict[str, Any] | None]] | None = None,
 ) -> dict[str, bytes]:
     """``report.md`` and the figures of :data:`FIGURES`, as bytes by file name.
 
-    ``runs``: :func:`response_runs` of the result, if the caller has them; ``figures``: what
-    returns the images and, if it has them, the :func:`arm3dof.metrics.compute_metrics`
-    documents of the runs of :data:`METRIC_RUNS` (None: computed here). Default: both made
-    here, :func:`render_figures`; ``tune_pid_outputs`` passes a child process's,
-    :mod:`arm3dof._figure_process`.
+    ``runs``: :func:`response_runs` of the result, if the caller has them.
     """
     from arm3dof.metrics import compute_metrics
     from arm3dof.model.disturbance import make_disturbance
@@ -303,10 +277,8 @@ def build_report(
     cfg = result.config
     if runs is None:
         runs = response_runs(cfg, result.gains, result.design)
-    files, metrics = figures() if figures is not None else (render_figures(result, runs), None)
-    if metrics is None:
-        metrics = {name: compute_metrics(run) for name, run in metric_runs(runs).items()}
-    m_tuned, m_thesis = metrics["tuned"], metrics["thesis"]
+    files = render_figures(result, runs)
+    m_tuned, m_thesis = compute_metrics(runs["tuned"]), compute_metrics(runs["thesis"])
     random_noise = make_disturbance(cfg.disturbance).is_random
     thesis_experiment = cfg.model == "thesis" and cfg.reference == "step" and cfg.disturbance == "none"
     lines = [
@@ -368,7 +340,7 @@ def build_report(
         + ".",
         "",
         _metrics_table(m_tuned, m_thesis),
-        _printed_mpc_text(metrics),
+        _printed_mpc_text(),
         "",
     ]
     if result.robust is not None:

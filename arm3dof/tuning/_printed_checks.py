@@ -28,7 +28,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["mpc_printed_check", "pid_settling_runs", "pid_settling_without_integral", "second_order_step"]
+__all__ = ["mpc_printed_check", "pid_settling_without_integral", "second_order_step"]
 
 
 def second_order_step(t, xi: float, omega0: float) -> np.ndarray:
@@ -105,29 +105,17 @@ def mpc_printed_check(
     }
 
 
-def pid_settling_runs() -> dict[str, Any]:
-    """The two runs of :func:`pid_settling_without_integral`, by label: ``with_ki``, ``ki_zero``."""
+def pid_settling_without_integral() -> dict[str, Any]:
+    """PIDGA step metrics (thesis model, thesis step) with the Table 5.1 Ki and with Ki = 0."""
     from arm3dof.control import THESIS_PID_GAINS, PIDController
     from arm3dof.experiments import run_experiment
+    from arm3dof.metrics import compute_metrics
 
     kp, ki, kd = (tuple(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
-    return {
-        label: run_experiment(PIDController(kp, gains_ki, kd), "step")
+    documents = {
+        label: compute_metrics(run_experiment(PIDController(kp, gains_ki, kd), "step"))
         for label, gains_ki in (("with_ki", ki), ("ki_zero", (0.0, 0.0, 0.0)))
     }
-
-
-def pid_settling_without_integral(documents: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
-    """PIDGA step metrics (thesis model, thesis step) with the Table 5.1 Ki and with Ki = 0.
-
-    ``documents``: the :func:`arm3dof.metrics.compute_metrics` documents of
-    :func:`pid_settling_runs` by label, where the caller has them (tune-pid's report worker
-    computes them); default: computed here.
-    """
-    if documents is None:
-        from arm3dof.metrics import compute_metrics
-
-        documents = {label: compute_metrics(run) for label, run in pid_settling_runs().items()}
     return {
         label: {k: [j[k] for j in documents[label]["joints"]] for k in ("settling_time", "overshoot", "rise_time")}
         for label in ("with_ki", "ki_zero")

@@ -10,19 +10,18 @@ Appendix B). :func:`tune_pid_outputs` does the same in three steps:
    the common random numbers of the noise disturbance);
 2. on the thesis's own experiment, :func:`arm3dof.tuning._pid_gap.thesis_gap` explains the
    difference between the tuned IAE and the printed 0.5607;
-3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md``,
-   :mod:`arm3dof.tuning._pid_figures` draws its figures and :mod:`arm3dof.metrics` gives its
-   step metrics (``tune-pid``: both in its report worker, a child process started before
-   the GA, while step 2 runs), and :func:`result_document` is ``result.json``.
+3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md`` with its figures
+   (:mod:`arm3dof.tuning._pid_figures`) and step metrics (:mod:`arm3dof.metrics`), and
+   :func:`result_document` is ``result.json``.
 
 Every file comes back as bytes, so the caller (``tune-pid``, ``arm3dof report``) writes the
-whole set at once (:func:`arm3dof._io.write_file_set`, in the order :data:`OUTPUT_FILES`).
+whole set at once (:func:`arm3dof._io.write_result_set`, in the order :data:`OUTPUT_FILES`).
 """
 
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Any, NamedTuple
+from typing import Any, NamedTuple
 
 from arm3dof.tuning._pid_ga import (
     PIDObjective,
@@ -32,10 +31,9 @@ from arm3dof.tuning._pid_ga import (
     genes_to_gains,
     tune_pid,
 )
-from arm3dof.tuning._pid_options import OUTPUT_FILES
 
-if TYPE_CHECKING:
-    from arm3dof._figure_process import FigureJob
+#: the files of a run, in the order they are moved into place (result.json last)
+OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json")
 
 __all__ = [
     "OUTPUT_FILES",
@@ -114,7 +112,6 @@ def tune_pid_outputs(
     started: float | None = None,
     executor: Any = None,
     command: str | None = None,
-    figure_process: bool | FigureJob = False,
 ) -> TunePIDOutputs:
     """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
 
@@ -129,16 +126,6 @@ def tune_pid_outputs(
         Where a robust run's chunks go (:mod:`arm3dof.distributed`; default local).
     command
         The command line, recorded as ``command`` in ``result.json``.
-    figure_process
-        Draw the figures and compute the step metrics in a child process
-        (:mod:`arm3dof._figure_process`) while this one computes the thesis gap, as
-        ``tune-pid`` does: True starts the child here, before the GA, so that its imports
-        (pyplot, python-control) overlap the GA (after it for a robust run, whose GA is
-        long); ``tune-pid`` passes the
-        :class:`~arm3dof._figure_process.FigureJob` it started before loading the simulator
-        (this call sends its request and closes it). The images and the numbers are the same
-        either way; where no child can run, or it fails, they are made here.
-        ``timing["figures"]`` says where they were made.
 
     Returns
     -------
@@ -147,51 +134,28 @@ def tune_pid_outputs(
     """
     t0 = time.perf_counter() if started is None else started
     config = TunePIDConfig() if config is None else config
-    # the child process making the figures and metrics, if any; a robust run's GA is long, its child starts after it
-    job = None if isinstance(figure_process, bool) else figure_process
-    if figure_process is True and not config.robust:
-        job = _start_worker()
-    try:
-        result = tune_pid(config, progress=progress, workers=workers, executor=executor)
-        t_report = time.perf_counter()
-        if figure_process is True and config.robust:
-            job = _start_worker()
-        return _outputs(config, result, job, t0, t_report, workers, executor, command)
-    finally:
-        if job is not None:
-            job.close()
-
-
-def _start_worker() -> FigureJob | None:
-    """The report worker (figures and step metrics in a child process), or None where none can run."""
-    from arm3dof import _figure_process
-    from arm3dof.tuning import _pid_figures
-
-    return _figure_process.start(_pid_figures.__file__, metrics=True)
+    result = tune_pid(config, progress=progress, workers=workers, executor=executor)
+    return _outputs(config, result, t0, time.perf_counter(), workers, executor, command)
 
 
 def _outputs(
     config: TunePIDConfig,
     result: TunePIDResult,
-    job: FigureJob | None,
     t0: float,
     t_report: float,
     workers: int | None,
     executor: Any,
     command: str | None,
 ) -> TunePIDOutputs:
-    """The files of a tuned ``result``; ``job`` (if not None) makes the figures and metrics."""
+    """The files of a tuned ``result``."""
     import numba
 
     from arm3dof._io import dumps_json
-    from arm3dof.metrics import run_record
     from arm3dof.tuning._pid_gap import thesis_gap
-    from arm3dof.tuning._pid_report import build_report, figure_inputs, metric_runs, render_figures, response_runs
+    from arm3dof.tuning._pid_report import build_report, response_runs
 
     threads = workers if workers is not None else numba.get_num_threads()
     runs = response_runs(config, result.gains, result.design)
-    if job is not None:  # first, so that the child draws while this process computes the gap
-        job.send(*figure_inputs(result, runs), runs={name: run_record(r) for name, r in metric_runs(runs).items()})
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
     plain = default_experiment and config.objective == "iae" and not config.robust and not config.design_genes
@@ -205,16 +169,8 @@ def _outputs(
     if executor is not None and hasattr(executor, "describe"):
         timing["backend"] = executor.describe()
 
-    def figures() -> tuple[dict[str, bytes], dict[str, Any] | None]:
-        images = job.result() if job is not None else None
-        if images is not None:
-            timing["figures"] = "child process"
-            return images, job.metrics
-        timing["figures"] = "in process" + (f" (the child process failed: {job.error})" if job is not None else "")
-        return render_figures(result, runs), None
-
     gap = thesis_gap(result.gains if plain else None)
-    files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs, figures=figures)
+    files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs)
     timing["report_seconds"] = time.perf_counter() - t_report
     timing["total_seconds"] = time.perf_counter() - t0
     files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
