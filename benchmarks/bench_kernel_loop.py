@@ -53,8 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     from arm3dof.model import _kernels as current
     from arm3dof.model.disturbance import make_disturbance
     from arm3dof.model.dynamics import make_model
-    from arm3dof.tuning._pid_config import TunePIDConfig
-    from arm3dof.tuning._pid_objective import PIDObjective, candidate_controller
+    from arm3dof.tuning.pid import PIDObjective, TunePIDConfig, candidate_controller
 
     baseline = _load_baseline(args.baseline, tmp)
     config = TunePIDConfig()

@@ -37,7 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import _pure_python
 
 from arm3dof import PIDController, simulate_batch
-from arm3dof.tuning._pid_ga import PIDObjective, TunePIDConfig, tune_pid
+from arm3dof.tuning.pid import PIDObjective, TunePIDConfig, tune
 
 
 class TimedObjective(PIDObjective):
@@ -115,7 +115,7 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for _ in range(max(1, args.repeats)):
         obj = TimedObjective(config)
-        res = tune_pid(config, objective=obj)
+        res = tune(config, objective=obj)
         runs.append((res.ga_seconds, obj.seconds, res))
     ga_s, sim_s, res = min(runs, key=lambda r: r[0])
     print(
@@ -149,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
     g = max(1, args.python_generations)
     py_config = TunePIDConfig(generations=g)
     py_obj = PlainPythonObjective(py_config)
-    py_res = tune_pid(py_config, objective=py_obj)
+    py_res = tune(py_config, objective=py_obj)
     per_sim = py_obj.seconds / py_obj.simulations
     pygad_per_gen = (py_res.ga_seconds - py_obj.seconds) / g
     extrapolated = per_sim * res.simulations + pygad_per_gen * config.generations

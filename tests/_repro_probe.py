@@ -78,9 +78,9 @@ def probe() -> dict[str, np.ndarray]:
     # The GA (its operators' powers), the OSQP MPC (its prediction products) and a sine reference
     # (its table): the paths that went through numpy's vectorised maths or BLAS before.
     from arm3dof.control import ConstrainedMPC
-    from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+    from arm3dof.tuning.pid import TunePIDConfig, tune
 
-    ga = tune_pid(TunePIDConfig(population=8, generations=3, seed=4))
+    ga = tune(TunePIDConfig(population=8, generations=3, seed=4))
     out["ga_gains"] = np.array([ga.gains["kp"], ga.gains["ki"], ga.gains["kd"]])
     out["ga_history"] = np.array(ga.history_best + ga.history_mean)
     cmpc = run_experiment(ConstrainedMPC(horizon=10), "step", plant=mismatched, disturbance="both", seconds=0.6, seed=1)

@@ -142,7 +142,7 @@ def test_the_walk_sees_the_package():
     rels = {_rel(p) for p in _modules()}
     assert {"arm3dof/cli.py", "arm3dof/model/_kernels.py", "arm3dof/commands/tune_pid.py"} <= rels
     assert "arm3dof.tuning.pid" in _imports(PACKAGE / "commands" / "tune_pid.py")
-    assert "arm3dof.thesis_values" in _imports(PACKAGE / "tuning" / "_pid_report.py")
+    assert "arm3dof.thesis_values" in _imports(PACKAGE / "tuning" / "pid" / "_report.py")
     assert "argparse" in _imports(PACKAGE / "commands" / "_cli.py")
     # a lazy import inside a function body counts as well
     assert "arm3dof.reports.robustness" in _imports(PACKAGE / "reports" / "build.py")

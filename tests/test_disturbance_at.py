@@ -79,7 +79,7 @@ def test_viscous_sweep_linear_factor():
 
 
 def test_printed_mpc_figures_need_another_configuration():
-    from arm3dof.tuning._printed_checks import mpc_printed_check, second_order_step
+    from arm3dof.tuning.pid import mpc_printed_check, second_order_step
 
     c = mpc_printed_check()
     lo, hi = c["above_printed_level"]
@@ -92,7 +92,7 @@ def test_printed_mpc_figures_need_another_configuration():
 
 def test_filtered_derivative_reaches_printed_fitness():
     from arm3dof.control import THESIS_PID_GAINS
-    from arm3dof.tuning._pid_gap import PRINTED_FITNESS, _filtered_derivative, derivative_lag_peaks
+    from arm3dof.tuning.pid._gap import PRINTED_FITNESS, _filtered_derivative, derivative_lag_peaks
 
     d = derivative_lag_peaks()
     assert d["iae"] == pytest.approx(PRINTED_FITNESS, abs=1e-4)

@@ -1,4 +1,4 @@
-"""The thesis-gap analysis (arm3dof.tuning._pid_gap): its shortcuts give what the direct computations give.
+"""The thesis-gap analysis (arm3dof.tuning.pid._gap): its shortcuts give what the direct computations give.
 
 * every horizon's IAE from one recorded run equals a run of that horizon, bit for bit;
 * the exact (matrix-exponential) linear loops agree with a tight DOP853 integration to its tolerance;
@@ -13,7 +13,7 @@ from scipy.integrate import solve_ivp
 
 from arm3dof.control import THESIS_PID_GAINS, PIDController
 from arm3dof.simulation import simulate, simulate_batch
-from arm3dof.tuning import _pid_gap as G
+from arm3dof.tuning.pid import _gap as G
 
 GAINS = tuple(np.asarray(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
 TARGET = G._TARGET

@@ -9,9 +9,8 @@ import pytest
 
 from arm3dof import thesis_values as TV
 from arm3dof.agents.outputs import FINAL_ERROR_BOUND, _rolling_mean_per_timestep, plot_training, training_figure
-from arm3dof.tuning._pid_figures import PANELS, fitness_figure, response_figure
-from arm3dof.tuning._pid_ga import TunePIDConfig
-from arm3dof.tuning._pid_report import figure_inputs
+from arm3dof.tuning.pid import TunePIDConfig
+from arm3dof.tuning.pid._report import PANELS, figure_inputs, fitness_figure, response_figure
 
 
 def _lockstep_record(n_envs=8, rounds=5, seed=0):
@@ -86,7 +85,7 @@ def _result(config, best):
 
 def _fitness_figure(result):
     """The fitness figure of a result-like object, from the data tune-pid passes the renderer."""
-    from arm3dof.tuning._pid_report import response_runs
+    from arm3dof.tuning.pid._report import response_runs
 
     return fitness_figure(*figure_inputs(result, response_runs(result.config, dict(TV.PIDGA_GAINS))))
 
@@ -134,7 +133,7 @@ def _inside(fig) -> bool:
 def test_tune_pid_figures_fixed_margins_hold_every_label(config, kp):
     import matplotlib.pyplot as plt
 
-    from arm3dof.tuning._pid_report import response_runs
+    from arm3dof.tuning.pid._report import response_runs
 
     gains = {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3}
     runs = response_runs(config, gains)
@@ -153,8 +152,7 @@ def test_tune_pid_figures_fixed_margins_hold_every_label(config, kp):
 )
 def test_tune_pid_panels_drawn_into_one_figure_are_those_of_new_figures(config):
     """render() draws the three response panels into one figure in turn; no pixel may differ from a new figure's."""
-    from arm3dof.tuning._pid_figures import FIGURE_NAMES, _png, render
-    from arm3dof.tuning._pid_report import response_runs
+    from arm3dof.tuning.pid._report import FIGURE_NAMES, _png, render, response_runs
 
     kp = config.kp_bounds[1]
     runs = response_runs(config, {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3})

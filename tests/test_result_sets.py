@@ -281,7 +281,7 @@ def test_tune_pid_refuses_a_folder_holding_other_folders_before_the_ga(tmp_path,
     from arm3dof.commands import tune_pid
 
     (tmp_path / "src").mkdir()
-    monkeypatch.setattr(tune_pid, "tune_pid_outputs", lambda *a, **k: pytest.fail("the GA ran"))
+    monkeypatch.setattr(tune_pid, "tune", lambda *a, **k: pytest.fail("the GA ran"))
     assert tune_pid.main(["--out", str(tmp_path), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "holds the folder 'src'" in err

@@ -122,7 +122,7 @@ def _config(**kw):
 
 
 def test_robust_objective_uses_common_random_numbers_and_penalises_failures():
-    from arm3dof.tuning._pid_robust import RobustPIDObjective
+    from arm3dof.tuning.pid import RobustPIDObjective
 
     cfg = _config(friction_bounds=(0.0, 1.0), clamp_bounds=(0.01, 1.0))
     obj = RobustPIDObjective(cfg, chunk_size=3)

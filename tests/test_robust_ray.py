@@ -178,11 +178,11 @@ def test_evaluation_local_equals_ray_bit_for_bit(executor):
 
 
 def test_robust_tuning_local_equals_ray_bit_for_bit(executor):
-    from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+    from arm3dof.tuning.pid import TunePIDConfig, tune
 
     cfg = TunePIDConfig(population=4, generations=2, plants=3, friction_bounds=(0.0, 1.0), seed=2)
-    a = tune_pid(cfg)
-    b = tune_pid(cfg, executor=executor)
+    a = tune(cfg)
+    b = tune(cfg, executor=executor)
     assert a.gains == b.gains and a.design == b.design
     assert a.history_best == b.history_best and a.history_mean == b.history_mean
     assert a.robust == b.robust

@@ -14,7 +14,7 @@ from arm3dof import PIDController, simulate, simulate_batch
 from arm3dof.commands import tune_pid as pid
 from arm3dof.control import THESIS_PID_GAINS
 from arm3dof.metrics import compute_metrics
-from arm3dof.tuning._pid_ga import (
+from arm3dof.tuning.pid import (
     DIVERGED_FACTOR,
     REJECTED_FACTOR,
     PIDObjective,

@@ -145,8 +145,8 @@ def no_work(monkeypatch):
         pytest.fail("the command started its work before refusing the input")
 
     monkeypatch.setattr("arm3dof.experiments.run_experiment", fail)
-    monkeypatch.setattr(tune_pid, "tune_pid_outputs", fail)
-    monkeypatch.setattr(tune_mpc, "tune_mpc_outputs", fail)
+    monkeypatch.setattr(tune_pid, "tune", fail)
+    monkeypatch.setattr(tune_mpc, "tune", fail)
     monkeypatch.setattr(train_rl, "train", fail)
     monkeypatch.setattr(evaluate, "evaluate_policy", fail)
     monkeypatch.setattr("arm3dof.reports.build.build", fail)

@@ -22,7 +22,7 @@ from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.reports.robust_tuning import HELD_OUT_SEED
 from arm3dof.robust import evaluate_over_plants
-from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+from arm3dof.tuning.pid import TunePIDConfig, tune
 
 BUDGET = ["--plants", "40", "--plant-seed", "1", "--population", "16", "--generations", "12", "--seed", "0"]
 WIDE = ["--bounds", "0", "120", "0", "10", "0", "30"]
@@ -52,7 +52,7 @@ def main() -> int:
     runs = []
     for name, extra in RUNS.items():
         t0 = time.perf_counter()
-        result = tune_pid(_config(extra))
+        result = tune(_config(extra))
         seconds = time.perf_counter() - t0
         ctrl = pid_from_design({**result.gains, **result.design})
         held = evaluate_over_plants(ctrl, 1000, HELD_OUT_SEED).summary()

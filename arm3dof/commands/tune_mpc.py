@@ -9,7 +9,7 @@ Examples::
 
 The method is :mod:`arm3dof.tuning.mpc`'s (a sweep, the bound, a bracketing search of the
 edge). This command checks the options (``--xi`` >= 1/sqrt(2), the grid, the budget file)
-before any work, runs :func:`arm3dof.tuning.mpc.tune_mpc_outputs` and writes its files into
+before any work, runs :func:`arm3dof.tuning.mpc.tune` and :func:`arm3dof.tuning.mpc.report` and writes the files into
 ``--out`` (default ``arm3dof-out/tune-mpc`` under the current folder): ``peak_torque.png``, ``report.md`` and
 ``result.json`` (last), each atomically. Bad input exits with code 2 and one line on stderr;
 a search that finds no edge still writes its report and exits with code 1.
@@ -39,7 +39,7 @@ from arm3dof.control import XI_MIN, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
 from arm3dof.model.dynamics import MODEL_NAMES
-from arm3dof.tuning.mpc import DEFAULT_GRID, OUTPUT_FILES, TuneConfig, tune_mpc_outputs
+from arm3dof.tuning.mpc import DEFAULT_GRID, OUTPUT_FILES, TuneConfig, report, tune
 
 __all__ = ["DEFAULT_OUT", "main"]
 
@@ -147,7 +147,9 @@ def _run(argv: list[str] | None) -> int:
             raise CommandError(f"--grid {omega0:g} with --xi {args.xi:g}: {exc}") from None
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-mpc")
 
-    doc, files = tune_mpc_outputs(config, gains)
+    result = tune(config, gains)
+    files = report(result)
+    doc = result.to_dict()
     try:  # one result set, swapped in whole (arm3dof._io)
         write_result_set(out, {name: files[name] for name in OUTPUT_FILES}, OUTPUT_FILES, command="tune-mpc")
     except OSError as exc:

@@ -4,9 +4,9 @@ The thesis tuned the nine gains of feedback linearization + PID (eq. 4.32) with 
 ``ga`` over Simulink runs: population 40, 50 generations, bounds Kp in [0, 60],
 Ki in [0, 3], Kd in [0, 15], fitness the IAE of the step response (section 4.4,
 Appendix B). This command parses and checks the options into a
-:class:`arm3dof.tuning.pid.TunePIDConfig`, runs :func:`arm3dof.tuning.pid.tune_pid_outputs`
-(the GA with pygad, each generation one batch of the compiled kernel, then the report) and
-writes and prints what it returns.
+:class:`arm3dof.tuning.pid.TunePIDConfig`, runs :func:`arm3dof.tuning.pid.tune` (the GA with
+pygad, each generation one batch of the compiled kernel), makes the files with
+:func:`arm3dof.tuning.pid.report`, and writes and prints them.
 
 Examples::
 
@@ -56,9 +56,18 @@ from arm3dof.commands._cli import (
     run_command,
     spread,
 )
-from arm3dof.tuning._pid_config import CONSTRAINT_MODES, OBJECTIVES, ROBUST_OBJECTIVES, THESIS_BOUNDS
-from arm3dof.tuning._pid_ga import _num_threads
-from arm3dof.tuning.pid import OUTPUT_FILES, TunePIDConfig, TunePIDResult, tune_pid_outputs
+from arm3dof.tuning.pid import (
+    CONSTRAINT_MODES,
+    OBJECTIVES,
+    OUTPUT_FILES,
+    ROBUST_OBJECTIVES,
+    THESIS_BOUNDS,
+    TunePIDConfig,
+    TunePIDResult,
+    check_workers,
+    report,
+    tune,
+)
 
 __all__ = ["DEFAULT_OUT", "OUTPUT_FILES", "build_parser", "config_from_args", "main", "write_outputs"]
 
@@ -261,12 +270,12 @@ def write_outputs(out: str | os.PathLike, files: dict[str, bytes]) -> list[Path]
     return write_result_set(out, files, OUTPUT_FILES, command="tune-pid")
 
 
-def _summary(result: TunePIDResult, timing: dict[str, Any], written: list[Path] | None) -> str:
+def _summary(result: TunePIDResult, total_seconds: float, written: list[Path] | None) -> str:
     cfg = result.config
     lines = [
         f"{PROG}: {f'{cfg.robust_objective} cost' if cfg.robust else cfg.objective.upper()} {result.fitness:.6g} after {cfg.generations} generations of "
-        f"{cfg.population} ({result.simulations} simulations; GA {timing['ga_seconds']:.2f} s, "
-        f"total {timing['total_seconds']:.2f} s)"
+        f"{cfg.population} ({result.simulations} simulations; GA {result.ga_seconds:.2f} s, "
+        f"total {total_seconds:.2f} s)"
     ]
     for gain in ("kp", "ki", "kd"):
         lines.append(f"  {gain} = " + "  ".join(f"{v:.6g}" for v in result.gains[gain]))
@@ -288,7 +297,7 @@ def _run(argv: list[str] | None, t0: float) -> int:
     args = build_parser().parse_args(argv)
     # Validate everything before simulating or writing anything.
     config = config_from_args(args)
-    workers = _num_threads(args.workers)
+    workers = check_workers(args.workers)
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="tune-pid")
     if args.ray_address is not None and args.backend != "ray":
         raise CommandError("--ray-address needs --backend ray")
@@ -300,22 +309,17 @@ def _run(argv: list[str] | None, t0: float) -> int:
     command = shlex.join([PROG, *(sys.argv[1:] if argv is None else argv)])
     progress = _Progress(config.generations, args.quiet)
     try:
-        result, files, timing = tune_pid_outputs(
-            config,
-            progress=progress,
-            workers=workers,
-            started=t0,
-            executor=executor if config.robust else None,
-            command=command if config.robust or config.design_genes else None,
-        )
+        result = tune(config, progress=progress, workers=workers, executor=executor if config.robust else None)
     finally:
         progress.close()
         executor.close()
+    files = report(result, started=t0, command=command if config.robust or config.design_genes else None)
+    total = time.perf_counter() - t0
     try:
         written = write_outputs(out, files)
     except OSError as exc:
         raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
-    print(_summary(result, timing, written))
+    print(_summary(result, total, written))
     return 0
 
 

@@ -54,20 +54,21 @@ def _write_files(out: Path, files: dict[str, bytes]) -> None:
 
 
 def section_tune_pid(out: Path, ctx: dict) -> dict:
-    from arm3dof.tuning.pid import TunePIDConfig, tune_pid_outputs
+    from arm3dof.tuning import pid
 
-    files = tune_pid_outputs(TunePIDConfig()).files  # the defaults of `tune-pid`
+    files = pid.report(pid.tune(pid.TunePIDConfig()))  # the defaults of `tune-pid`
     _write_files(out, files)
     return json.loads(files["result.json"])
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:
-    from arm3dof.tuning.mpc import OUTPUT_FILES, TuneConfig, tune_mpc_outputs
+    from arm3dof.tuning import mpc
 
-    doc, files = tune_mpc_outputs(TuneConfig())  # the defaults of `arm3dof tune-mpc`
-    _write_files(out, {name: files[name] for name in OUTPUT_FILES})
-    if doc["omega0"] is None:
-        raise RuntimeError(f"tune-mpc found no edge: {doc['metrics']['search']['message']}")
+    result = mpc.tune(mpc.TuneConfig())  # the defaults of `arm3dof tune-mpc`
+    files = mpc.report(result)
+    _write_files(out, {name: files[name] for name in mpc.OUTPUT_FILES})
+    if result.omega0 is None:
+        raise RuntimeError(f"tune-mpc found no edge: {result.search.message}")
     return json.loads(files["result.json"])
 
 

@@ -139,8 +139,12 @@ def build_thesis(
 
     M_t = ThesisModel().inertia(THESIS_TARGET)
     deflection = np.linalg.solve(M_t, np.full(3, 8.0)) / mpc.alpha
-    from arm3dof.tuning._pid_gap import derivative_lag_peaks
-    from arm3dof.tuning._printed_checks import mpc_printed_check, pid_settling_without_integral, second_order_step
+    from arm3dof.tuning.pid import (
+        derivative_lag_peaks,
+        mpc_printed_check,
+        pid_settling_without_integral,
+        second_order_step,
+    )
 
     mpc_check = mpc_printed_check()
     # offset from the exact peak at which the response reads the printed joint-2/3 overshoots

@@ -56,7 +56,7 @@ def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
             )
     results["chi_extreme_after_start"] = {"ratio_ours_to_thesis": ratios}
     spread = {k: max(v) - min(v) for k, v in ratios.items()}
-    from arm3dof.tuning._printed_checks import mpc_printed_check
+    from arm3dof.tuning.pid import mpc_printed_check
 
     chk = mpc_printed_check()
     alt_xi, alt_w = chk["xi_for_printed_overshoot"], chk["omega0_matching_printed_rise"]

@@ -1,23 +1,53 @@
-"""``tune-pid``'s report: ``report.md`` and its PNG figures, built in memory.
+"""``tune-pid``'s report: ``report.md`` and its four PNG figures, built in memory.
 
-Every file is returned as bytes so that the command can write the whole set at once
-(see :func:`arm3dof.tuning.pid.tune_pid_outputs`). The figures are drawn by
-:mod:`arm3dof.tuning._pid_figures` from the plain data of :func:`figure_inputs`.
+Every file is returned as bytes so that the caller writes the whole set at once (see
+:func:`arm3dof.tuning.pid.report`). :func:`build_report` writes ``report.md`` from the
+result, the recorded runs of the tuned and the Table 5.1 gains (:func:`response_runs`),
+their step metrics (:mod:`arm3dof.metrics`) and the thesis-gap analysis
+(:mod:`arm3dof.tuning.pid._gap`).
+
+The figures are drawn from plain data (:func:`figure_inputs`: a spec of numbers and strings,
+and arrays), which keeps them apart from the simulator: the tests draw them from made-up
+histories and runs, and :func:`render` gives the same bytes for the same data.
+``spec`` (JSON-able): ``objective``, ``population``, ``seed``, ``thesis_line`` (the thesis's
+printed best cost where it is comparable, else None), ``step`` (the reference is a step),
+``step_window`` [s], ``torque_limit`` [N m]. ``arrays``: ``history_best``,
+``history_mean`` (cost per generation) and, for ``run`` in ``tuned`` and ``thesis``,
+``{run}_t``, ``{run}_q``, ``{run}_tau``, ``{run}_chi``, ``{run}_reference`` of the recorded
+runs.
 """
 
 from __future__ import annotations
 
+import io
 from typing import Any
 
 import numpy as np
 
 from arm3dof import thesis_values as TV
 from arm3dof._format import fmt, md_table
-from arm3dof.control import THESIS_PID_GAINS, PIDController
+from arm3dof.control import THESIS_PID_GAINS, PIDController, pid_from_design
+from arm3dof.metrics import compute_metrics
+from arm3dof.model.disturbance import make_disturbance
 from arm3dof.simulation import SimulationResult, simulate
-from arm3dof.tuning._pid_ga import TunePIDConfig, TunePIDResult
+from arm3dof.tuning.pid._config import TunePIDConfig
+from arm3dof.tuning.pid._ga import TunePIDResult
+from arm3dof.tuning.pid._gap import mpc_printed_check, pid_settling_without_integral
 
-__all__ = ["FIGURES", "STEP_WINDOW", "build_report", "figure_inputs", "render_figures", "response_runs"]
+__all__ = [
+    "FIGURES",
+    "FIGURE_NAMES",
+    "PANELS",
+    "STEP_WINDOW",
+    "build_report",
+    "figure_inputs",
+    "fitness_figure",
+    "render",
+    "render_figures",
+    "response_figure",
+    "response_runs",
+]
+
 
 #: [s] time shown in the response figures of a step (the transient is over by then)
 STEP_WINDOW = 2.0
@@ -35,9 +65,6 @@ def response_runs(
     config: TunePIDConfig, gains: dict[str, Any], design: dict[str, float] | None = None
 ) -> dict[str, SimulationResult]:
     """Recorded runs of the tuned design and the Table 5.1 gains on the tuning (nominal) experiment."""
-    from arm3dof.control import pid_from_design
-    from arm3dof.model.disturbance import make_disturbance
-
     dist = make_disturbance(config.disturbance)
     kw = {
         "plant": config.model,
@@ -56,7 +83,7 @@ def response_runs(
 def figure_inputs(
     result: TunePIDResult, runs: dict[str, SimulationResult]
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The plain data :func:`arm3dof.tuning._pid_figures.render` draws the figures from."""
+    """The plain data :func:`arm3dof.tuning.pid._report.render` draws the figures from."""
     cfg = result.config
     comparable = (
         cfg.objective == "iae"
@@ -85,7 +112,6 @@ def figure_inputs(
 
 def render_figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
     """The figures of :data:`FIGURES`, drawn in this process."""
-    from arm3dof.tuning._pid_figures import render
 
     return render(*figure_inputs(result, runs))
 
@@ -147,8 +173,6 @@ def _metrics_table(m_tuned: dict, m_thesis: dict) -> str:
 
 def _printed_mpc_text() -> str:
     """Why the printed MPC step figures (Tables 5.3-5.5) are not the xi = 0.74 loop's, computed."""
-    from arm3dof.tuning._printed_checks import mpc_printed_check, pid_settling_without_integral
-
     c = mpc_printed_check()
     p = pid_settling_without_integral()
     lo, hi = c["above_printed_level"]
@@ -186,7 +210,7 @@ def _gap_section(gap: dict[str, Any]) -> str:
         "## Why the thesis's 0.5607 is not reached",
         "",
         "All numbers on the thesis experiment (thesis model, step from rest to (pi/2, -pi/6, -pi/4) rad), "
-        "computed when this report was written (`arm3dof.tuning._pid_gap.thesis_gap`).",
+        "computed when this report was written (`arm3dof.tuning.pid.thesis_gap`).",
         "",
         f"- **The Table 5.1 gains on the printed equations give IAE {fmt(h['5'])}** over 5 s with RK4 at 1 ms, "
         f"{100 * (h['5'] / gap['printed'] - 1):.1f} % above the printed 0.5607. The run does not saturate "
@@ -271,9 +295,6 @@ def build_report(
 
     ``runs``: :func:`response_runs` of the result, if the caller has them.
     """
-    from arm3dof.metrics import compute_metrics
-    from arm3dof.model.disturbance import make_disturbance
-
     cfg = result.config
     if runs is None:
         runs = response_runs(cfg, result.gains, result.design)
@@ -374,3 +395,132 @@ def _robust_section(result: TunePIDResult) -> str:
             "",
         ]
     )
+
+
+#: response figure -> (recorded array, y label, with the reference)
+PANELS = {
+    "joints.png": ("q", "joint angle [rad]", True),
+    "torques.png": ("tau", "applied torque [N m]", False),
+    "chi.png": ("chi", "chi [rad/s^2]", False),
+}
+
+#: the files :func:`render` returns, in order
+FIGURE_NAMES = ("fitness.png", *PANELS)
+
+# The torques first: drawn into axes that held another panel, two corner pixels of its +-limit
+# lines can come out differently; the other two panels come out as on new axes, pixel for pixel
+# (tests/test_plots.py compares them).
+_DRAWING_ORDER = ("torques.png", "joints.png", "chi.png")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
+    """Margins in inches, set once: ``tight_layout`` measured every label twice, a fifth of the
+    figures' drawing time. They hold tick labels of five characters (such as -1500) beside a
+    two-line axis label (tests/test_plots.py)."""
+    w, h = fig.get_size_inches()
+    fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
+
+
+def _png(fig) -> bytes:
+    data = _savefig(fig)
+    _pyplot().close(fig)
+    return data
+
+
+def fitness_figure(spec: dict[str, Any], arrays: dict[str, np.ndarray]):
+    """Best and mean cost per generation; the thesis's printed best where it is comparable."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    gens = np.arange(len(arrays["history_best"]))
+    ax.semilogy(gens, arrays["history_best"], "-", lw=1.5, label="best")
+    ax.semilogy(gens, arrays["history_mean"], ":", lw=1.2, label="mean")
+    # The printed 0.5607 is a cost of the thesis's own experiment only; it lies below every
+    # cost reachable on the printed equations (report.md, "Why the thesis's 0.5607 is not
+    # reached"), so the axis is extended down to it: a reference line must be seen to be listed.
+    line = spec["thesis_line"]
+    if line is not None:
+        ax.axhline(line, color="0.3", ls="--", lw=0.9, label=f"thesis's printed best {line}")
+        low, high = ax.get_ylim()
+        ax.set_ylim(min(low, 0.97 * line), high)
+    ax.set_xlabel("generation")
+    ax.set_ylabel(f"cost ({spec['objective'].upper()})")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize="small")
+    ax.set_title(f"pygad, population {spec['population']}, seed {spec['seed']}", fontsize="small")
+    _fixed_layout(fig, left=0.95, right=0.15, bottom=0.55, top=0.3)
+    return fig
+
+
+def response_figure(spec: dict[str, Any], arrays: dict[str, np.ndarray], name: str, fig=None):
+    """One of :data:`PANELS`: the tuned and the Table 5.1 runs, a joint per axes.
+
+    ``fig``: a figure this function drew before, to draw into instead of a new one (its
+    lines and legend are replaced; axes, ticks and fonts are kept, which saves a third of
+    the drawing time).
+    """
+    plt = _pyplot()
+    attr, ylabel, with_ref = PANELS[name]
+    t_tuned, t_thesis = arrays["tuned_t"], arrays["thesis_t"]
+    t_end = min(float(t_tuned[-1]), spec["step_window"]) if spec["step"] else float(t_tuned[-1])
+    # Only the samples shown are drawn (the step window is 2 s of 5): Agg's time grows with the points.
+    a = np.searchsorted(t_tuned, t_end, side="right")
+    b = np.searchsorted(t_thesis, t_end, side="right")
+    tuned, thesis = arrays[f"tuned_{attr}"], arrays[f"thesis_{attr}"]
+    limit = spec["torque_limit"]
+    if fig is None:
+        fig, axes = plt.subplots(3, 1, sharex=True, figsize=(7.0, 6.5))
+        fresh = True
+    else:
+        axes, fresh = fig.axes, False
+    for j, ax in enumerate(axes):
+        if not fresh:
+            for line in list(ax.lines):
+                line.remove()
+            if ax.get_legend() is not None:
+                ax.get_legend().remove()
+            ax.set_prop_cycle(None)  # the same colours as on new axes
+        ax.plot(t_tuned[:a], tuned[:a, j], "-", lw=1.3, label="tuned (tune-pid)")
+        ax.plot(t_thesis[:b], thesis[:b, j], "--", lw=1.1, label="thesis Table 5.1 gains")
+        if with_ref:
+            ax.plot(t_tuned[:a], arrays["tuned_reference"][:a, j], ":", color="0.4", lw=1.0, label="reference")
+        if attr == "tau":
+            for s in (-1, 1):
+                lab = f"+-{limit:g} N m limit" if s == 1 else None
+                ax.axhline(s * limit, color="0.6", lw=0.8, ls="--", label=lab)
+        if not fresh:
+            ax.relim()
+            ax.autoscale(True)
+        ax.set_ylabel(f"joint {j + 1}\n{ylabel}")
+        ax.grid(True, alpha=0.3)
+    axes[0].legend(loc="best", fontsize="small")
+    axes[-1].set_xlabel("t [s]")
+    axes[-1].set_xlim(0.0, t_end)
+    if fresh:
+        _fixed_layout(fig, left=1.05, right=0.3, bottom=0.55, top=0.15)
+    return fig
+
+
+def _savefig(fig) -> bytes:
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
+    return buf.getvalue()
+
+
+def render(spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
+    """The PNG images of :data:`FIGURE_NAMES`, by file name."""
+    images = {"fitness.png": _png(fitness_figure(spec, arrays))}
+    fig = None
+    for name in _DRAWING_ORDER:  # one figure for the three: each panel replaces the lines of the one before
+        fig = response_figure(spec, arrays, name, fig)
+        images[name] = _savefig(fig)
+    _pyplot().close(fig)
+    return {name: images[name] for name in FIGURE_NAMES}

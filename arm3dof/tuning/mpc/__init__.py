@@ -2,7 +2,7 @@
 
 The thesis picked omega0 by hand from five values (Table 4.1, xi = 0.74): the torque each
 joint needs over the step response grows with omega0, and it took 7.5 rad/s, "bounded by
-PIDGA output", although the 40 N m limit alone allows about 10 rad/s. :func:`tune_mpc` does
+PIDGA output", although the 40 N m limit alone allows about 10 rad/s. :func:`tune` does
 that search properly:
 
 1. the sweep: every omega0 of ``--grid`` runs the experiment (one
@@ -14,7 +14,7 @@ that search properly:
 3. the edge: the largest omega0 whose peak |tau_i| stays within the bound on every joint
    (and whose commanded torque never saturates), found by a bracketing search on a
    lattice of 1e-3 rad/s, each round's probes run as one batch
-   (:func:`arm3dof.tuning._mpc_edge.find_edge`).
+   (:func:`find_edge`).
 
 The search trusts the bracket only if the binding ratio g(omega0) = max_i peak_i / bound_i
 is non-decreasing over every probe inside it; otherwise it reports the decrease and
@@ -23,10 +23,10 @@ returns no edge, since a dip between probes could hide another crossing.
 The law itself (eqs. 4.17-4.30) has no online constraint handling: the bound is met only
 through the choice of omega0, which is what this search makes.
 
-:func:`tune_mpc_outputs` adds the report (``report.md`` and ``peak_torque.png``, from
-:mod:`arm3dof.tuning._mpc_report`) to the ``result.json`` document;
+:func:`tune` returns a :class:`TuneMPCResult`; :func:`report` makes its files from it
+(``report.md`` and ``peak_torque.png``, from ``_report``, and ``result.json``);
 :func:`table_4_1_comparison` and :func:`format_table_4_1`
-(:mod:`arm3dof.tuning._mpc_table41`) give the side-by-side reproduction of Table 4.1.
+(``_table41``) give the side-by-side reproduction of Table 4.1.
 """
 
 from __future__ import annotations
@@ -41,11 +41,14 @@ import numpy as np
 
 from arm3dof.control import XI_MIN, MPCController, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
 from arm3dof.model.dynamics import MODEL_NAMES, ArmModel, make_model
 from arm3dof.model.params import ArmParams
-from arm3dof.tuning._mpc_edge import PROBES_PER_ROUND, TOLERANCE, EdgeSearch, find_edge
-from arm3dof.tuning._mpc_table41 import TABLE_4_1, format_table_4_1, table_4_1_comparison
+from arm3dof.tuning.mpc._edge import PROBES_PER_ROUND, TOLERANCE, EdgeSearch, find_edge
+from arm3dof.tuning.mpc._report import online_constraint_comparison, report_files
+from arm3dof.tuning.mpc._table41 import TABLE_4_1, format_table_4_1, table_4_1_comparison
 
 __all__ = [
     "DEFAULT_GRID",
@@ -55,13 +58,14 @@ __all__ = [
     "EdgeSearch",
     "Sweep",
     "TuneConfig",
+    "TuneMPCResult",
     "find_edge",
     "format_table_4_1",
     "pid_budget",
+    "report",
     "run_sweep",
     "table_4_1_comparison",
-    "tune_mpc",
-    "tune_mpc_outputs",
+    "tune",
 ]
 
 #: [rad/s] default sweep; contains the thesis's five Table 4.1 values
@@ -227,14 +231,58 @@ def pid_budget(config: TuneConfig, gains: dict[str, Sequence[float]] | None = No
 # --------------------------------------------------------------------------- the search
 
 
-def tune_mpc(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> dict[str, Any]:
-    """Sweep, bound and edge search; returns the ``result.json`` document.
+@dataclass(frozen=True)
+class TuneMPCResult:
+    """Outcome of :func:`tune`: the bound, the sweep, the edge and the law's metrics there."""
 
-    ``gains``: PID gains of a ``--budget FILE`` (ignored for ``limit`` and ``pidga``).
+    config: TuneConfig
+    budget: np.ndarray  #: (3,) [N m] the bound on peak |tau_i|
+    sweep: Sweep  #: the ``config.grid`` runs (thesis Table 4.1 columns)
+    search: EdgeSearch  #: the edge search; ``search.omega0`` is the edge (None: none found)
+    #: :func:`arm3dof.metrics.compute_metrics` of the law at the edge ({} without an edge)
+    metrics: dict[str, Any]
+    #: the analytic law at its edge against ``ConstrainedMPC`` (thesis step only, else None)
+    online_constraint: dict[str, Any] | None
+    versions: dict[str, str]  #: of Python and of the packages that decide the numbers
+
+    @property
+    def omega0(self) -> float | None:
+        """[rad/s] the edge, or None where the search found none."""
+        return self.search.omega0
+
+    def to_dict(self) -> dict[str, Any]:
+        """The ``result.json`` document."""
+        doc: dict[str, Any] = {"omega0": self.omega0, "xi": self.config.xi, "budget": self.budget.tolist()}
+        if self.omega0 is not None:
+            par = mpc_parameters(self.omega0, self.config.xi)
+            doc.update(p=par.p, w=par.w, alpha=par.alpha, beta=par.beta)
+        else:
+            doc.update(p=None, w=None, alpha=None, beta=None)
+        doc["sweep"] = self.sweep.rows(self.config.xi)
+        doc["metrics"] = {**self.metrics, "search": self.search.as_dict()}
+        doc["config"] = self.config.as_dict()
+        doc["versions"] = self.versions
+        if self.online_constraint is not None:
+            doc["online_constraint"] = self.online_constraint
+        return doc
+
+
+def tune(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> TuneMPCResult:
+    """Sweep, bound and edge search (see the module documentation).
+
+    Parameters
+    ----------
+    config
+        The run's settings.
+    gains
+        PID gains of a ``--budget FILE`` (ignored for ``limit`` and ``pidga``; default: read
+        from the file).
+
+    Returns
+    -------
+    TuneMPCResult
+        On the thesis's step experiment it also holds the online-constraint comparison.
     """
-    from arm3dof.experiments import run_experiment
-    from arm3dof.metrics import compute_metrics
-
     if config.budget == "limit":
         budget = np.full(3, config.torque_limit)
     elif config.budget == "pidga":
@@ -255,10 +303,9 @@ def tune_mpc(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None
         return np.array([known[float(o)][0] for o in omegas]), np.array([known[float(o)][1] for o in omegas])
 
     search = find_edge(peaks, budget, config.grid, tol=config.tol)
-    doc: dict[str, Any] = {"omega0": search.omega0, "xi": config.xi, "budget": budget.tolist()}
+    metrics: dict[str, Any] = {}
+    online = None
     if search.omega0 is not None:
-        par = mpc_parameters(search.omega0, config.xi)
-        doc.update(p=par.p, w=par.w, alpha=par.alpha, beta=par.beta)
         kw = config.experiment()
         res = run_experiment(
             MPCController(search.omega0, config.xi),
@@ -270,15 +317,18 @@ def tune_mpc(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None
             seed=config.seed,
         )
         metrics = compute_metrics(res)
-    else:
-        doc.update(p=None, w=None, alpha=None, beta=None)
-        metrics = {}
-    metrics["search"] = search.as_dict()
-    doc["sweep"] = sweep.rows(config.xi)
-    doc["metrics"] = metrics
-    doc["config"] = config.as_dict()
-    doc["versions"] = _versions()
-    return doc
+        if config.reference == "step" and config.disturbance == "none" and config.model == "thesis":
+            online = online_constraint_comparison(search.omega0, config.xi, config.torque_limit)
+    return TuneMPCResult(config, budget, sweep, search, metrics, online, _versions())
+
+
+def report(result: TuneMPCResult) -> dict[str, bytes]:
+    """The files of :data:`OUTPUT_FILES`, as bytes by name.
+
+    ``peak_torque.png``, ``report.md`` (with the Table 4.1 comparison of
+    :func:`table_4_1_comparison`) and ``result.json`` (:meth:`TuneMPCResult.to_dict`).
+    """
+    return report_files(result.to_dict(), table_4_1_comparison())
 
 
 def _versions() -> dict[str, str]:
@@ -296,22 +346,3 @@ def _versions() -> dict[str, str]:
         "numba": numba.__version__,
         "matplotlib": matplotlib.__version__,
     }
-
-
-def tune_mpc_outputs(
-    config: TuneConfig, gains: dict[str, Sequence[float]] | None = None
-) -> tuple[dict[str, Any], dict[str, bytes]]:
-    """:func:`tune_mpc`, then its report: the ``result.json`` document and every file as bytes.
-
-    The files (:data:`OUTPUT_FILES`) are ``peak_torque.png``, ``report.md`` (with the
-    Table 4.1 comparison of :func:`table_4_1_comparison`) and ``result.json``.
-    """
-    from arm3dof.tuning._mpc_report import report_files
-
-    doc = tune_mpc(config, gains)
-    thesis_experiment = config.reference == "step" and config.disturbance == "none" and config.model == "thesis"
-    if doc["omega0"] is not None and thesis_experiment:
-        from arm3dof.tuning._mpc_online import online_constraint_comparison
-
-        doc["online_constraint"] = online_constraint_comparison(doc["omega0"], config.xi, config.torque_limit)
-    return doc, report_files(doc, table_4_1_comparison())

@@ -12,7 +12,7 @@ frequencies and a bound per joint, :func:`find_edge`
 It trusts the bracket only if the binding ratio g(omega0) = max_i peak_i / bound_i is
 non-decreasing over every probe inside it; otherwise it reports the decrease and returns no
 edge, since a dip between probes could hide another crossing. The search knows nothing
-about the arm: :func:`arm3dof.tuning.mpc.tune_mpc` gives it batches of MPC runs, the tests
+about the arm: :func:`arm3dof.tuning.mpc.tune` gives it batches of MPC runs, the tests
 give it closed-form curves.
 """
 

@@ -37,7 +37,7 @@ __all__ = [
 THESIS_BOUNDS = {"kp": (0.0, 60.0), "ki": (0.0, 3.0), "kd": (0.0, 15.0)}
 OBJECTIVES = ("iae", "ise", "itae")
 CONSTRAINT_MODES = ("penalize", "reject")
-#: scores of a candidate over N plants (``tune-pid --robust-objective``, see :mod:`arm3dof.tuning._pid_robust`)
+#: scores of a candidate over N plants (``tune-pid --robust-objective``, see :mod:`arm3dof.tuning.pid._objective`)
 ROBUST_OBJECTIVES = ("mean", "cvar", "pass")
 #: the fields that only a robust or extended-design run sets; left out of ``config`` otherwise,
 #: so that a nominal run's result.json is what it has always been
@@ -155,7 +155,7 @@ class TunePIDConfig:
     plant_seed: int = 1  #: seed of the tuning plants and their noise (common random numbers)
     mass_spread: float = 0.3  #: s_m of the plant distribution (:mod:`arm3dof.robust.plants`)
     friction_spread: float = 0.5  #: s_f of the plant distribution
-    robust_objective: str = "mean"  #: mean | cvar | pass (see :mod:`arm3dof.tuning._pid_robust`)
+    robust_objective: str = "mean"  #: mean | cvar | pass (see :mod:`arm3dof.tuning.pid._objective`)
     #: gene: fraction of the nominal viscous friction the linearization cancels, in these bounds (None: 1)
     friction_bounds: tuple[float, float] | None = None
     #: gene: integrator clamp |int e| <= limit [rad s], in these bounds (None: no clamp)

@@ -8,9 +8,9 @@ so the default run (1910 closed-loop simulations of 5 s: at most 40 + 50 x 38, a
 simulates neither the two elites again nor an offspring it already has a fitness for)
 takes seconds, where pygad's own work is about 2 ms per generation.
 
-The pieces: the settings in :mod:`arm3dof.tuning._pid_config`, the cost (objective,
-penalties, divergence) in :mod:`arm3dof.tuning._pid_objective`, the crossover and mutation
-in :mod:`arm3dof.tuning._ga_operators`; this module runs pygad with them.
+The pieces: the settings in :mod:`arm3dof.tuning.pid._config`, the cost (objective,
+penalties, divergence, nominal or over plants) in :mod:`arm3dof.tuning.pid._objective`;
+this module holds the crossover and mutation and runs pygad with them.
 
 Randomness and caching
 ----------------------
@@ -29,10 +29,23 @@ survives); ``save_solutions`` and ``save_best_solutions`` are off, so nothing ol
 generation is ever looked up. (A fresh realisation per generation would need those caches
 off too, ``keep_elitism=0`` and ``keep_parents=0``: otherwise the elite would carry a
 fitness measured on the previous generation's draw.)
+
+Operators
+---------
+Simulated binary crossover (Deb and Agrawal 1995) and polynomial mutation (Deb and Goyal
+1996) with pygad's formulas (``sbx_crossover``, ``polynomial_mutation``), written over whole
+arrays: pygad's own versions loop over genes in Python, about 25 ms per generation, as long
+as simulating the generation. Both keep every gene inside its bounds, like the feasible
+mutation of MATLAB's ``ga``; every draw comes from the ``numpy.random.Generator`` passed in.
+
+Powers go through :func:`_power` (the C library's ``pow``, element by element), not numpy's
+``**``: on AVX-512 CPUs numpy evaluates float64 powers with its own vectorised routine,
+whose last bits differ from ``pow``'s, and the GA's gains then differed between CPUs.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -42,38 +55,15 @@ import numpy as np
 
 from arm3dof.control import PIDController
 from arm3dof.simulation import BatchResult, simulate_batch
-from arm3dof.tuning._ga_operators import polynomial_mutation, sbx_crossover
-from arm3dof.tuning._pid_config import (
-    CONSTRAINT_MODES,
-    DIVERGED_FACTOR,
-    GA_SETTINGS,
-    OBJECTIVES,
-    REJECTED_FACTOR,
-    THESIS_BOUNDS,
-    TunePIDConfig,
-)
-from arm3dof.tuning._pid_objective import PIDObjective, genes_to_design, genes_to_gains
+from arm3dof.tuning.pid._config import GA_SETTINGS, TunePIDConfig
+from arm3dof.tuning.pid._objective import PIDObjective, RobustPIDObjective, genes_to_design, genes_to_gains
 
-__all__ = [
-    "CONSTRAINT_MODES",
-    "DIVERGED_FACTOR",
-    "GA_SETTINGS",
-    "OBJECTIVES",
-    "REJECTED_FACTOR",
-    "THESIS_BOUNDS",
-    "PIDObjective",
-    "TunePIDConfig",
-    "TunePIDResult",
-    "genes_to_gains",
-    "polynomial_mutation",
-    "sbx_crossover",
-    "tune_pid",
-]
+__all__ = ["ProgressCallback", "TunePIDResult", "check_workers", "polynomial_mutation", "sbx_crossover", "tune"]
 
 
 @dataclass
 class TunePIDResult:
-    """Outcome of :func:`tune_pid` (costs: lower is better)."""
+    """Outcome of :func:`tune` (costs: lower is better)."""
 
     config: TunePIDConfig
     gains: dict[str, tuple[float, float, float]]
@@ -89,12 +79,21 @@ class TunePIDResult:
     design: dict[str, float] = field(default_factory=dict)
     #: robust tuning: the best design's outcome on the tuning plants (None for nominal tuning)
     robust: dict[str, Any] | None = None
+    threads: int = 1  #: numba threads the batches ran on
+    backend: str | None = None  #: the executor's description, where one was given
 
 
 ProgressCallback = Callable[[int, float, float, float], None]
 
 
-def _num_threads(workers: int | None):
+def check_workers(workers: int | None) -> int | None:
+    """``workers`` as an int, checked against the threads numba may use (None stays None).
+
+    Raises
+    ------
+    ValueError
+        If ``workers`` is not an integer in [1, ``NUMBA_NUM_THREADS``].
+    """
     import numba
 
     if workers is None:
@@ -105,7 +104,7 @@ def _num_threads(workers: int | None):
     return int(workers)
 
 
-def tune_pid(
+def tune(
     config: TunePIDConfig | None = None,
     *,
     progress: ProgressCallback | None = None,
@@ -127,7 +126,7 @@ def tune_pid(
         Threads of the batch kernel (numba); None: all. The result does not depend on it.
     objective
         The cost function (default ``PIDObjective(config)``, or
-        :class:`~arm3dof.tuning._pid_robust.RobustPIDObjective` when ``config.plants`` is set);
+        :class:`~arm3dof.tuning.pid.RobustPIDObjective` when ``config.plants`` is set);
         the benchmark passes one that simulates in plain Python.
     executor
         Where a robust objective runs its chunks (:mod:`arm3dof.distributed`; default local).
@@ -141,10 +140,8 @@ def tune_pid(
     import pygad
 
     config = TunePIDConfig() if config is None else config
-    n_threads = _num_threads(workers)
+    n_threads = check_workers(workers)
     if objective is None and config.robust:
-        from arm3dof.tuning._pid_robust import RobustPIDObjective
-
         objective = RobustPIDObjective(config, executor=executor)
     elif objective is None:
         objective = PIDObjective(config)
@@ -214,6 +211,7 @@ def tune_pid(
         t_start[0] = time.perf_counter()
         ga.run()
         ga_seconds = time.perf_counter() - t_start[0]
+        threads = numba.get_num_threads()
     finally:
         numba.set_num_threads(previous)
     fitness = -np.asarray(ga.last_generation_fitness, dtype=np.float64)
@@ -236,4 +234,71 @@ def tune_pid(
         violation=float(objective.violation(best)[0]),
         design=genes_to_design(config, genes),
         robust=robust,
+        threads=threads,
+        backend=executor.describe() if executor is not None and hasattr(executor, "describe") else None,
     )
+
+
+def _power(base: np.ndarray, exponent: float) -> np.ndarray:
+    """``base ** exponent`` element by element with ``math.pow`` (the same bits on every CPU)."""
+    b = np.asarray(base, dtype=np.float64)
+    e = float(exponent)
+    return np.fromiter((math.pow(v, e) for v in b.ravel().tolist()), dtype=np.float64, count=b.size).reshape(b.shape)
+
+
+def sbx_crossover(
+    parents: np.ndarray, n_offspring: int, rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray, eta: float
+) -> np.ndarray:
+    """Bounded simulated binary crossover (Deb and Agrawal 1995), as pygad's ``sbx_crossover``.
+
+    Offspring k mates parents k and k + 1 (cyclically); on every gene the child is one of
+    the two SBX children (chosen at random) of spread factor beta_q, clipped to the bounds.
+    """
+    n_par, n_genes = parents.shape
+    k = np.arange(n_offspring)
+    p1 = np.clip(parents[k % n_par], lower, upper)
+    p2 = np.clip(parents[(k + 1) % n_par], lower, upper)
+    y1, y2 = np.minimum(p1, p2), np.maximum(p1, p2)
+    span = y2 - y1
+    same = span < 1e-14
+    span_safe = np.where(same, 1.0, span)
+    beta = 1.0 + 2.0 * np.minimum(y1 - lower, upper - y2) / span_safe
+    alpha = 2.0 - _power(beta, -(eta + 1.0))
+    u = rng.random((n_offspring, n_genes))
+    inner = u <= 1.0 / alpha
+    # u < 1 and alpha <= 2, so 2 - u alpha > 0
+    beta_q = _power(np.where(inner, u * alpha, 1.0 / (2.0 - u * alpha)), 1.0 / (eta + 1.0))
+    side = np.where(rng.random((n_offspring, n_genes)) < 0.5, -1.0, 1.0)
+    child = np.clip(0.5 * ((y1 + y2) + side * beta_q * span), lower, upper)
+    return np.where(same, p1, child)
+
+
+def polynomial_mutation(
+    offspring: np.ndarray,
+    rng: np.random.Generator,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    eta: float,
+    probability: float,
+) -> np.ndarray:
+    """Bounded polynomial mutation (Deb and Goyal 1996), as pygad's ``polynomial_mutation``.
+
+    Each gene mutates with ``probability``; the step is drawn so that the value stays in
+    [lower, upper]. Genes with lower == upper are set to the bound.
+    """
+    x = np.clip(np.array(offspring, dtype=np.float64), lower, upper)
+    width = upper - lower
+    fixed = width < 1e-14
+    w = np.where(fixed, 1.0, width)
+    mutate = rng.random(x.shape) < probability
+    u = rng.random(x.shape)
+    low_side = u <= 0.5
+    dist = np.where(low_side, 1.0 - (x - lower) / w, 1.0 - (upper - x) / w)
+    e1 = eta + 1.0
+    dist_e1 = _power(dist, e1)
+    spread = np.where(low_side, 2.0 * u + (1.0 - 2.0 * u) * dist_e1, 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * dist_e1)
+    root = _power(spread, 1.0 / e1)
+    change = np.where(low_side, root - 1.0, 1.0 - root)
+    mutated = np.clip(x + change * w, lower, upper)
+    out = np.where(mutate, mutated, x)
+    return np.where(fixed, lower, out)

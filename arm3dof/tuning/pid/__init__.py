@@ -1,60 +1,96 @@
-"""PID tuning end to end, the thesis's PIDGA: the GA, the gap to the thesis, the result and report files.
+"""PID tuning, the thesis's PIDGA: the GA, its result, and the report files made from it.
 
 The thesis tuned the nine gains of feedback linearization + PID (eq. 4.32) with MATLAB
 ``ga`` over Simulink runs: population 40, 50 generations, bounds Kp in [0, 60],
 Ki in [0, 3], Kd in [0, 15], fitness the IAE of the step response (section 4.4,
-Appendix B). :func:`tune_pid_outputs` does the same in three steps:
+Appendix B). Here, in two steps:
 
-1. :func:`tune_pid` runs the GA with pygad, each generation simulated as one batch of the
-   compiled kernel (:mod:`arm3dof.tuning._pid_ga` for the GA, the cost, the penalties and
-   the common random numbers of the noise disturbance);
-2. on the thesis's own experiment, :func:`arm3dof.tuning._pid_gap.thesis_gap` explains the
-   difference between the tuned IAE and the printed 0.5607;
-3. :func:`arm3dof.tuning._pid_report.build_report` writes ``report.md`` with its figures
-   (:mod:`arm3dof.tuning._pid_figures`) and step metrics (:mod:`arm3dof.metrics`), and
-   :func:`result_document` is ``result.json``.
+1. :func:`tune` runs the GA with pygad on a :class:`TunePIDConfig`, each generation
+   simulated as one batch of the compiled kernel, and returns a :class:`TunePIDResult`
+   (the GA and its operators in ``_ga``; the cost, nominal or over sampled plants, with its
+   penalties and common random numbers, in ``_objective``);
+2. :func:`report` turns that result into the run's files: ``report.md`` with its four
+   figures (``_report``), the explanation of the gap between the tuned IAE and the printed
+   0.5607 on the thesis's own experiment (:func:`thesis_gap`, in ``_gap``), and
+   ``result.json`` (:func:`result_document`).
 
 Every file comes back as bytes, so the caller (``tune-pid``, ``arm3dof report``) writes the
 whole set at once (:func:`arm3dof._io.write_result_set`, in the order :data:`OUTPUT_FILES`).
+
+Examples
+--------
+>>> from arm3dof.tuning import pid
+>>> result = pid.tune(pid.TunePIDConfig(population=4, generations=1, horizon=0.2))  # doctest: +SKIP
+>>> sorted(pid.report(result)) == sorted(pid.OUTPUT_FILES)  # doctest: +SKIP
+True
 """
 
 from __future__ import annotations
 
 import time
-from typing import Any, NamedTuple
+from typing import Any
 
-from arm3dof.tuning._pid_ga import (
-    PIDObjective,
-    ProgressCallback,
+from arm3dof._io import dumps_json
+from arm3dof.tuning.pid._config import (
+    CONSTRAINT_MODES,
+    DIVERGED_FACTOR,
+    OBJECTIVES,
+    REJECTED_FACTOR,
+    ROBUST_OBJECTIVES,
+    THESIS_BOUNDS,
     TunePIDConfig,
-    TunePIDResult,
-    genes_to_gains,
-    tune_pid,
 )
-
-#: the files of a run, in the order they are moved into place (result.json last)
-OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json")
+from arm3dof.tuning.pid._ga import (
+    ProgressCallback,
+    TunePIDResult,
+    check_workers,
+    polynomial_mutation,
+    sbx_crossover,
+    tune,
+)
+from arm3dof.tuning.pid._gap import (
+    PRINTED_FITNESS,
+    derivative_lag_peaks,
+    mpc_printed_check,
+    pid_settling_without_integral,
+    second_order_step,
+    thesis_gap,
+)
+from arm3dof.tuning.pid._objective import PIDObjective, RobustPIDObjective, candidate_controller, genes_to_gains
+from arm3dof.tuning.pid._report import build_report, response_runs
 
 __all__ = [
+    "CONSTRAINT_MODES",
+    "DIVERGED_FACTOR",
+    "OBJECTIVES",
     "OUTPUT_FILES",
+    "PRINTED_FITNESS",
+    "REJECTED_FACTOR",
+    "ROBUST_OBJECTIVES",
+    "THESIS_BOUNDS",
     "PIDObjective",
+    "ProgressCallback",
+    "RobustPIDObjective",
     "TunePIDConfig",
-    "TunePIDOutputs",
     "TunePIDResult",
+    "candidate_controller",
+    "check_workers",
+    "derivative_lag_peaks",
     "genes_to_gains",
+    "mpc_printed_check",
+    "pid_settling_without_integral",
+    "polynomial_mutation",
+    "report",
     "result_document",
-    "tune_pid",
-    "tune_pid_outputs",
+    "sbx_crossover",
+    "second_order_step",
+    "thesis_gap",
+    "tune",
     "versions",
 ]
 
-
-class TunePIDOutputs(NamedTuple):
-    """What :func:`tune_pid_outputs` returns."""
-
-    result: TunePIDResult  #: the GA's outcome
-    files: dict[str, bytes]  #: file name -> content, every name of :data:`OUTPUT_FILES`
-    timing: dict[str, Any]  #: the ``timing`` of ``result.json`` (seconds, simulations, workers)
+#: the files of a run, in the order they are moved into place (result.json last)
+OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json")
 
 
 def versions() -> dict[str, str]:
@@ -104,57 +140,26 @@ def result_document(
     return doc
 
 
-def tune_pid_outputs(
-    config: TunePIDConfig | None = None,
-    *,
-    progress: ProgressCallback | None = None,
-    workers: int | None = None,
-    started: float | None = None,
-    executor: Any = None,
-    command: str | None = None,
-) -> TunePIDOutputs:
-    """Tune (see :func:`tune_pid`), then build ``result.json``, ``report.md`` and the figures.
+def report(result: TunePIDResult, *, started: float | None = None, command: str | None = None) -> dict[str, bytes]:
+    """The files of a tuned ``result``: every name of :data:`OUTPUT_FILES`, as bytes.
 
     Parameters
     ----------
-    config, progress, workers
-        As for :func:`tune_pid` (default config: the thesis's PIDGA).
+    result
+        What :func:`tune` returned.
     started
         ``time.perf_counter()`` at which the caller started, for ``timing.total_seconds``
-        (default: when this call started).
-    executor
-        Where a robust run's chunks go (:mod:`arm3dof.distributed`; default local).
+        of ``result.json`` (default: the kernel load, the GA and this report, added up).
     command
         The command line, recorded as ``command`` in ``result.json``.
 
     Returns
     -------
-    TunePIDOutputs
-        ``(result, files, timing)``.
+    dict[str, bytes]
+        File name -> content; ``result.json`` holds the ``timing`` of the run.
     """
-    t0 = time.perf_counter() if started is None else started
-    config = TunePIDConfig() if config is None else config
-    result = tune_pid(config, progress=progress, workers=workers, executor=executor)
-    return _outputs(config, result, t0, time.perf_counter(), workers, executor, command)
-
-
-def _outputs(
-    config: TunePIDConfig,
-    result: TunePIDResult,
-    t0: float,
-    t_report: float,
-    workers: int | None,
-    executor: Any,
-    command: str | None,
-) -> TunePIDOutputs:
-    """The files of a tuned ``result``."""
-    import numba
-
-    from arm3dof._io import dumps_json
-    from arm3dof.tuning._pid_gap import thesis_gap
-    from arm3dof.tuning._pid_report import build_report, response_runs
-
-    threads = workers if workers is not None else numba.get_num_threads()
+    t_report = time.perf_counter()
+    config = result.config
     runs = response_runs(config, result.gains, result.design)
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
@@ -164,14 +169,16 @@ def _outputs(
         "ga_seconds": result.ga_seconds,
         "simulations": result.simulations,
         "simulations_per_second": result.simulations / result.ga_seconds if result.ga_seconds > 0 else float("nan"),
-        "workers": threads,
+        "workers": result.threads,
     }
-    if executor is not None and hasattr(executor, "describe"):
-        timing["backend"] = executor.describe()
-
+    if result.backend is not None:
+        timing["backend"] = result.backend
     gap = thesis_gap(result.gains if plain else None)
     files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs)
     timing["report_seconds"] = time.perf_counter() - t_report
-    timing["total_seconds"] = time.perf_counter() - t0
+    if started is None:
+        timing["total_seconds"] = result.warmup_seconds + result.ga_seconds + timing["report_seconds"]
+    else:
+        timing["total_seconds"] = time.perf_counter() - started
     files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
-    return TunePIDOutputs(result, files, timing)
+    return files
