@@ -278,7 +278,7 @@ def run_experiment(
     if at_chi:  # the acceleration table d_k [rad/s^2], drawn once
         n = int(round(kw["seconds"] / dt))
         accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
-    if at_chi and hasattr(controller, "kernel_vector"):
+    if at_chi and hasattr(controller, "kernel_law"):
         # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
         from arm3dof.simulation import simulate_batch
 

@@ -1,14 +1,15 @@
 """Closed-loop simulation: one runner for a single run, one for a batch.
 
-Both call the same compiled kernel (:func:`arm3dof.model._kernels.closed_loop_batch`):
-fixed-step RK4 (1 ms default) over (q, qd, int e), the controller evaluated inside the
-right-hand side, the torque saturated at the plant's limit, the disturbance and the
-Coulomb sign held over each step. A run of the single runner is a batch of one, so the
-two agree bit for bit.
+Both call the compiled closed-loop driver (:func:`arm3dof.model.loop.run_closed_loop`) with
+each controller's compiled law (``kernel_law()``): fixed-step RK4 (1 ms default) over
+(q, qd, z), a continuous law evaluated inside the right-hand side, a sampled law (an RL
+policy, a digital PID, the constrained MPC) every ``control_period`` with its command held,
+the torque saturated at the plant's limit, the disturbance and the Coulomb sign held over
+each step. A run of the single runner is a batch of one, so the two agree bit for bit.
 
-Controllers that the kernel does not know (an RL policy, any Python callable) run through
-:func:`simulate` too, sampled at their ``control_period`` with the torque held in between
-(:func:`arm3dof.model._kernels.step_held`).
+A controller with no compiled law (any Python callable with ``control_period``, ``reset()``
+and ``__call__``) runs through :func:`simulate` too, sampled at its period with the torque
+held in between (:func:`arm3dof.model.loop.step_held`).
 """
 
 from __future__ import annotations
@@ -22,7 +23,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from arm3dof.model import _kernels as K
+from arm3dof.model import loop as L
+from arm3dof.model._kernels import as_kernel_array
 from arm3dof.model.disturbance import Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import Reference, make_reference
@@ -223,6 +225,7 @@ class BatchResult:
     final_error: np.ndarray
     diverged: np.ndarray
     recordings: list[SimulationResult] | None = None
+    info: list[dict[str, Any]] = field(default_factory=list)  #: per run, what its law reports (cmpc: qp_failures)
 
     @property
     def tau_peak_abs(self) -> np.ndarray:
@@ -252,6 +255,7 @@ def simulate_batch(
     disturbance_tables: np.ndarray | None = None,
     record: bool = False,
     disturbance_at: str = "torque",
+    band: float = L.BAND,
 ) -> BatchResult:
     """Run N closed-loop simulations together (one per controller/plant/seed).
 
@@ -278,7 +282,12 @@ def simulate_batch(
         controller's synthetic control, so the plant receives M_nom(q_k) d_k with the
         controller's nominal model at the state at each step's start (held over the
         step, as the Coulomb sign); recordings then hold that torque as ``disturbance``.
+    band
+        The settling band of ``last_outside_band``, a fraction of |r(T) - q0| (2 % by default).
     """
+    band = float(band)
+    if not (0.0 < band < 1.0):
+        raise ValueError(f"band must be a fraction in (0, 1), got {band!r}")
     if disturbance_at not in ("torque", "chi"):
         raise ValueError(f"unknown disturbance_at {disturbance_at!r}; expected 'torque' or 'chi'")
     dt = check_dt(dt)
@@ -300,15 +309,20 @@ def simulate_batch(
     PP = np.stack([p._P for p in plants])
     nom_ids = np.empty(N, dtype=np.int64)
     NP = np.empty_like(PP)
-    ctrl = np.empty((N, K.CTRL_SIZE))
+    # runs that share a law, its shared data and its period run in one call of the driver
+    groups: dict[tuple, list[int]] = {}
+    bindings = []
     for i, c in enumerate(controllers):
-        if not hasattr(c, "kernel_vector"):
-            raise TypeError(f"controller {c!r} cannot run in the batch kernel; use simulate()")
+        if not hasattr(c, "kernel_law"):
+            raise TypeError(f"controller {c!r} has no compiled law (kernel_law()); use simulate()")
+        law, params, shared = c.kernel_law()
         nominal = c.model if c.model is not None else plants[i]
         nom_ids[i] = nominal.kernel_id
         NP[i] = nominal._P
-        ctrl[i] = c.kernel_vector()
-        ctrl[i, K.CTRL_DIST_CHI] = 1.0 if disturbance_at == "chi" else 0.0
+        n_sub = _periods(c, dt) if law.sampled else 1
+        bindings.append((law, np.asarray(params, dtype=np.float64), shared))
+        key = (id(law), n_sub, tuple(id(a) for a in shared))
+        groups.setdefault(key, []).append(i)
 
     times = np.arange(n + 1) * dt
     if disturbance_tables is not None:
@@ -340,28 +354,27 @@ def simulate_batch(
     ref_table = ref.table(dt, n)[None]
     ref_idx = np.zeros(N, dtype=np.int64)
     rec = np.empty((N, 7, n + 1 if record else 0, 3))
-    met = np.empty((N, K.MET_SIZE))
-    # The kernel's dispatcher makes every array writable, C-contiguous, of one dtype
-    # (K.as_kernel_array), so that a batch of 1 and of 40 share one compiled signature.
-    with _kernel_errors():
-        K.closed_loop_batch(
-            plant_ids,
-            PP,
-            nom_ids,
-            NP,
-            ctrl,
-            ref_table,
-            ref_idx,
-            tables,
-            dist_idx,
-            np.broadcast_to(q0a, (N, 3)),
-            np.broadcast_to(qd0a, (N, 3)),
-            dt,
-            n,
-            record,
-            rec,
-            met,
-        )
+    met = np.empty((N, L.MET_SIZE))
+    info: list[dict[str, Any]] = [{} for _ in range(N)]
+    q0a, qd0a = np.broadcast_to(q0a, (N, 3)), np.broadcast_to(qd0a, (N, 3))
+    for (_, n_sub, _), rows in groups.items():
+        law, _, shared = bindings[rows[0]]
+        whole = len(rows) == N
+        sel = slice(None) if whole else np.asarray(rows)
+        params = np.stack([bindings[i][1] for i in rows])
+        rec_g = rec if whole else np.empty((len(rows),) + rec.shape[1:])
+        with _kernel_errors():
+            met_g, mem = L.run_closed_loop(
+                law, plant_ids[sel], PP[sel], nom_ids[sel], NP[sel], params, shared, ref_table, ref_idx[sel],
+                tables, dist_idx[sel], q0a[sel], qd0a[sel], dt, n, n_sub=n_sub, dist_chi=disturbance_at == "chi",
+                band=band, record=record, rec=rec_g,
+            )  # fmt: skip
+        met[sel] = met_g
+        if not whole:
+            rec[sel] = rec_g
+        if law.info is not None:
+            for j, i in enumerate(rows):
+                info[i] = law.info(mem[j])
 
     recordings = None
     if record:
@@ -371,24 +384,35 @@ def simulate_batch(
                 times.copy(),
                 *(rec[i, a] for a in range(7)),
                 torque_limit=plants[i].params.torque_limit,
-                diverged=bool(met[i, K.MET_DIVERGED]),
+                diverged=bool(met[i, L.MET_DIVERGED]),
+                info=dict(info[i]),
             )
             for i in range(N)
         ]
     return BatchResult(
         t=times,
-        iae=met[:, K.MET_IAE].copy(),
-        ise=met[:, K.MET_ISE].copy(),
-        itae=met[:, K.MET_ITAE].copy(),
-        tau_min=met[:, K.MET_TMIN : K.MET_TMIN + 3].copy(),
-        tau_max=met[:, K.MET_TMAX : K.MET_TMAX + 3].copy(),
-        saturated_fraction=met[:, K.MET_SAT] / (n + 1),
-        peak_excursion=met[:, K.MET_PEAKDEV : K.MET_PEAKDEV + 3].copy(),
-        last_outside_band=met[:, K.MET_LASTOUT : K.MET_LASTOUT + 3].copy(),
-        final_error=met[:, K.MET_EFINAL : K.MET_EFINAL + 3].copy(),
-        diverged=met[:, K.MET_DIVERGED] != 0,
+        iae=met[:, L.MET_IAE].copy(),
+        ise=met[:, L.MET_ISE].copy(),
+        itae=met[:, L.MET_ITAE].copy(),
+        tau_min=met[:, L.MET_TMIN : L.MET_TMIN + 3].copy(),
+        tau_max=met[:, L.MET_TMAX : L.MET_TMAX + 3].copy(),
+        saturated_fraction=met[:, L.MET_SAT] / (n + 1),
+        peak_excursion=met[:, L.MET_PEAKDEV : L.MET_PEAKDEV + 3].copy(),
+        last_outside_band=met[:, L.MET_LASTOUT : L.MET_LASTOUT + 3].copy(),
+        final_error=met[:, L.MET_EFINAL : L.MET_EFINAL + 3].copy(),
+        diverged=met[:, L.MET_DIVERGED] != 0,
         recordings=recordings,
+        info=info,
     )
+
+
+def _periods(controller: Any, dt: float) -> int:
+    """A sampled controller's ``control_period`` as a whole number of steps of ``dt``."""
+    period = check_dt(getattr(controller, "control_period", None), "control_period")
+    n_sub = int(round(period / dt))
+    if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
+        raise ValueError(f"control_period ({period}) must be a whole number of dt ({dt})")
+    return n_sub
 
 
 def simulate(
@@ -402,9 +426,14 @@ def simulate(
     q0=(0.0, 0.0, 0.0),
     qd0=(0.0, 0.0, 0.0),
     seed: int | np.random.Generator | None = None,
+    compiled: bool = True,
 ) -> SimulationResult:
-    """Run one closed-loop simulation and record it (see :func:`simulate_batch`)."""
-    if hasattr(controller, "kernel_vector"):
+    """Run one closed-loop simulation and record it (see :func:`simulate_batch`).
+
+    ``compiled=False`` runs a sampled controller through its Python ``__call__`` even when it has a
+    compiled law (``kernel_law()``), to check one against the other.
+    """
+    if hasattr(controller, "kernel_law") and (compiled or not isinstance(controller, SampledController)):
         return simulate_batch(
             [controller],
             plant=plant,
@@ -425,10 +454,7 @@ def simulate(
 def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0, qd0, seed) -> SimulationResult:
     dt = check_dt(dt)
     n = _n_steps(seconds, dt)
-    period = check_dt(controller.control_period, "control_period")
-    n_sub = int(round(period / dt))
-    if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:
-        raise ValueError(f"control_period ({period}) must be a whole number of dt ({dt})")
+    n_sub = _periods(controller, dt)
     model = make_model(plant)
     P = model._P
     ref = make_reference(reference)
@@ -445,7 +471,7 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
     diverged = False
     lim = model.params.torque_limit
     # One controller call per period, then the period's n_sub plant steps in one kernel call
-    # (K.run_held_steps: K.step_held step by step, recording q and qd after each step).
+    # (L.run_held_steps: L.step_held step by step, recording q and qd after each step).
     out["q"][0], out["qd"][0] = x[:3], x[3:]  # later rows: the kernel, after each step
     for k0 in range(0, n + 1, n_sub):
         r, rd = rtab[2 * k0, :3], rtab[2 * k0, 3:]
@@ -458,8 +484,8 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
         end = min(k0 + n_sub, n + 1)  # rows k0 .. end - 1 are this period's samples
         out["chi"][k0:end], out["tau_command"][k0:end], out["tau"][k0:end] = chi, tau_cmd, tau
         with _kernel_errors():
-            done, bad = K.run_held_steps(
-                int(model.kernel_id), P, x, K.as_kernel_array(tau_cmd), dtab, k0, min(n_sub, n - k0),
+            done, bad = L.run_held_steps(
+                int(model.kernel_id), P, x, as_kernel_array(tau_cmd), dtab, k0, min(n_sub, n - k0),
                 float(dt), out["q"], out["qd"],
             )  # fmt: skip
         if bad:  # the state after step k0 + done ran away: that sample and everything after are NaN

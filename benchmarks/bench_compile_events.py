@@ -5,8 +5,7 @@
 Runs the module after ``--`` (``python -m`` style, with its arguments) in this process with an empty
 ``NUMBA_CACHE_DIR``, so that every kernel it needs compiles, and prints each compilation that took at
 least ``--min`` seconds, in the order they finished. Times are inclusive: a function's line includes the
-callees numba compiled for it (``_run_one`` inside ``closed_loop_batch_pair``, ``model_terms_trig``
-inside both). A function listed twice was compiled for two signatures.
+callees numba compiled for it (the driver's ``run_chunk`` inside ``run_batch``). A function listed twice was compiled for two signatures.
 """
 
 from __future__ import annotations

@@ -15,25 +15,17 @@ import pytest
 import arm3dof
 from arm3dof import _jit
 from arm3dof.control import PIDController
-from arm3dof.model import _kernels as K
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_batch_of_1_and_of_40_share_one_signature(monkeypatch):
-    # The thesis model's continuous-control runs go to the lane kernels (their signatures:
-    # tests/test_lanes.py::test_lane_kernels_have_one_signature); bypass them so that every run
-    # here reaches the _run_one batch kernel whatever ran before in this process.
-    used = []
-    monkeypatch.setattr(K, "_run_lanes", lambda pair, sel, *a: used.append(sel.size) or sel)
+def test_batch_of_1_and_of_40_share_one_signature():
     arm3dof.simulate_batch([PIDController()], seconds=0.01)
     arm3dof.simulate_batch([PIDController()] * 40, seconds=0.01)
     arm3dof.simulate_batch([PIDController()] * 40, seconds=0.01, q0=np.zeros((40, 3)), record=True)
     arm3dof.simulate(PIDController(), seconds=0.01, q0=np.zeros(3)[::-1])  # a negative-stride view
-    assert used == [1, 40, 40, 1]
-    kernel = K.closed_loop_kernel(K.THESIS, K.THESIS)
-    assert len(kernel.signatures) == 1, kernel.signatures
-    assert all(len(k.signatures) == 1 for k in K._BATCH_KERNELS.values())
+    kernels = PIDController().kernel_law()[0]._kernels
+    assert kernels and all(len(k.signatures) == 1 for k in kernels.values()), kernels
 
 
 def test_env_step_has_one_signature_for_float32_float64_and_strided_actions():

@@ -99,7 +99,7 @@ def test_transfer_functions_are_the_laws():
         (MPCController(), 4, ValueError, "joint must be 1, 2 or 3, got 4"),
         (MPCController(), True, ValueError, "joint must be 1, 2 or 3"),
         (OpenLoop((1.0, 1.0, 1.0)), 1, ValueError, "not a feedback-linearizing law"),
-        (object(), 1, TypeError, "no kernel_vector"),
+        (object(), 1, TypeError, "no kernel_law"),
     ],
 )
 def test_linear_loop_rejects_bad_input(controller, joint, err, match):

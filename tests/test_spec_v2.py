@@ -17,7 +17,7 @@ from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.robust import SPEC_V2, draw_plants, evaluate_over_plants, evaluate_spec_v2
 from arm3dof.robust.plants import PlantSample
 from arm3dof.robust.spec_v2 import rejection_metrics, tracking_metrics
-from arm3dof.simulation import simulate_batch
+from arm3dof.simulation import simulate, simulate_batch
 
 POLICY = Path(__file__).resolve().parents[1] / "reports" / "rl" / "ppo_fl_chi300"
 TARGET = np.asarray(THESIS_TARGET)
@@ -186,37 +186,32 @@ def test_robustness_command_spec_v2(tmp_path, capsys):
 
 @pytest.mark.parametrize("law", [MPCController(7.5, 0.74), PIDController()], ids=["mpc", "pid"])
 def test_compiled_sampled_law_is_sampled_law(law):
-    # The Monte Carlos run SampledLaw compiled (model._kernels.sampled_law_batch); it is the same law
-    # as the Python SampledLaw that simulate() samples: the same angles to rounding, on a drawn plant.
+    # SampledLaw runs compiled (the closed-loop driver, a sampled law); it is the same law as its Python
+    # __call__, which simulate(compiled=False) samples: the same angles to rounding, on a drawn plant.
     from arm3dof.control import SampledLaw
     from arm3dof.robust.evaluate import _tabulated
-    from arm3dof.robust.spec_v2 import _run_policy
-    from arm3dof.simulation import simulate
 
     sample = draw_plants(2, 5)
-    sampled = SampledLaw(law, 0.01)
-    arg = {"law": sampled.kernel_law(), "period": 0.01}
-    compiled = _run_policy(arg, sample.plants, sample.tables, np.zeros(3), 10.0, "torque")
     for i in range(2):
-        r = simulate(
-            SampledLaw(law, 0.01), plant=sample.plants[i], disturbance=_tabulated(sample.tables[i]), seconds=10.0
-        )
-        assert np.max(np.abs(compiled.q[i] - r.q)) < 1e-9
-        assert np.max(np.abs(compiled.tau_command[i][:-1] - r.tau_command[:-1])) < 1e-7
+        kw = dict(plant=sample.plants[i], disturbance=_tabulated(sample.tables[i]), seconds=10.0)
+        compiled = simulate(SampledLaw(law, 0.01), **kw)
+        r = simulate(SampledLaw(law, 0.01), compiled=False, **kw)
+        assert np.max(np.abs(compiled.q - r.q)) < 1e-9
+        assert np.max(np.abs(compiled.tau_command - r.tau_command)) < 1e-7
 
 
 def test_policy_saturation_is_the_share_of_samples_as_for_kernel_controllers():
     # spec v1's saturated_fraction: the share of 1 ms samples commanding beyond the limit, for a
     # policy as for a kernel controller (it was 0 or 1 per plant for policies)
-    from arm3dof.robust.spec_v2 import _run_policy
+    from arm3dof.robust.evaluate import _tabulated
 
     policy = load_policy(POLICY)
     sample = draw_plants(2, 3)
     ev = evaluate_over_plants(policy, 2, 3, sample=sample)
-    arg = {"policy": policy.kernel_arguments(), "period": policy.control_period}
-    rec = _run_policy(arg, sample.plants, sample.tables, np.zeros(3), 10.0, "torque")
-    over = np.any(np.abs(rec.tau_command[:, :-1]) > 40.0, axis=2)  # the held command over each step
-    assert np.array_equal(ev.saturated_fraction, over.mean(axis=1))
+    for i in range(2):
+        r = simulate(policy, plant=sample.plants[i], disturbance=_tabulated(sample.tables[i]), seconds=10.0)
+        over = np.any(np.abs(r.tau_command) > 40.0, axis=1)  # the held command at every sample
+        assert ev.saturated_fraction[i] == over.mean()
     assert np.all((ev.saturated_fraction > 0) & (ev.saturated_fraction < 1))
 
 

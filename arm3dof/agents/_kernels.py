@@ -13,31 +13,21 @@ state to the agent and turn its action into torque:
    linearization with the nominal model (eq. 4.2), ``tau = M_nom(q) chi + h_nom(q, qd)``
    with ``chi = chi_limit * a`` and the Coulomb sign of the measured qd.
 
-:func:`policy_batch` runs N plants in lockstep with the policy inside the compiled loop
-(torque held over each control period, RK4 of ``dt`` underneath through the core's
-:func:`~arm3dof.model._kernels.step_held`), accumulating the Monte Carlo metrics. Each
-plant's run is independent of the thread it runs on.
+:data:`POLICY_LAW` is the same law as a sampled :class:`~arm3dof.model.loop.CompiledLaw`, so that
+the closed-loop driver runs a policy on many plants with the torque held over each control
+period, the network evaluated for a chunk of plants at once. Each plant's run is independent of
+the chunk and of the thread it runs on.
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from arm3dof.agents.network import forward, forward_columns
 from arm3dof.envs._kernels import _bound
 from arm3dof.model import _kernels as K
-
-# the accumulators of policy_batch are the core's (shared with its sampled-law batch)
-from arm3dof.model._kernels import ACC_DIVERGED as ACC_DIVERGED
-from arm3dof.model._kernels import ACC_IAE as ACC_IAE
-from arm3dof.model._kernels import ACC_LASTOUT as ACC_LASTOUT
-from arm3dof.model._kernels import ACC_PEAK as ACC_PEAK
-from arm3dof.model._kernels import ACC_PREV_AE as ACC_PREV_AE
-from arm3dof.model._kernels import ACC_SAT as ACC_SAT
-from arm3dof.model._kernels import ACC_SIZE as ACC_SIZE
-from arm3dof.model._kernels import ACC_TAUPEAK as ACC_TAUPEAK
-from arm3dof.model._kernels import advance_held as _advance_one
+from arm3dof.model.loop import R_CHI, R_NOM, R_REF, R_U, R_X, CompiledLaw, _terms, linearize
 
 # Policy configuration vector (see policy_config).
 CFG_SIZE = 10
@@ -126,81 +116,52 @@ def policy_torque(cfg, layout, params, mean, var, nom_model, NP, q, qd, r, rd, x
     return _action_torque(cfg, nom_model, NP, q, qd, action[0], action[1], action[2])
 
 
-#: plants per lockstep chunk: the network is vectorised across a chunk's plants
-CHUNK = 64
+@njit(cache=True)
+def _policy_init(S, CP, MEM, W, i0, m):
+    pass
 
 
-@njit(cache=True, parallel=True)
-def policy_batch(
-    ids, PP, cfg, layout, params, mean, var, nom_model, NP, tables, target, q0, n_ctrl, n_sub, dt, X, acc, rec
-):
-    """Run N plants for ``n_ctrl`` control periods of ``n_sub`` RK4 steps with the policy in the loop.
-
-    Plant i: model ``ids[i]``, parameters ``PP[i]``, state ``X[i]`` (q, qd; updated in
-    place), disturbance table ``tables[i]`` ((n_ctrl n_sub + 1, 3), held over each step),
-    step reference ``target`` from ``q0``. ``acc[i]`` (``ACC_*``): IAE (trapezoid), the
-    previous |e| sum, the count of 1 ms samples commanding torque beyond the limit, diverged
-    (0/1), the peak excursion along the step's direction, the last time outside the 2 %
-    band, and the peak applied |tau|, per joint. ``acc[i, ACC_PREV_AE]`` must start at
-    the initial |e| sum. ``cfg[CFG_DIST_CHI]`` set: the tables are accelerations added to
-    chi (the plant receives M_nom(q_k) d_k, the policy's nominal model). ``rec`` (N, n_ctrl n_sub + 1, 6), or (N, 0, 6) for none, receives
-    per step k the angles q(t_k) and the commanded torque held over step k (the last row
-    repeats the last torque); a diverged plant's rows after its divergence stay as given.
-
-    The plants are split into chunks of :data:`CHUNK`, run in parallel (one parallel
-    region for the whole run: many short ones stall whenever another process holds a
-    core). Within a chunk the plants advance in lockstep: every period the network runs on
-    the whole chunk at once (:func:`~arm3dof.agents.network.forward_columns`, vectorised across plants). A plant's
-    numbers are those of :func:`policy_torque` and :func:`~arm3dof.model._kernels.step_held`
-    run for it alone, whatever the chunking or the thread.
-    """
-    N = X.shape[0]
+@njit(cache=True)
+def _policy_sample(S, CP, MEM, W, i0, m, k, t):
+    """The policy at one sample for the chunk's runs: observation, network (vectorised across the runs,
+    :func:`~arm3dof.agents.network.forward_columns`) and the torque of the clipped action, with the
+    nominal model's terms at the measured state that the driver put in ``W[R_NOM]``."""
+    cfg, layout, params, mean, var = S
     width = 12
     for layer in range(layout.shape[0]):
         width = max(width, layout[layer, 0], layout[layer, 1])
-    n_chunks = (N + CHUNK - 1) // CHUNK
-    for ci in prange(n_chunks):
-        lo = ci * CHUNK
-        hi = min(N, lo + CHUNK)
-        m = hi - lo
-        A = np.empty((width, m))
-        B = np.empty((width, m))
-        x = np.empty(width)
-        zero = np.zeros(3)
-        dist_chi = cfg[CFG_DIST_CHI] != 0.0
-        if rec.shape[1] > 0:
-            for n in range(m):
-                for j in range(3):
-                    rec[lo + n, 0, j] = X[lo + n, j]
-        for c in range(n_ctrl):
-            for n in range(m):
-                n_obs = _observation(cfg, mean, var, X[lo + n, :3], X[lo + n, 3:], target, zero, x)
-                for j in range(n_obs):
-                    A[j, n] = x[j]
-            out = forward_columns(layout, params, A, B)
-            for n in range(m):
-                i = lo + n
-                a1 = _clip1(out[0, n])
-                a2 = _clip1(out[1, n])
-                a3 = _clip1(out[2, n])
-                t1, t2, t3 = _action_torque(cfg, nom_model, NP, X[i, :3], X[i, 3:], a1, a2, a3)
-                TAU_i = np.empty((1, 3))
-                TAU_i[0, 0], TAU_i[0, 1], TAU_i[0, 2] = t1, t2, t3
-                _advance_one(
-                    0,
-                    ids[i : i + 1],
-                    PP[i : i + 1],
-                    X[i : i + 1],
-                    TAU_i,
-                    tables[i : i + 1],
-                    target,
-                    q0,
-                    c * n_sub,
-                    n_sub,
-                    dt,
-                    acc[i : i + 1],
-                    rec[i : i + 1],
-                    dist_chi,
-                    nom_model,
-                    NP,
-                )
+    A = np.empty((width, m))
+    B = np.empty((width, m))
+    x = np.empty(width)
+    q = np.empty(3)
+    qd = np.empty(3)
+    r = np.empty(3)
+    rd = np.empty(3)
+    for lane in range(m):
+        for j in range(3):
+            q[j] = W[R_X + j, lane]
+            qd[j] = W[R_X + 3 + j, lane]
+            r[j] = W[R_REF + j, lane]
+            rd[j] = W[R_REF + 3 + j, lane]
+        n_obs = _observation(cfg, mean, var, q, qd, r, rd, x)
+        for j in range(n_obs):
+            A[j, lane] = x[j]
+    out = forward_columns(layout, params, A, B)
+    chi_mode = cfg[CFG_MODE] != MODE_TORQUE
+    for lane in range(m):
+        a1 = _clip1(out[0, lane])
+        a2 = _clip1(out[1, lane])
+        a3 = _clip1(out[2, lane])
+        if chi_mode:
+            chi_lim = cfg[CFG_CHI]
+            c1, c2, c3 = a1 * chi_lim, a2 * chi_lim, a3 * chi_lim
+            W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = c1, c2, c3
+            W[R_U, lane], W[R_U + 1, lane], W[R_U + 2, lane] = linearize(_terms(W, R_NOM, lane), c1, c2, c3)
+        else:
+            lim = cfg[CFG_TAU]
+            W[R_U, lane], W[R_U + 1, lane], W[R_U + 2, lane] = a1 * lim, a2 * lim, a3 * lim
+
+
+#: an RL policy (shared data: its configuration, layout, weights and normalisation) sampled every control
+#: period; 16 runs per chunk, so that the network's loops run over 16 samples at once
+POLICY_LAW = CompiledLaw("rl_policy", 0, "torque", init=_policy_init, sample=_policy_sample, lanes=16)

@@ -171,6 +171,7 @@ class PolicyController:
         self._scratch = (np.empty(12), np.empty(width), np.empty(width))
         self.last_action = np.zeros(3)
         self.chi = np.full(3, np.nan)
+        self._shared = (self.kernel_config, self.network.layout, self.network.params, self._mean, self._var)
 
     @classmethod
     def load(cls, directory: str | Path, *, trust_pickle: bool = False) -> PolicyController:
@@ -189,6 +190,18 @@ class PolicyController:
             nom.kernel_id,
             nom._P,
         )
+
+    @property
+    def model(self):
+        """The nominal model of the feedback linearization (the closed-loop driver's nominal model)."""
+        return self.nominal_model
+
+    def kernel_law(self) -> tuple:
+        """``(POLICY_LAW, (), (cfg, layout, params, mean, var))`` for the compiled closed-loop driver."""
+        from arm3dof.agents._kernels import POLICY_LAW
+
+        shared = self._shared
+        return POLICY_LAW, np.empty(0), shared
 
     def reset(self) -> None:
         """Nothing to reset: the policies are feed-forward (no recurrent state)."""
@@ -322,3 +335,11 @@ def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyC
         env_bounds=tuple(config["env_bounds"]),
         name=str(config.get("name", directory.name)),
     )
+
+
+def policy_from_options(policy: str | Path | None = None) -> PolicyController:
+    """The ``rl`` entry of the controller registry (:mod:`arm3dof.control.registry`): the policy folder
+    ``policy`` (what ``arm3dof train-rl`` wrote)."""
+    if policy is None:
+        raise ValueError("--controller rl needs --policy DIR")
+    return load_policy(policy)

@@ -178,3 +178,47 @@ def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None,
         return Path(path)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+
+
+def add_controller_argument(group, default: str | None, what: str = "control law") -> None:
+    """``--controller NAME``: the names of the controller registry (:mod:`arm3dof.control.registry`), each
+    with its description in ``--help``."""
+    from arm3dof.control import controller_names, controller_spec
+
+    names = controller_names()
+    listing = "; ".join(f"{n}: {controller_spec(n).description}" for n in names)
+    group.add_argument(
+        "--controller",
+        choices=names,
+        default=default,
+        metavar="NAME",
+        help=f"{what} (default {default or 'mpc, or the one whose options are given'}): {listing}",
+    )
+
+
+def controller_from_args(args: argparse.Namespace, default: str = "mpc") -> object:
+    """The controller of ``--controller`` built by its registered factory from the flags named by its options.
+
+    Without ``--controller`` (None), the one controller whose own options are given is meant, else ``default``.
+    A flag of another controller's options is an error naming it; ``--model`` (the nominal model) is general.
+    """
+    from arm3dof.control import controller_names, controller_spec, make_controller
+
+    def given(names) -> list[str]:
+        return [n for n in names if n != "model" and getattr(args, n, None) is not None]
+
+    specs = [controller_spec(n) for n in controller_names()]
+    if args.controller is None:
+        implied = [s.name for s in specs if given(s.options)]
+        args.controller = implied[0] if len(implied) == 1 else default
+    spec = controller_spec(args.controller)
+    for other in specs:
+        wrong = [f"--{o.replace('_', '-')}" for o in given(other.options) if o not in spec.options]
+        if other.name != spec.name and wrong:
+            verb = "applies" if len(wrong) == 1 else "apply"
+            raise CommandError(f"{', '.join(wrong)} {verb} to --controller {other.name} only, not {spec.name}")
+    options = {o: getattr(args, o) for o in spec.options if hasattr(args, o)}
+    try:
+        return make_controller(spec.name, **options)
+    except (TypeError, ValueError) as exc:
+        raise CommandError(str(exc)) from None

@@ -38,27 +38,27 @@ from typing import Any
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    add_controller_argument,
     check_writable_dir,
+    controller_from_args,
     non_negative_float,
     non_negative_int,
     positive_float,
     positive_int,
     run_command,
     spread,
-    three_floats,
 )
 
-__all__ = ["CONTROLLERS", "OUTPUT_FILES", "build_parser", "main"]
+__all__ = ["OUTPUT_FILES", "build_parser", "main"]
 
 PROG = "arm3dof robustness"
-CONTROLLERS = ("mpc", "pid", "cmpc", "rl")
 OUTPUT_FILES = ("robustness.json", "plants.csv", "cdf.png")
 
 
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Evaluate a controller over sampled plants (spec v1 or v2).")
     c = p.add_argument_group("controller")
-    c.add_argument("--controller", choices=CONTROLLERS, default="mpc", help="which controller (default mpc)")
+    add_controller_argument(c, "mpc", "which controller")
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=positive_float, help="MPC damping ratio (default 0.74)")
     for g in ("kp", "ki", "kd"):
@@ -92,38 +92,7 @@ def build_parser() -> ArgumentParser:
 
 
 def _controller(args: argparse.Namespace) -> Any:
-    def given(*names: str) -> list[str]:
-        return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
-
-    for kind, names in (("mpc", ("omega0", "xi")), ("pid", ("kp", "ki", "kd", "gains")), ("rl", ("policy",))):
-        wrong = given(*names)
-        if args.controller != kind and wrong:
-            raise CommandError(f"{', '.join(wrong)} apply to --controller {kind} only, not {args.controller}")
-    if args.controller == "mpc":
-        from arm3dof.control import MPCController
-
-        return MPCController(7.5 if args.omega0 is None else args.omega0, 0.74 if args.xi is None else args.xi)
-    if args.controller == "pid":
-        from arm3dof.control import THESIS_PID_GAINS, PIDController, load_pid_design, pid_from_design
-
-        if args.gains is not None:
-            if given("kp", "ki", "kd"):
-                raise CommandError(f"--gains cannot be combined with {', '.join(given('kp', 'ki', 'kd'))}")
-            return pid_from_design(load_pid_design(args.gains))
-        gains = {}
-        for g in ("kp", "ki", "kd"):
-            v = getattr(args, g)
-            gains[g] = THESIS_PID_GAINS[g] if v is None else three_floats(v * 3 if len(v) == 1 else v, f"--{g}")
-        return PIDController(**gains)
-    if args.controller == "cmpc":
-        from arm3dof.control import ConstrainedMPC
-
-        return ConstrainedMPC()
-    if args.policy is None:
-        raise CommandError("--controller rl needs --policy DIR")
-    from arm3dof.agents.policy import load_policy
-
-    return load_policy(args.policy)
+    return controller_from_args(args)
 
 
 def _run(argv: list[str] | None) -> int:

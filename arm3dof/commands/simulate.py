@@ -23,7 +23,6 @@ written. A run that diverges (runaway joint rates) still reports, and exits with
 from __future__ import annotations
 
 import io
-import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -32,8 +31,10 @@ from arm3dof._format import fmt_g
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    add_controller_argument,
     check_steps,
     check_writable_dir,
+    controller_from_args,
     finite_float,
     non_negative_float,
     non_negative_int,
@@ -44,7 +45,6 @@ from arm3dof.commands._cli import (
 
 PROG = "arm3dof simulate"
 REFERENCES = ("step", "ramp", "sine", "custom")
-CONTROLLERS = ("mpc", "pid", "none", "cmpc")
 MODELS = ("thesis", "rigid_body")
 DISTURBANCES = ("none", "payload", "noise", "both")
 DEFAULT_OUT = "arm3dof-out/simulate"  # of a bare --out; never reports/: only `arm3dof report` writes there
@@ -55,12 +55,7 @@ __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
     c = p.add_argument_group("controller")
-    c.add_argument(
-        "--controller",
-        choices=CONTROLLERS,
-        help="control law (default mpc, or the law whose options are given: --gains, --kp, --ki, --kd, "
-        "--integrator-limit imply pid, --torque none, --mpc-horizon, --control-period cmpc)",
-    )
+    add_controller_argument(c, None)
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
     for name, what in (("kp", "proportional"), ("ki", "integral"), ("kd", "derivative")):
@@ -120,54 +115,13 @@ def build_parser() -> ArgumentParser:
 
 
 def _controller(args):
-    from arm3dof.control import load_pid_design, make_controller, pid_from_design
-
-    def given(*names: str) -> list[str]:
-        return [f"--{n.replace('_', '-')}" for n in names if getattr(args, n) is not None]
-
-    kinds = (
-        ("mpc", ("omega0", "xi")),
-        ("pid", ("kp", "ki", "kd", "gains", "integrator_limit")),
-        ("cmpc", ("mpc_horizon", "control_period")),
-        ("none", ("torque",)),
-    )
-    if args.controller is None:  # the law whose options are given (--gains FILE alone means pid), else mpc
-        implied = [kind for kind, names in kinds if given(*names)]
-        args.controller = implied[0] if len(implied) == 1 else "mpc"
-    for kind, names in kinds[:3]:
-        wrong = given(*names)
-        if args.controller != kind and wrong:
-            verb = "applies" if len(wrong) == 1 else "apply"
-            raise CommandError(f"{', '.join(wrong)} {verb} to --controller {kind} only, not {args.controller}")
-    if args.controller != "none" and given("torque"):
-        raise CommandError("--torque applies to --controller none only")
-    if args.controller == "mpc":
-        return make_controller(
-            "mpc",
-            omega0=7.5 if args.omega0 is None else args.omega0,
-            xi=0.74 if args.xi is None else args.xi,
-            model=args.model,
-        )
-    if args.controller == "cmpc":
-        from arm3dof.control import ConstrainedMPC
-
-        period = 0.01 if args.control_period is None else args.control_period
-        if abs(round(period / args.dt) * args.dt - period) > 1e-9 * period or round(period / args.dt) < 1:
-            raise CommandError(f"--control-period {period:g} must be a whole number of --dt {args.dt:g}")
-        return ConstrainedMPC(25 if args.mpc_horizon is None else args.mpc_horizon, period, model=args.model)
-    if args.controller == "pid":
-        gains: dict[str, Any] = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
-        if args.gains is not None:
-            if given("kp", "ki", "kd"):
-                raise CommandError(f"--gains cannot be combined with {', '.join(given('kp', 'ki', 'kd'))}")
-            # a robust result (tune-pid --plants) also carries its clamp and friction fraction
-            design = load_pid_design(args.gains)
-            if args.integrator_limit is not None:
-                design["integrator_limit"] = args.integrator_limit
-            return pid_from_design(design, model=args.model)
-        limit = math.inf if args.integrator_limit is None else args.integrator_limit
-        return make_controller("pid", **gains, integrator_limit=limit, model=args.model)
-    return make_controller("none", torque=(0.0, 0.0, 0.0) if args.torque is None else args.torque)
+    controller = controller_from_args(args)
+    period = getattr(controller, "control_period", None)
+    if period is not None and (
+        abs(round(period / args.dt) * args.dt - period) > 1e-9 * period or round(period / args.dt) < 1
+    ):
+        raise CommandError(f"--control-period {period:g} must be a whole number of --dt {args.dt:g}")
+    return controller
 
 
 def _experiment(args) -> tuple[str, Any]:
@@ -252,8 +206,10 @@ def _summary(doc: dict[str, Any]) -> str:
         what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
     elif ctrl["kind"] == "pid":
         what = "PID " + " ".join(f"{g}={[round(v, 4) for v in ctrl[g]]}" for g in ("kp", "ki", "kd"))
-    else:
+    elif ctrl["kind"] == "none":
         what = f"open loop, torque {ctrl['torque']} N m"
+    else:  # a registered controller's own description
+        what = " ".join([str(ctrl["kind"])] + [f"{k}={v}" for k, v in ctrl.items() if k != "kind"])
     lines = [
         f"{what}; model {run['model']}, plant {run['plant']}",
         f"{run['experiment']} for {run['seconds']:g} s, dt {run['dt']:g} s, disturbance {run['disturbance']}"

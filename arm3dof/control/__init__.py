@@ -1,12 +1,13 @@
-"""Controllers: feedback linearization with the thesis's MPC law or with PID.
+"""Controllers: feedback linearization with the thesis's MPC law or with PID, and the registry.
 
-:mod:`arm3dof.control.laws` holds the laws, :mod:`arm3dof.control.base` the interface that
-they share with sampled controllers (RL policies) and a factory by name;
-:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC (OSQP), a sampled controller.
+:mod:`arm3dof.control.laws` holds the laws and their compiled forms
+(:class:`~arm3dof.model.loop.CompiledLaw`), :mod:`arm3dof.control.base` the interface that
+they share with sampled controllers (RL policies), :mod:`arm3dof.control.registry` every
+controller by name (:func:`make_controller`, :func:`register_controller`);
+:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC, a sampled controller.
 """
 
 from arm3dof.control.base import (
-    CONTROLLER_NAMES,
     Controller,
     KernelController,
     SampledController,
@@ -15,7 +16,6 @@ from arm3dof.control.base import (
     describe_controller,
     load_pid_design,
     load_pid_gains,
-    make_controller,
     pid_from_design,
 )
 from arm3dof.control.laws import (
@@ -29,13 +29,22 @@ from arm3dof.control.laws import (
     mpc_parameters_from_horizon,
 )
 from arm3dof.control.linear import linear_loop
+from arm3dof.control.registry import (
+    ControllerSpec,
+    controller_names,
+    controller_spec,
+    make_controller,
+    register_controller,
+)
+from arm3dof.model.loop import CompiledLaw
 
 __all__ = [
-    "CONTROLLER_NAMES",
     "THESIS_PID_GAINS",
     "XI_MIN",
+    "CompiledLaw",
     "ConstrainedMPC",
     "Controller",
+    "ControllerSpec",
     "KernelController",
     "MPCController",
     "MPCParameters",
@@ -44,6 +53,8 @@ __all__ = [
     "SampledController",
     "SampledLaw",
     "check_controller",
+    "controller_names",
+    "controller_spec",
     "describe_controller",
     "linear_loop",
     "load_pid_design",
@@ -52,6 +63,7 @@ __all__ = [
     "mpc_parameters",
     "mpc_parameters_from_horizon",
     "pid_from_design",
+    "register_controller",
 ]
 
 

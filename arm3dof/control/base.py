@@ -3,34 +3,45 @@
 Two kinds of controller run through the same experiment code
 (:func:`arm3dof.simulate`, :func:`arm3dof.experiments.run_experiment`):
 
-* a :class:`KernelController` (``MPCController``, ``PIDController``, ``OpenLoop``): a
-  frozen description with a nominal ``model`` and a :meth:`kernel_vector`, evaluated by
-  the compiled closed-loop kernel inside the integrator's right-hand side (continuous
-  time, as the thesis's Simulink diagrams);
-* a :class:`~arm3dof.simulation.SampledController` (an RL policy, any Python law):
+* a :class:`KernelController` (``MPCController``, ``PIDController``, ``OpenLoop``,
+  ``SampledLaw``, an RL policy, the constrained MPC): a nominal ``model`` and a
+  :meth:`kernel_law` that gives its compiled law (:class:`arm3dof.model.loop.CompiledLaw`),
+  run by the compiled closed-loop driver, inside the integrator's right-hand side (a
+  continuous law, as the thesis's Simulink diagrams) or every ``control_period`` (a sampled law);
+* a :class:`~arm3dof.simulation.SampledController` with no compiled law (any Python law):
   ``control_period``, ``reset()`` and ``__call__(t, q, qd, r, rd) -> tau``, sampled every
   ``control_period`` with the torque held in between.
 
-:func:`make_controller` builds the classical ones from the command line's names, and
-:func:`describe_controller` gives a JSON-ready description of any of them.
+:func:`arm3dof.control.make_controller` builds them by their registered names
+(:mod:`arm3dof.control.registry`), and :func:`describe_controller` gives a JSON-ready
+description of any of them.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
 
-from arm3dof.control.laws import THESIS_PID_GAINS, MPCController, OpenLoop, PIDController
-from arm3dof.model import _kernels as K
+from arm3dof.control.laws import (
+    LIN_DERR,
+    LIN_KD,
+    LIN_KI,
+    LIN_KP,
+    LIN_ZMAX,
+    OPEN_LOOP_LAW,
+    SAMPLED_LINEAR_LAW,
+    MPCController,
+    OpenLoop,
+    PIDController,
+)
 from arm3dof.model.dynamics import ArmModel, make_model
+from arm3dof.model.loop import CompiledLaw
 from arm3dof.simulation import SampledController
 
 __all__ = [
-    "CONTROLLER_NAMES",
     "Controller",
     "KernelController",
     "SampledController",
@@ -39,26 +50,23 @@ __all__ = [
     "describe_controller",
     "load_pid_design",
     "load_pid_gains",
-    "make_controller",
     "pid_from_design",
 ]
-
-#: names accepted by :func:`make_controller` (and ``arm3dof simulate --controller``)
-CONTROLLER_NAMES = ("mpc", "pid", "none")
 
 
 @runtime_checkable
 class KernelController(Protocol):
-    """A controller the compiled kernel evaluates (feedback linearization or open loop).
+    """A controller the compiled closed-loop driver runs.
 
     ``model`` is the nominal model of the feedback linearization (None: the plant's own);
-    :meth:`kernel_vector` packs the law in the ``CTRL_*`` layout of
-    :mod:`arm3dof.model._kernels`.
+    :meth:`kernel_law` returns ``(law, params, shared)``: the
+    :class:`~arm3dof.model.loop.CompiledLaw`, its parameter vector and its shared data (a tuple
+    of arrays, empty for most laws). A sampled law's controller also has ``control_period``.
     """
 
     model: ArmModel | None
 
-    def kernel_vector(self) -> np.ndarray: ...
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]: ...
 
 
 #: Anything :func:`arm3dof.simulate` runs.
@@ -70,7 +78,7 @@ def check_controller(controller: object) -> Controller:
     if isinstance(controller, KernelController) or isinstance(controller, SampledController):
         return controller  # type: ignore[return-value]
     raise TypeError(
-        f"{controller!r} is not a controller: it needs kernel_vector() and model (classical) or "
+        f"{controller!r} is not a controller: it needs kernel_law() and model (compiled) or "
         "control_period, reset() and __call__(t, q, qd, r, rd) (sampled)"
     )
 
@@ -174,45 +182,6 @@ def pid_from_design(design: dict[str, Any], model: str | ArmModel | None = None)
     )
 
 
-def make_controller(
-    kind: str = "mpc",
-    *,
-    omega0: float = 7.5,
-    xi: float = 0.74,
-    kp: Sequence[float] | None = None,
-    ki: Sequence[float] | None = None,
-    kd: Sequence[float] | None = None,
-    integrator_limit: float = math.inf,
-    torque: Sequence[float] | float = (0.0, 0.0, 0.0),
-    model: str | ArmModel | None = None,
-) -> KernelController:
-    """A classical controller by name.
-
-    Parameters
-    ----------
-    kind
-        ``"mpc"`` (feedback linearization + the MPC law at ``omega0``, ``xi``), ``"pid"``
-        (feedback linearization + PID, gains ``kp``, ``ki``, ``kd``, each defaulting to
-        thesis Table 5.1) or ``"none"`` (open loop, constant ``torque`` [N m]).
-    model
-        Nominal model of the feedback linearization (name or model); None: the plant's.
-    """
-    nominal = None if model is None else make_model(model)
-    if kind == "mpc":
-        return MPCController(omega0=omega0, xi=xi, model=nominal)
-    if kind == "pid":
-        return PIDController(
-            kp=THESIS_PID_GAINS["kp"] if kp is None else _three("kp", kp),
-            ki=THESIS_PID_GAINS["ki"] if ki is None else _three("ki", ki),
-            kd=THESIS_PID_GAINS["kd"] if kd is None else _three("kd", kd),
-            model=nominal,
-            integrator_limit=integrator_limit,
-        )
-    if kind == "none":
-        return OpenLoop(torque=_three("torque", torque))
-    raise ValueError(f"unknown controller {kind!r}; expected one of {list(CONTROLLER_NAMES)}")
-
-
 def describe_controller(controller: object) -> dict[str, Any]:
     """A JSON-ready description of a controller (its kind and parameters)."""
     model = getattr(controller, "model", None)
@@ -256,7 +225,7 @@ class SampledLaw:
 
     Turns a :class:`KernelController` into a :class:`~arm3dof.simulation.SampledController`,
     so that the thesis's laws can be compared with an RL policy at the policy's own
-    sampling rate. The law is the kernel's (same ``kernel_vector``): chi = kp e + ki z +
+    sampling rate. The law is the continuous one's (same parameters): chi = kp e + ki z +
     kd (derr rd - qd), tau = M_nom(q) chi + h_nom(q, qd), with the integral z of e = r - q
     advanced by the rectangle rule between samples and clamped as the kernel clamps it.
 
@@ -280,20 +249,26 @@ class SampledLaw:
         self.controller = controller
         self.control_period = period
         self.model = make_model(controller.model if controller.model is not None else model)
-        v = np.asarray(controller.kernel_vector(), dtype=np.float64)
-        self._open_loop = v[K.CTRL_MODE] == K.MODE_OPEN_LOOP
-        self._u0 = v[K.CTRL_U0 : K.CTRL_U0 + 3].copy()
-        self._kp = v[K.CTRL_KP : K.CTRL_KP + 3].copy()
-        self._ki = v[K.CTRL_KI : K.CTRL_KI + 3].copy()
-        self._kd = v[K.CTRL_KD : K.CTRL_KD + 3].copy()
-        self._derr = float(v[K.CTRL_DERR])
-        self._zmax = float(v[K.CTRL_ZMAX])
+        law, v, _ = controller.kernel_law()
+        self._open_loop = law is OPEN_LOOP_LAW
+        v = np.asarray(v, dtype=np.float64)
+        if self._open_loop:
+            self._u0 = v.copy()
+        else:
+            self._kp = v[LIN_KP : LIN_KP + 3].copy()
+            self._ki = v[LIN_KI : LIN_KI + 3].copy()
+            self._kd = v[LIN_KD : LIN_KD + 3].copy()
+            self._derr = float(v[LIN_DERR])
+            self._zmax = float(v[LIN_ZMAX])
+            self._vector = np.append(v, period)
         self.reset()
 
-    def kernel_law(self) -> tuple[np.ndarray, int, np.ndarray]:
-        """``(ctrl, nominal id, nominal parameters)`` of :func:`arm3dof.model._kernels.sampled_law_batch`,
-        which runs this law compiled, plant by plant, for the Monte Carlos (a step reference)."""
-        return np.asarray(self.controller.kernel_vector(), dtype=np.float64), self.model.kernel_id, self.model._P
+    def kernel_law(self) -> tuple:
+        """The compiled law: :data:`~arm3dof.control.laws.SAMPLED_LINEAR_LAW` with this period (an open
+        loop's constant torque is the same held or not: :data:`~arm3dof.control.laws.OPEN_LOOP_LAW`)."""
+        if self._open_loop:
+            return OPEN_LOOP_LAW, self._u0.copy(), ()
+        return SAMPLED_LINEAR_LAW, self._vector.copy(), ()
 
     def reset(self) -> None:
         self._z = np.zeros(3)

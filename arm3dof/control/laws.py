@@ -4,10 +4,11 @@ Feedback linearization (eq. 4.2) computes tau = M_nom(q) chi + h_nom(q, qd) with
 *nominal* model, which leaves three double integrators qdd_i = chi_i (eq. 4.5) when the
 nominal model equals the plant. The plant saturates tau at its torque limit.
 
-Each controller here is a small frozen description; :meth:`kernel_vector` packs it for the
-compiled closed-loop kernel (:func:`arm3dof.model._kernels.closed_loop_batch`), which
-evaluates it inside the integrator's right-hand side, as the thesis's continuous-time
-Simulink diagram does.
+Each controller here is a small frozen description; :meth:`kernel_law` gives the compiled law
+(:class:`~arm3dof.model.loop.CompiledLaw`) and its parameter vector, which the closed-loop driver
+(:func:`arm3dof.model.loop.run_closed_loop`) evaluates inside the integrator's right-hand side, as
+the thesis's continuous-time Simulink diagram does. MPC and PID are one compiled law,
+chi = Kp e + Ki int(e) + Kd (derr rd - qd): the MPC law is its Ki = 0, derr = 0 case.
 """
 
 from __future__ import annotations
@@ -16,11 +17,15 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
-from arm3dof.model import _kernels as K
 from arm3dof.model.dynamics import ArmModel
+from arm3dof.model.loop import R_REF, R_U, R_X, CompiledLaw
 
 __all__ = [
+    "LINEAR_LAW",
+    "OPEN_LOOP_LAW",
+    "SAMPLED_LINEAR_LAW",
     "THESIS_PID_GAINS",
     "XI_MIN",
     "MPCController",
@@ -115,10 +120,112 @@ def mpc_parameters_from_horizon(p: float, w: float) -> MPCParameters:
     return _from_pw(p, w)
 
 
+# The linear law under feedback linearization: its parameter vector.
+LIN_KP, LIN_KI, LIN_KD, LIN_DERR, LIN_ZMAX = 0, 3, 6, 9, 10
+LIN_SIZE = 11
+
+
+@njit(cache=True, inline="always")
+def _linear_rate(W, rp, lane, x, r):
+    """chi_i = kp_i e_i + ki_i z_i + kd_i (derr rd_i - qd_i), e = r - q, z = int e (eq. 4.32 for
+    derr = 1; the MPC law of eq. 4.22 for kp = alpha, ki = 0, kd = beta, derr = 0)."""
+    derr = W[rp + LIN_DERR, lane]
+    chi1 = W[rp, lane] * (r[0] - x[0]) + W[rp + 3, lane] * x[6] + W[rp + 6, lane] * (derr * r[3] - x[3])
+    chi2 = W[rp + 1, lane] * (r[1] - x[1]) + W[rp + 4, lane] * x[7] + W[rp + 7, lane] * (derr * r[4] - x[4])
+    chi3 = W[rp + 2, lane] * (r[2] - x[2]) + W[rp + 5, lane] * x[8] + W[rp + 8, lane] * (derr * r[5] - x[5])
+    return chi1, chi2, chi3
+
+
+@njit(cache=True, inline="always")
+def _clamped(z, e, zmax):
+    """The integrator's rate with clamping (conditional integration): no outward integration at +-zmax."""
+    blocked = (z >= zmax and e > 0.0) or (z <= -zmax and e < 0.0)
+    return 0.0 if blocked else e
+
+
+@njit(cache=True, inline="always")
+def _linear_zdot(W, rp, lane, x, r):
+    zmax = W[rp + LIN_ZMAX, lane]
+    return _clamped(x[6], r[0] - x[0], zmax), _clamped(x[7], r[1] - x[1], zmax), _clamped(x[8], r[2] - x[2], zmax)
+
+
+@njit(cache=True, inline="always")
+def _open_rate(W, rp, lane, x, r):
+    return W[rp, lane], W[rp + 1, lane], W[rp + 2, lane]
+
+
+@njit(cache=True, inline="always")
+def _no_integrator(W, rp, lane, x, r):
+    return 0.0, 0.0, 0.0
+
+
+#: MPC and PID: feedback linearization + the linear law, evaluated at every RK4 stage
+LINEAR_LAW = CompiledLaw("fl_linear", LIN_SIZE, "chi", rate=_linear_rate, zdot=_linear_zdot)
+#: a constant torque
+OPEN_LOOP_LAW = CompiledLaw("open_loop", 3, "torque", rate=_open_rate, zdot=_no_integrator)
+
+
+# The linear law sampled every control period (SampledLaw): its parameter vector is LINEAR_LAW's
+# and the period; its memory the integral z (3), the previous sample's error (3) and a flag.
+SAMPLED_LIN_PERIOD = LIN_SIZE
+SAMPLED_LIN_SIZE = LIN_SIZE + 1
+
+
+@njit(cache=True)
+def _sampled_linear_init(S, CP, MEM, W, i0, m):
+    for lane in range(m):
+        for j in range(7):
+            MEM[i0 + lane, j] = 0.0
+
+
+@njit(cache=True)
+def _sampled_linear_sample(S, CP, MEM, W, i0, m, k, t):
+    """chi = kp e + ki z + kd (derr rd - qd) at the sample, the integral z of e = r - q advanced by the
+    rectangle rule from the previous sample's error and clamped at zmax as the continuous law clamps it."""
+    for lane in range(m):
+        i = i0 + lane
+        zmax = CP[i, LIN_ZMAX]
+        period = CP[i, SAMPLED_LIN_PERIOD]
+        if MEM[i, 6] != 0.0:
+            for j in range(3):
+                last = MEM[i, 3 + j]
+                z = MEM[i, j]
+                blocked = (z >= zmax and last > 0) or (z <= -zmax and last < 0)
+                MEM[i, j] = z + (0.0 if blocked else last * period)
+        MEM[i, 6] = 1.0
+        derr = CP[i, LIN_DERR]
+        for j in range(3):
+            e = W[R_REF + j, lane] - W[R_X + j, lane]
+            MEM[i, 3 + j] = e
+            W[R_U + j, lane] = (
+                CP[i, LIN_KP + j] * e
+                + CP[i, LIN_KI + j] * MEM[i, j]
+                + CP[i, LIN_KD + j] * (derr * W[R_REF + 3 + j, lane] - W[R_X + 3 + j, lane])
+            )
+
+
+#: the linear law run digitally (:class:`~arm3dof.control.SampledLaw`): chi held over each period
+SAMPLED_LINEAR_LAW = CompiledLaw(
+    "fl_linear_sampled", SAMPLED_LIN_SIZE, "chi", init=_sampled_linear_init, sample=_sampled_linear_sample, n_memory=7
+)
+
+
+def linear_law_vector(kp, ki, kd, derr: float, zmax: float) -> np.ndarray:
+    """The parameter vector of :data:`LINEAR_LAW`."""
+    v = np.empty(LIN_SIZE)
+    v[LIN_KP : LIN_KP + 3] = kp
+    v[LIN_KI : LIN_KI + 3] = ki
+    v[LIN_KD : LIN_KD + 3] = kd
+    v[LIN_DERR] = derr
+    v[LIN_ZMAX] = zmax
+    return v
+
+
 class _FLController:
     model: ArmModel | None
 
-    def kernel_vector(self) -> np.ndarray:
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        """``(law, parameter vector, shared data)`` for the compiled closed-loop driver."""
         raise NotImplementedError
 
 
@@ -161,14 +268,9 @@ class MPCController(_FLController):
     def beta(self) -> float:
         return self.parameters.beta
 
-    def kernel_vector(self) -> np.ndarray:
-        v = np.zeros(K.CTRL_SIZE)
-        v[K.CTRL_MODE] = K.MODE_FL_LINEAR
-        v[K.CTRL_KP : K.CTRL_KP + 3] = self.alpha
-        v[K.CTRL_KD : K.CTRL_KD + 3] = self.beta
-        v[K.CTRL_DERR] = 0.0  # derivative on the measurement: chi = alpha e - beta qd
-        v[K.CTRL_ZMAX] = np.inf
-        return v
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        # derivative on the measurement: chi = alpha e - beta qd
+        return LINEAR_LAW, linear_law_vector(self.alpha, 0.0, self.beta, 0.0, np.inf), ()
 
 
 def _gains(name: str, value) -> tuple[float, float, float]:
@@ -218,15 +320,8 @@ class PIDController(_FLController):
             raise ValueError(f"integrator_limit must be positive, got {self.integrator_limit!r}")
         object.__setattr__(self, "integrator_limit", lim)
 
-    def kernel_vector(self) -> np.ndarray:
-        v = np.zeros(K.CTRL_SIZE)
-        v[K.CTRL_MODE] = K.MODE_FL_LINEAR
-        v[K.CTRL_KP : K.CTRL_KP + 3] = self.kp
-        v[K.CTRL_KI : K.CTRL_KI + 3] = self.ki
-        v[K.CTRL_KD : K.CTRL_KD + 3] = self.kd
-        v[K.CTRL_DERR] = 1.0
-        v[K.CTRL_ZMAX] = self.integrator_limit
-        return v
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        return LINEAR_LAW, linear_law_vector(self.kp, self.ki, self.kd, 1.0, self.integrator_limit), ()
 
 
 @dataclass(frozen=True)
@@ -242,9 +337,5 @@ class OpenLoop(_FLController):
             raise ValueError(f"torque must be finite, got {self.torque!r}")
         object.__setattr__(self, "torque", tuple(float(v) for v in arr))
 
-    def kernel_vector(self) -> np.ndarray:
-        v = np.zeros(K.CTRL_SIZE)
-        v[K.CTRL_MODE] = K.MODE_OPEN_LOOP
-        v[K.CTRL_U0 : K.CTRL_U0 + 3] = self.torque
-        v[K.CTRL_ZMAX] = np.inf
-        return v
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        return OPEN_LOOP_LAW, np.array(self.torque, dtype=np.float64), ()

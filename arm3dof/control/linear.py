@@ -2,7 +2,7 @@
 
 Feedback linearization with a nominal model equal to the plant leaves, on every joint, the
 double integrator ``qdd_i = chi_i`` (thesis eq. 4.5). The laws of :mod:`arm3dof.control.laws`
-close it linearly (the compiled kernel's ``control_law``, ``MODE_FL_LINEAR``):
+close it linearly (the compiled linear law, :data:`~arm3dof.control.laws.LINEAR_LAW`):
 
     chi = kp e + ki z + kd (derr rd - qd),   e = r - q,   z' = e,
 
@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from arm3dof.model import _kernels as K
+from arm3dof.control.laws import LIN_DERR, LIN_KD, LIN_KI, LIN_KP, LINEAR_LAW
 
 __all__ = ["linear_loop"]
 
@@ -40,7 +40,7 @@ def linear_loop(controller, joint: int, *, reference_rate: bool = False):
     ----------
     controller
         An :class:`~arm3dof.control.MPCController`, :class:`~arm3dof.control.PIDController`
-        or any controller whose ``kernel_vector()`` is in feedback-linearization mode.
+        or any controller whose compiled law is the linear one (``kernel_law()``).
     joint
         1, 2 or 3 (the thesis's joint numbering).
     reference_rate
@@ -65,14 +65,14 @@ def linear_loop(controller, joint: int, *, reference_rate: bool = False):
 
     if isinstance(joint, bool) or not isinstance(joint, (int, np.integer)) or joint not in (1, 2, 3):
         raise ValueError(f"joint must be 1, 2 or 3, got {joint!r}")
-    if not hasattr(controller, "kernel_vector"):
-        raise TypeError(f"{controller!r} has no kernel_vector(); linear_loop takes MPCController or PIDController")
-    v = np.asarray(controller.kernel_vector(), dtype=np.float64)
-    if v.shape != (K.CTRL_SIZE,) or v[K.CTRL_MODE] != K.MODE_FL_LINEAR:
-        raise ValueError(f"{controller!r} is not a feedback-linearizing law (open loop has no loop to analyse)")
+    if not hasattr(controller, "kernel_law"):
+        raise TypeError(f"{controller!r} has no kernel_law(); linear_loop takes MPCController or PIDController")
+    law, v, _ = controller.kernel_law()
+    if law is not LINEAR_LAW:
+        raise ValueError(f"{controller!r} is not a feedback-linearizing linear law (open loop has no loop to analyse)")
     j = int(joint) - 1
-    kp, ki, kd = float(v[K.CTRL_KP + j]), float(v[K.CTRL_KI + j]), float(v[K.CTRL_KD + j])
-    derr = float(v[K.CTRL_DERR]) if reference_rate else 0.0
+    kp, ki, kd = float(v[LIN_KP + j]), float(v[LIN_KI + j]), float(v[LIN_KD + j])
+    derr = float(v[LIN_DERR]) if reference_rate else 0.0
     # With the rate: qd' = kp (r - q) + ki z + kd (derr r' - qd). The state w = qd - kd derr r
     # removes r' (w' = kp (r - q) + ki z - kd (w + kd derr r)), so the input is r alone.
     f = kd * derr

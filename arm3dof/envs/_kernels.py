@@ -25,6 +25,7 @@ import math
 from numba import njit, prange
 
 from arm3dof.model import _kernels as K
+from arm3dof.model.loop import step_held
 from arm3dof.model.params import PARAM_FIELDS
 
 # Configuration vector.
@@ -168,7 +169,7 @@ def env_step(cfg, st, action, ref, dist, obs, out):
     _command(cfg, x, a1, a2, a3, tau)
     n_sub = int(cfg[C_NSUB])
     j0 = k * n_sub
-    t1, t2, t3 = K.step_held(model, P, x, tau, dist[j0 : j0 + n_sub], cfg[C_DT], n_sub)
+    t1, t2, t3 = step_held(model, P, x, tau, dist[j0 : j0 + n_sub], cfg[C_DT], n_sub)
     k += 1
     st[S_K] = k
 

@@ -31,7 +31,7 @@ def _robust_design_path(ctx: dict) -> Path:
 
 def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
     """Labels run in Python loops (cmpc's QP): too slow for 1000-plant Monte Carlos. The sampled
-    laws run compiled (:func:`arm3dof.model._kernels.sampled_law_batch`) and are in them."""
+    laws run compiled (:func:`arm3dof.model.loop.run_closed_loop`) and are in them."""
     return tuple(k for k in ctrls if k == CMPC_LABEL)
 
 

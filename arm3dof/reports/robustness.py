@@ -30,6 +30,14 @@ from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
 VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
+def _classical(ctrl) -> bool:
+    """An MPC, PID or open-loop description (a frozen dataclass with a compiled law), whose nominal model
+    None stands for the plant's."""
+    import dataclasses
+
+    return hasattr(ctrl, "kernel_law") and dataclasses.is_dataclass(ctrl)
+
+
 def monte_carlo(
     controllers: dict[str, Any],
     n_plants: int = 1000,
@@ -52,7 +60,7 @@ def monte_carlo(
     executor = LocalExecutor()
     out: dict[str, dict] = {}
     for name, ctrl in controllers.items():
-        if hasattr(ctrl, "kernel_vector") and ctrl.model is None:
+        if _classical(ctrl) and ctrl.model is None:
             ctrl = _with_nominal(ctrl, nominal)
         ev = evaluate_over_plants(
             ctrl, n_plants, seed, sample=sample, q0=q0, disturbance_at=disturbance_at, executor=executor
@@ -127,7 +135,7 @@ def build_robustness(
     replicas = perturbations(N_REPLICAS)
     for name, ctrl in controllers.items():
         # a design's own nominal model (e.g. a friction fraction) is kept; None means the thesis default
-        c = _with_nominal(ctrl, nominal) if hasattr(ctrl, "kernel_vector") and ctrl.model is None else ctrl
+        c = _with_nominal(ctrl, nominal) if _classical(ctrl) and ctrl.model is None else ctrl
         for case, dist in (("step", "none"), ("disturbance", "both")):
             for plant in ("thesis", "rigid_body"):
                 m = compute_metrics(run_experiment(c, "step", plant=plant, disturbance=dist, seed=100))
@@ -206,11 +214,10 @@ def build_robustness(
     from arm3dof.reports.spec_v2 import build_spec_v2
 
     results["spec_v2"], v2_text = build_spec_v2(out, in_mc, drawn, seed)
-    import dataclasses
 
     from arm3dof.reports.viscous_sweep import block_gain, sweep
 
-    kernel_ctrls = {k: v for k, v in controllers.items() if hasattr(v, "kernel_vector") and dataclasses.is_dataclass(v)}
+    kernel_ctrls = {k: v for k, v in controllers.items() if _classical(v)}
     sweep_result = sweep(kernel_ctrls, SPEC)
     gain = block_gain()
     results["viscous_sweep"] = {"block_gain": gain, **sweep_result}
@@ -268,7 +275,7 @@ def build_robustness(
         + (
             f"Not in the Monte Carlo: {', '.join(mc_exclude)}. It runs in a Python loop: cmpc solves one QP per "
             "10 ms (about 1 s per 10 s run, 20 minutes for the plants; `arm3dof robustness --controller cmpc` runs "
-            "it). The laws sampled at 10 ms run compiled (`arm3dof.model._kernels.sampled_law_batch`, the same "
+            "it). The laws sampled at 10 ms run compiled (`arm3dof.model.loop.run_closed_loop`, the same "
             "law as `arm3dof.control.SampledLaw`, torque held per period).\n\n"
             if mc_exclude
             else ""
@@ -391,15 +398,15 @@ def monte_carlo_sampled(
 ) -> dict:
     """The Monte Carlo of a sampled controller (an RL policy or a ``SampledLaw``) on ``plants`` and
     their ``tables``: every plant run with the controller inside one compiled loop, torque held per
-    control period (:func:`arm3dof.robust.evaluate.run_policy_chunk`). Each plant's run is
+    control period (:func:`arm3dof.robust.evaluate.run_kernel_chunk`). Each plant's run is
     independent of the others and of the thread it runs on."""
-    from arm3dof.robust.evaluate import controller_chunks, outcomes, run_policy_chunk
+    from arm3dof.robust.evaluate import controller_chunks, outcomes, run_kernel_chunk
 
     N = len(plants)
     if any(p.name != "thesis" for p in plants):
         raise ValueError("monte_carlo_sampled runs thesis-model plants (arm3dof.robust.draw_plants)")
     fn, chunks = controller_chunks(policy, N, N)
-    if fn is not run_policy_chunk:
+    if fn is not run_kernel_chunk or not chunks[0]["law"].sampled:
         raise TypeError(f"monte_carlo_sampled runs RL policies and sampled laws, not {policy!r}")
     shared = {"params": np.stack([p.params.to_array() for p in plants]), "tables": np.ascontiguousarray(tables)}
     if x0 is not None:

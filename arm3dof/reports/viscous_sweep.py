@@ -68,10 +68,10 @@ def _abscissa(controller, factor: float) -> float:
 
 
 def _gains(controller):
-    v = controller.kernel_vector()
-    from arm3dof.model import _kernels as K
+    from arm3dof.control.laws import LIN_KD, LIN_KI, LIN_KP
 
-    return v[K.CTRL_KP : K.CTRL_KP + 3], v[K.CTRL_KI : K.CTRL_KI + 3], v[K.CTRL_KD : K.CTRL_KD + 3]
+    _, v, _ = controller.kernel_law()
+    return v[LIN_KP : LIN_KP + 3], v[LIN_KI : LIN_KI + 3], v[LIN_KD : LIN_KD + 3]
 
 
 def linear_runaway_factor(controller) -> float:

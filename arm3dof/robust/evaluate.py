@@ -5,15 +5,14 @@ Method
 1. Draw the plants (:func:`arm3dof.robust.plants.draw_plants`: parameters and disturbance
    tables from one seed).
 2. Split the (controller, plant) runs into chunks of consecutive runs. A chunk is plain
-   arrays: for a kernel controller (MPC, PID) its ``kernel_vector`` rows, the parameters of
-   its nominal model and the plant indices; for an RL policy its compiled network's arrays;
-   for a sampled Python controller (constrained MPC) its constructor settings. Every chunk
-   reads the one shared plant set (parameters and tables).
-3. Each chunk runs through the same compiled batch runner: :func:`arm3dof.simulate_batch`
-   for kernel controllers (RK4 at 1 ms, the law inside the right-hand side),
-   :func:`arm3dof.agents._kernels.policy_batch` for a policy (held every control period),
-   :func:`arm3dof.simulate` plant by plant for a Python controller. A run's result does not
-   depend on the batch it is in, so chunking, the backend (:mod:`arm3dof.distributed`)
+   data: the controller's compiled law (:class:`~arm3dof.model.loop.CompiledLaw`), its parameter
+   rows and shared arrays (an RL policy's network), the parameters of its nominal model and the
+   plant indices; for a Python controller with no compiled law, its constructor settings. Every
+   chunk reads the one shared plant set (parameters and tables).
+3. Each chunk runs through the same compiled closed-loop driver, :func:`arm3dof.simulate_batch`
+   (RK4 at 1 ms; a continuous law inside the right-hand side, a sampled law every control
+   period), or :func:`arm3dof.simulate` plant by plant for a Python controller. A run's result
+   does not depend on the batch it is in, so chunking, the backend (:mod:`arm3dof.distributed`)
    and the number of workers leave every bit unchanged.
 4. The chunks' arrays, gathered in submission order, give per plant: IAE, overshoot and
    settling time (worst joint), peak |tau|, the share of samples with commanded torque
@@ -49,14 +48,15 @@ from arm3dof.robust.plants import (
 __all__ = [
     "DEFAULT_CHUNK",
     "METRIC_KEYS",
+    "Bound",
     "PlantEvaluation",
+    "bound_controllers",
     "controller_chunks",
     "evaluate_over_plants",
     "gather",
     "kernel_chunks",
     "outcomes",
     "run_kernel_chunk",
-    "run_policy_chunk",
     "run_sampled_chunk",
     "shared_plants",
     "summarize",
@@ -83,17 +83,19 @@ def _initial(shared: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
     return np.asarray(shared["q0"])[idx] if "q0" in shared else np.zeros((idx.size, 3))
 
 
-class _Packed:
-    """A kernel controller rebuilt from its packed vector and its nominal model (inside a task)."""
+class Bound:
+    """A compiled law bound to one parameter vector and a nominal model (rebuilt inside a task from plain
+    data): what :func:`arm3dof.simulate_batch` needs of a controller."""
 
-    __slots__ = ("_vector", "model")
+    __slots__ = ("_law", "_params", "_shared", "control_period", "model")
 
-    def __init__(self, vector: np.ndarray, model: ThesisModel) -> None:
-        self._vector = vector
+    def __init__(self, law: Any, params: np.ndarray, shared: tuple, model: Any, control_period: float | None) -> None:
+        self._law, self._params, self._shared = law, params, shared
         self.model = model
+        self.control_period = control_period
 
-    def kernel_vector(self) -> np.ndarray:
-        return self._vector
+    def kernel_law(self) -> tuple:
+        return self._law, self._params, self._shared
 
 
 def _models(rows: np.ndarray, kind: str = "thesis") -> list:
@@ -110,17 +112,24 @@ def _models(rows: np.ndarray, kind: str = "thesis") -> list:
     return out
 
 
-def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """Task function: kernel controllers ``chunk["ctrl"]`` (m, CTRL_SIZE) with nominal models
-    ``chunk["nominal"]`` (m, 11) on plants ``chunk["plant"]`` (m,) of ``shared``; raw per-run arrays."""
+def bound_controllers(chunk: dict[str, Any]) -> list[Bound]:
+    """The chunk's controllers: its law with each run's parameter row and nominal model."""
+    nominals = _models(np.asarray(chunk["nominal"]), chunk.get("nominal_kind", "thesis"))
+    law, shared, period = chunk["law"], tuple(chunk.get("shared", ())), chunk.get("period")
+    return [Bound(law, np.array(p, dtype=np.float64), shared, m, period) for p, m in zip(chunk["params"], nominals)]
+
+
+def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
+    """Task function: the compiled law ``chunk["law"]`` with parameter rows ``chunk["params"]`` (m, n) and
+    nominal models ``chunk["nominal"]`` (m, 11) on plants ``chunk["plant"]`` (m,) of ``shared``, the 10 s
+    step with the plants' disturbance; raw per-run arrays (``saturated``: the share of the 1 ms samples
+    commanding beyond the limit)."""
     from arm3dof.simulation import simulate_batch
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
-    nominals = _models(np.asarray(chunk["nominal"]), chunk.get("nominal_kind", "thesis"))
-    ctrls = [_Packed(np.array(v, dtype=np.float64), m) for v, m in zip(chunk["ctrl"], nominals)]
     b = simulate_batch(
-        ctrls,
+        bound_controllers(chunk),
         plant=plants,
         seconds=SECONDS,
         dt=DT,
@@ -136,68 +145,6 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, np.ndarray]
         "tau_peak": b.tau_peak_abs,
         "saturated": b.saturated_fraction,
         "diverged": b.diverged,
-    }
-
-
-def run_held(
-    what: dict[str, Any],
-    plants: list,
-    tables: np.ndarray,
-    x0,
-    seconds: float,
-    disturbance_at: str,
-    rec: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """An RL policy (``what["policy"]``: its ``kernel_arguments()``) or a sampled law (``what["law"]``: its
-    ``kernel_law()``), held every ``what["period"]``, on ``plants`` from the angles ``x0`` at rest, in one
-    compiled loop; the disturbance ``tables`` enter at ``disturbance_at``. Returns the final states
-    (N, 6) and the accumulators (N, ``ACC_SIZE``) of the step from 0 to the target; ``rec``
-    (N, n + 1, 6), if given, receives q and the commanded torque."""
-    from arm3dof.agents._kernels import ACC_PREV_AE, ACC_SIZE, CFG_DIST_CHI, policy_batch
-    from arm3dof.model._kernels import sampled_law_batch
-
-    period = float(what["period"])
-    n_sub = round(period / DT)
-    n_ctrl = round(seconds / period)
-    N = len(plants)
-    ids = np.array([p.kernel_id for p in plants], dtype=np.int64)
-    PP = np.stack([p._P for p in plants])
-    X = np.zeros((N, 6))
-    X[:, :3] = x0
-    acc = np.zeros((N, ACC_SIZE))
-    acc[:, ACC_PREV_AE] = np.abs(_TARGET - X[:, :3]).sum(axis=1)
-    tables = np.ascontiguousarray(tables, dtype=np.float64)
-    rec = np.empty((N, 0, 6)) if rec is None else rec
-    at_chi = disturbance_at == "chi"
-    target, start = _TARGET.copy(), np.zeros(3)
-    if "law" in what:
-        ctrl, nom_id, NP = what["law"]
-        sampled_law_batch(ids, PP, ctrl, nom_id, NP, tables, target, start, n_ctrl, n_sub, DT, X, acc, rec, at_chi)
-    else:
-        cfg, *args = what["policy"]
-        cfg = np.array(cfg, dtype=np.float64)
-        cfg[CFG_DIST_CHI] = 1.0 if at_chi else 0.0
-        policy_batch(ids, PP, cfg, *args, tables, target, start, n_ctrl, n_sub, DT, X, acc, rec)
-    return X, acc
-
-
-def run_policy_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: :func:`run_held` of ``chunk`` on plants ``chunk["plant"]`` of ``shared``, 10 s
-    (``saturated``: the share of the 1 ms samples commanding beyond the limit)."""
-    from arm3dof.agents._kernels import ACC_PEAK
-
-    idx = np.asarray(chunk["plant"], dtype=np.int64)
-    plants = _models(np.asarray(shared["params"])[idx])
-    tables = np.asarray(shared["tables"])[idx]
-    X, acc = run_held(chunk, plants, tables, _initial(shared, idx), SECONDS, chunk.get("disturbance_at", "torque"))
-    return {
-        "iae": acc[:, 0].copy(),
-        "peak_excursion": acc[:, ACC_PEAK : ACC_PEAK + 3].copy(),
-        "last_outside_band": acc[:, 7:10].copy(),
-        "final_error": _TARGET - X[:, :3],
-        "tau_peak": acc[:, 10:13].copy(),
-        "saturated": acc[:, 2] / (tables.shape[1] - 1),
-        "diverged": acc[:, 3] != 0,
     }
 
 
@@ -250,17 +197,28 @@ def run_sampled_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
 
 
 def kernel_chunks(
-    ctrl_rows: np.ndarray, nominal_rows: np.ndarray, n_plants: int, chunk_size: int = DEFAULT_CHUNK
-) -> list[dict[str, np.ndarray]]:
-    """Chunks of the runs (candidate c, plant p), c-major (run c n_plants + p), ``chunk_size`` runs each."""
-    ctrl_rows = np.atleast_2d(np.asarray(ctrl_rows, dtype=np.float64))
+    law: Any,
+    param_rows: np.ndarray,
+    nominal_rows: np.ndarray,
+    n_plants: int,
+    chunk_size: int = DEFAULT_CHUNK,
+    *,
+    shared: tuple = (),
+    period: float | None = None,
+) -> list[dict[str, Any]]:
+    """Chunks of the runs (candidate c, plant p), c-major (run c n_plants + p), ``chunk_size`` runs each:
+    candidate c is ``law`` with parameters ``param_rows[c]`` and nominal model ``nominal_rows[c]``."""
     nominal_rows = np.atleast_2d(np.asarray(nominal_rows, dtype=np.float64))
-    C = ctrl_rows.shape[0]
+    C = nominal_rows.shape[0]
+    param_rows = np.asarray(param_rows, dtype=np.float64).reshape(C, -1)
     run_c = np.repeat(np.arange(C), n_plants)
     run_p = np.tile(np.arange(n_plants), C)
     return [
         {
-            "ctrl": ctrl_rows[run_c[s : s + chunk_size]],
+            "law": law,
+            "shared": shared,
+            "period": period,
+            "params": param_rows[run_c[s : s + chunk_size]],
             "nominal": nominal_rows[run_c[s : s + chunk_size]],
             "plant": run_p[s : s + chunk_size],
         }
@@ -343,26 +301,29 @@ class PlantEvaluation:
 
 
 def _with_nominal(controller: Any) -> Any:
+    """A classical controller with the thesis's default nominal model where it has none (a sampled law or a
+    policy has its own)."""
     import dataclasses
 
-    return controller if controller.model is not None else dataclasses.replace(controller, model=ThesisModel())
+    if controller.model is not None or not dataclasses.is_dataclass(controller):
+        return controller
+    return dataclasses.replace(controller, model=ThesisModel())
 
 
 def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_CHUNK) -> tuple[Any, list]:
     """The task function and chunks that run ``controller`` on plants 0..n_plants-1."""
-    if hasattr(controller, "kernel_vector"):
+    if hasattr(controller, "kernel_law"):
         c = _with_nominal(controller)
-        chunks = kernel_chunks(c.kernel_vector()[None], c.model.params.to_array()[None], n_plants, chunk_size)
+        law, params, shared = c.kernel_law()
+        period = getattr(c, "control_period", None) if law.sampled else None
+        chunks = kernel_chunks(
+            law, np.asarray(params)[None], c.model.params.to_array()[None], n_plants, chunk_size,
+            shared=tuple(shared), period=period,
+        )  # fmt: skip
         for chunk in chunks:
             chunk["nominal_kind"] = c.model.name
         return run_kernel_chunk, chunks
     blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
-    if hasattr(controller, "kernel_law"):  # a classical law sampled at its period (SampledLaw), compiled
-        law = controller.kernel_law()
-        return run_policy_chunk, [{"law": law, "period": controller.control_period, "plant": b} for b in blocks]
-    if hasattr(controller, "kernel_arguments"):  # an RL policy, compiled
-        args = controller.kernel_arguments()
-        return run_policy_chunk, [{"policy": args, "period": controller.control_period, "plant": b} for b in blocks]
     describe = getattr(controller, "describe", None)
     if callable(describe) and describe().get("kind") == "cmpc":
         d = describe()

@@ -49,7 +49,6 @@ import numpy as np
 
 from arm3dof.experiments import check_disturbance_at
 from arm3dof.metrics import AT_LIMIT_RTOL
-from arm3dof.model import ThesisModel
 from arm3dof.model.disturbance import PayloadPulse
 from arm3dof.model.reference import THESIS_TARGET, StepReference
 from arm3dof.robust.plants import (
@@ -105,7 +104,7 @@ WORST_JOINT_KEYS = (
 )
 #: runs per recorded batch of a kernel controller (a 10 s recording takes 1.7 MB per run)
 CHUNK = 50
-#: runs per batch of a policy or sampled law: two of policy_batch's lockstep chunks of 64, so both cores work
+#: runs per recorded batch of a sampled law (a policy: eight of its 16-run chunks)
 CHUNK_HELD = 128
 
 
@@ -138,18 +137,6 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
         np.stack([r.tau for r in recs]),
         np.asarray(b.diverged, dtype=bool),
     )
-
-
-def _run_policy(policy: dict, plants, tables, q0, seconds, disturbance_at) -> _Recorded:
-    """A policy (``policy["policy"]``) or a sampled classical law (``policy["law"]``), compiled, recorded."""
-    from arm3dof.agents._kernels import ACC_DIVERGED
-    from arm3dof.robust.evaluate import run_held
-
-    rec = np.full((len(plants), tables.shape[1], 6), np.nan)
-    _, acc = run_held(policy, plants, tables, q0, seconds, disturbance_at, rec)
-    lim = np.array([p.params.torque_limit for p in plants])[:, None, None]
-    cmd = rec[:, :, 3:]
-    return _Recorded(rec[:, :, :3].copy(), cmd.copy(), np.clip(cmd, -lim, lim), acc[:, ACC_DIVERGED] != 0)
 
 
 def _any_joint(b: np.ndarray) -> np.ndarray:
@@ -275,20 +262,16 @@ class SpecV2Result:
 
 def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
     """Task function: both spec v2 experiments for the plants ``chunk["plant"]`` of ``shared``
-    (:func:`arm3dof.robust.evaluate.shared_plants`), a kernel controller (``chunk["ctrl"]``,
-    ``chunk["nominal"]``) or a policy or sampled law (``chunk["held"]``: :func:`arm3dof.robust.evaluate.run_held`'s
-    ``what``), at ``chunk["disturbance_at"]``."""
-    from arm3dof.robust.evaluate import _models, _Packed
+    (:func:`arm3dof.robust.evaluate.shared_plants`), the compiled law ``chunk["law"]`` with its one
+    parameter row and nominal model (:func:`arm3dof.robust.evaluate.kernel_chunks`' layout), at
+    ``chunk["disturbance_at"]``."""
+    from arm3dof.robust.evaluate import _models, bound_controllers
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
     tables = np.asarray(shared["tables"])[idx]
     at = chunk["disturbance_at"]
-    if "held" in chunk:
-        who, run = chunk["held"], _run_policy
-    else:
-        nominal = _models(np.asarray(chunk["nominal"])[None])[0]
-        who, run = [_Packed(np.array(chunk["ctrl"], dtype=np.float64), nominal)] * idx.size, _run_kernel
+    who, run = bound_controllers(chunk) * idx.size, _run_kernel
     tr = SPEC_V2["tracking"]
     rj = SPEC_V2["rejection"]
     n_track = round(tr["seconds"] / DT)
@@ -309,19 +292,24 @@ def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
 
 def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: int | None = None) -> list[dict]:
     """The chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1
-    (``chunk_size`` None: :data:`CHUNK` for a kernel controller, :data:`CHUNK_HELD` otherwise)."""
+    (``chunk_size`` None: :data:`CHUNK` for a continuous law, :data:`CHUNK_HELD` for a sampled one)."""
+    from arm3dof.robust.evaluate import _with_nominal
+
+    if not hasattr(controller, "kernel_law"):
+        raise TypeError(f"spec v2 runs controllers with a compiled law (kernel_law()), not {controller!r}")
+    c = _with_nominal(controller)
+    law, params, shared = c.kernel_law()
     if chunk_size is None:
-        chunk_size = CHUNK if hasattr(controller, "kernel_vector") else CHUNK_HELD
+        chunk_size = CHUNK_HELD if law.sampled else CHUNK
+    what = {
+        "law": law,
+        "params": np.asarray(params, dtype=np.float64)[None],
+        "shared": tuple(shared),
+        "period": getattr(c, "control_period", None) if law.sampled else None,
+        "nominal": c.model.params.to_array()[None],
+        "nominal_kind": c.model.name,
+    }
     blocks = [np.arange(s, min(s + chunk_size, n_plants)) for s in range(0, n_plants, chunk_size)]
-    if hasattr(controller, "kernel_vector"):
-        nominal = controller.model if controller.model is not None else ThesisModel()
-        what = {"ctrl": controller.kernel_vector(), "nominal": nominal.params.to_array()}
-    elif hasattr(controller, "kernel_law"):  # SampledLaw
-        what = {"held": {"law": controller.kernel_law(), "period": controller.control_period}}
-    elif hasattr(controller, "kernel_arguments"):
-        what = {"held": {"policy": controller.kernel_arguments(), "period": controller.control_period}}
-    else:
-        raise TypeError(f"spec v2 runs kernel controllers, sampled laws and compiled RL policies, not {controller!r}")
     return [{**what, "plant": b, "disturbance_at": disturbance_at} for b in blocks]
 
 

@@ -254,10 +254,11 @@ class RobustPIDObjective:
         """Per-run outcomes (:func:`arm3dof.robust.evaluate.outcomes`), each reshaped to (C, N)."""
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
         ctrls = [candidate_controller(self.config, g, nominal=self.model) for g in genes]
-        ctrl_rows = np.stack([c.kernel_vector() for c in ctrls])
+        law = ctrls[0].kernel_law()[0]
+        param_rows = np.stack([c.kernel_law()[1] for c in ctrls])
         nominal_rows = np.stack([c.model.params.to_array() for c in ctrls])
         n = self.config.plants
-        chunks = kernel_chunks(ctrl_rows, nominal_rows, n, self.chunk_size)
+        chunks = kernel_chunks(law, param_rows, nominal_rows, n, self.chunk_size)
         raw = gather(self.executor.map(run_kernel_chunk, self.shared, chunks))
         self.simulations += len(ctrls) * n
         return {k: v.reshape(len(ctrls), n, *v.shape[1:]) for k, v in outcomes(raw).items()}
