@@ -12,6 +12,7 @@ from arm3dof.control import MPCController, PIDController, load_pid_design, pid_f
 from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.robust import draw_plants, evaluate_over_plants
 from arm3dof.robust.evaluate import METRIC_KEYS
+from arm3dof.robust.stats import pass_rate_interval
 from arm3dof.simulation import simulate_batch
 
 SUMMARY_KEYS = {
@@ -27,6 +28,8 @@ SUMMARY_KEYS = {
     "saturated_plants",
     "diverged_plants",
 }
+#: what ``arm3dof robustness`` prints and writes: the summary and the pass rate's exact interval
+COMMAND_KEYS = SUMMARY_KEYS | {"pass_rate_ci"}
 
 
 def test_draw_plants_is_the_documented_distribution():
@@ -186,7 +189,7 @@ def test_tune_pid_plants_end_to_end_and_its_result_is_accepted(tmp_path, capsys)
     capsys.readouterr()
     assert robustness(["--controller", "pid", "--gains", str(out / "result.json"), "--plants", "3", "--json"]) == 0
     summary = json.loads(capsys.readouterr().out)
-    assert set(summary) == SUMMARY_KEYS and summary["n_plants"] == 3
+    assert set(summary) == COMMAND_KEYS and summary["n_plants"] == 3
     assert simulate(["--controller", "pid", "--gains", str(out / "result.json"), "--json"]) == 0
     sim = json.loads(capsys.readouterr().out)
     assert sim["run"]["controller"]["integrator_limit"] == doc["design"]["integrator_limit"]
@@ -200,9 +203,14 @@ def test_robustness_command_writes_json_csv_and_cdfs(tmp_path, capsys):
 
     out = tmp_path / "r"
     assert main(["--controller", "mpc", "--omega0", "7.5", "--plants", "6", "--seed", "4", "--out", str(out)]) == 0
-    assert "meets spec v1" in capsys.readouterr().out
+    text = capsys.readouterr().out
     doc = json.loads((out / "robustness.json").read_text())
-    assert set(doc) == SUMMARY_KEYS and doc["seed"] == 4
+    assert set(doc) == COMMAND_KEYS and doc["seed"] == 4
+    # the exact interval of k of 6 plants, in the file and on the line
+    k = round(doc["pass_rate"] * 6)
+    low, high = pass_rate_interval(k, 6)
+    assert doc["pass_rate_ci"] == [low, high] and low <= doc["pass_rate"] <= high
+    assert f"meets spec v1 on {100 * k / 6:.1f} % (95 % CI {100 * low:.1f}-{100 * high:.1f} %) of 6 plants" in text
     lines = (out / "plants.csv").read_text().splitlines()
     assert len(lines) == 7 and lines[0].startswith("plant,iae,")
     assert (out / "cdf.png").read_bytes()[:4] == b"\x89PNG"

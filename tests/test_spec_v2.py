@@ -17,6 +17,7 @@ from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.robust import SPEC_V2, draw_plants, evaluate_over_plants, evaluate_spec_v2
 from arm3dof.robust.plants import PlantSample
 from arm3dof.robust.spec_v2 import rejection_metrics, tracking_metrics
+from arm3dof.robust.stats import pass_rate_interval
 from arm3dof.simulation import simulate_batch
 
 POLICY = Path(__file__).resolve().parents[1] / "reports" / "rl" / "ppo_fl_chi300"
@@ -177,6 +178,8 @@ def test_robustness_command_spec_v2(tmp_path, capsys):
     assert doc["spec"]["name"] == "v2" and doc["n_plants"] == 3 and doc["disturbance_at"] == "chi"
     assert sorted(p.name for p in out.iterdir()) == ["cdf.png", "plants.csv", "robustness.json"]
     assert json.loads((out / "robustness.json").read_text()) == doc
+    for key in ("pass_rate", "tracking_pass_rate", "rejection_pass_rate"):  # each rate with its exact interval
+        assert doc[f"{key}_ci"] == list(pass_rate_interval(round(doc[key] * 3), 3))
     assert len((out / "plants.csv").read_text().splitlines()) == 4
     # bad combinations exit 2 before any work, writing nothing
     assert main(["--controller", "cmpc", "--spec", "v2", "--out", str(tmp_path / "no")]) == 2

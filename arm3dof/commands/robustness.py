@@ -21,9 +21,11 @@ Examples::
     arm3dof robustness --controller rl --policy reports/rl/ppo_torque --plants 200
     arm3dof robustness --controller pid --backend ray --ray-address 10.0.0.1:6379
 
-``--json`` prints the summary document (spec v1: ``{n_plants, seed, spec, disturbance_at,
-pass_rate, iae, overshoot, settling_time, peak_torque, saturated_plants, diverged_plants}``,
-each metric as {p5, median, p95, max}); ``--out DIR`` writes it as ``robustness.json``, the
+``--json`` prints the summary document (spec v1: ``{n_plants, seed, spec, pass_rate,
+pass_rate_ci, iae, overshoot, settling_time, peak_torque, saturated_plants, diverged_plants,
+disturbance_at}``, each metric as {p5, median, p95, max}); every pass rate ``KEY`` is followed by
+``KEY_ci``, its exact (Clopper-Pearson) 95 % interval ``[low, high]`` over the plants
+(:mod:`arm3dof.robust.stats`), and the text line prints it too; ``--out DIR`` writes it as ``robustness.json``, the
 per-plant values as ``plants.csv`` and their empirical CDFs as ``cdf.png``, as one set
 swapped in at once. Bad input (N <= 0, a spread outside [0, 1), an unreachable Ray
 address, cmpc with spec v2 or at chi, ...) exits 2 with one line before any work.
@@ -159,43 +161,52 @@ def _run(argv: list[str] | None) -> int:
             )
     finally:
         executor.close()
+    from arm3dof._io import dumps_json
+    from arm3dof.robust.stats import with_pass_rate_intervals
+
     if args.spec == "v1":
         from arm3dof.reports.robust_tuning import evaluation_files
 
-        doc = ev.summary()
+        doc = with_pass_rate_intervals(ev.summary(), {"pass_rate": ev.meets_spec})
         files = evaluation_files(ev, title) if out is not None else {}
     else:
         from arm3dof.reports.spec_v2 import spec_v2_files, spec_v2_summary
 
-        doc = spec_v2_summary(ev)
+        outcomes = {"pass_rate": ev.meets_spec, "tracking_pass_rate": ev.meets_tracking}
+        doc = with_pass_rate_intervals(spec_v2_summary(ev), {**outcomes, "rejection_pass_rate": ev.meets_rejection})
         files = spec_v2_files(ev, sample.draws, title) if out is not None else {}
     if out is not None:
+        files["robustness.json"] = dumps_json(doc).encode()  # the printed document, intervals included
         try:
             write_result_set(out, files, OUTPUT_FILES, command="robustness")
         except OSError as exc:
             raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     if args.json:
-        from arm3dof._io import dumps_json
-
         sys.stdout.write(dumps_json(doc))
     else:
         at = f" (disturbance at {args.disturbance_at})"
         if args.spec == "v1":
             text = (
-                f"meets spec v1 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants{at} "
+                f"meets spec v1 on {_rate(doc, 'pass_rate')} of {doc['n_plants']} plants{at} "
                 f"(seed {doc['seed']}); IAE median {doc['iae']['median']:.4g}, p95 {doc['iae']['p95']:.4g}; "
                 f"{doc['saturated_plants']} saturated, {doc['diverged_plants']} diverged"
             )
         else:
             text = (
-                f"meets spec v2 on {100 * doc['pass_rate']:.1f} % of {doc['n_plants']} plants{at} "
-                f"(seed {doc['seed']}): tracking {100 * doc['tracking_pass_rate']:.1f} %, rejection "
-                f"{100 * doc['rejection_pass_rate']:.1f} %; peak deflection median "
+                f"meets spec v2 on {_rate(doc, 'pass_rate')} of {doc['n_plants']} plants{at} "
+                f"(seed {doc['seed']}): tracking {_rate(doc, 'tracking_pass_rate')}, rejection "
+                f"{_rate(doc, 'rejection_pass_rate')}; peak deflection median "
                 f"{doc['peak_deflection']['median']:.4g} rad; {doc['saturated_plants']} saturating, "
                 f"{doc['at_limit_plants']} at the limit, {doc['diverged_plants']} diverged"
             )
         print(f"{PROG}: {args.controller} {text}" + (f"; wrote {out}/{{{', '.join(OUTPUT_FILES)}}}" if out else ""))
     return 0
+
+
+def _rate(doc: dict[str, Any], key: str) -> str:
+    """A pass rate with its exact 95 % interval, in percent: ``99.8 % (95 % CI 99.3-100.0 %)``."""
+    low, high = doc[f"{key}_ci"]
+    return f"{100 * doc[key]:.1f} % (95 % CI {100 * low:.1f}-{100 * high:.1f} %)"
 
 
 def main(argv: list[str] | None = None) -> int:

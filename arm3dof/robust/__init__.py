@@ -5,6 +5,8 @@ noise realisation each, from one seed) and states spec v1; :mod:`arm3dof.robust.
 runs any controller over them in chunks, locally or on Ray (:mod:`arm3dof.distributed`),
 and summarises the outcome. :mod:`arm3dof.robust.spec_v2` judges step tracking and
 disturbance rejection apart, with the disturbance at the joint torques or at chi.
+:mod:`arm3dof.robust.stats` gives every pass rate its exact (Clopper-Pearson) interval, and
+the spread across seeds (median, range, interquartile mean with a bootstrap interval).
 """
 
 from arm3dof.robust.evaluate import PlantEvaluation, evaluate_over_plants
