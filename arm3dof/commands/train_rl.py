@@ -6,6 +6,8 @@ Examples::
     arm3dof train-rl --algo sac --timesteps 50000 --out runs/sac
     arm3dof train-rl --action fl --out runs/ppo_fl     # actions = chi, through feedback linearization
     arm3dof train-rl --config my_ppo.yml --reward effort=0.1 --reward tracking=1
+    arm3dof train-rl --plants --seed 1 --out runs/ppo_dr  # a new arm per episode (domain randomization)
+    arm3dof train-rl --algo sac --plants --config arm3dof/agents/hyperparams/sac_plants.yml
 
 Hyperparameters come from ``arm3dof/agents/hyperparams/<algo>.yml`` (rl-zoo3's layout,
 see :mod:`arm3dof.agents.config`) or ``--config FILE``; ``--timesteps`` and ``--n-envs``
@@ -26,6 +28,15 @@ other files in ``DIR``, such as ``evaluate``'s plots, are kept):
 ``policy.npz`` (what evaluation reads), ``config.json``, SB3's ``model.zip`` and
 ``vecnormalize.pkl``, the training curve and evaluations, and ``training.json``: each file is
 described in :mod:`arm3dof.agents.outputs`.
+
+``--plants`` trains on the robustness study's uncertain arm (domain randomization): every
+episode draws new link masses and payload pulse amplitude x U(1 - s_m, 1 + s_m) and friction
+x U(1 - s_f, 1 + s_f) (``--mass-spread``, ``--friction-spread``: 0.3 and 0.5) from the
+environment's seeded generator (``gym.make("Arm3DOF-v0", plants=...)``,
+:mod:`arm3dof.model.plant_distribution`), and its defaults become the study's disturbed
+10 s step (``--disturbance both --episode-seconds 10``), so that every episode meets the
+payload pulse at 5-5.5 s. The policy still sees only the observation: it is trained to work
+on every arm, not told which one it has.
 
 Bad values exit with code 2 and one line on stderr before anything is trained or written.
 """
@@ -58,6 +69,7 @@ from arm3dof.commands._cli import (
     positive_float,
     positive_int,
     run_command,
+    spread,
 )
 
 __all__ = ["build_parser", "main", "make_env_kwargs"]
@@ -104,13 +116,13 @@ def build_parser() -> ArgumentParser:
     e = p.add_argument_group("environment")
     e.add_argument("--model", choices=MODELS, default="thesis", help="plant model (default thesis)")
     e.add_argument("--reference", choices=REFERENCES, default="random", help="training targets (default random)")
-    e.add_argument("--disturbance", choices=DISTURBANCES, default="none", help="thesis section 5.3 (default none)")
+    e.add_argument("--disturbance", choices=DISTURBANCES, help="thesis section 5.3 (default none; both with --plants)")
     e.add_argument(
         "--action", choices=ACTIONS, default="torque", help="torque: raw joint torques; fl: chi through feedback lin."
     )
     e.add_argument("--nominal-model", choices=MODELS, help="fl: model of the linearization (default: the plant's)")
     e.add_argument("--chi-limit", type=positive_float, help="fl: chi of a full action [rad/s^2] (default 100)")
-    e.add_argument("--episode-seconds", type=positive_float, default=5.0, help="episode length [s] (default 5)")
+    e.add_argument("--episode-seconds", type=positive_float, help="episode length [s] (default 5; 10 with --plants)")
     e.add_argument("--control-period", type=positive_float, default=0.01, help="action hold time [s] (default 0.01)")
     e.add_argument(
         "--reward",
@@ -121,6 +133,13 @@ def build_parser() -> ArgumentParser:
         "default tracking_abs=1 effort=0.01 termination=10, the others 0",
     )
     e.add_argument("--observation", choices=OBSERVATIONS, default="tracking", help="agent input (default tracking)")
+    e.add_argument(
+        "--plants",
+        action="store_true",
+        help="draw a new arm every episode from the robustness study's distribution (masses, payload, friction)",
+    )
+    e.add_argument("--mass-spread", type=spread, help="--plants: s_m, masses and pulse x U(1-s, 1+s) (0.3)")
+    e.add_argument("--friction-spread", type=spread, help="--plants: s_f, friction x U(1-s, 1+s) (0.5)")
     o = p.add_argument_group("output")
     o.add_argument(
         "--out",
@@ -144,14 +163,23 @@ def make_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         if given:
             names = ", ".join(f"--{n.replace('_', '-')}" for n in given)
             raise CommandError(f"{names} applies to --action fl only")
+    if not args.plants:
+        given = [n for n in ("mass_spread", "friction_spread") if getattr(args, n) is not None]
+        if given:
+            raise CommandError(f"{', '.join('--' + n.replace('_', '-') for n in given)} needs --plants")
     kw: dict[str, Any] = {
         "model": args.model,
         "reference": args.reference,
-        "disturbance": args.disturbance,
+        "disturbance": args.disturbance or ("both" if args.plants else "none"),
         "control_period": args.control_period,
-        "episode_seconds": args.episode_seconds,
+        "episode_seconds": args.episode_seconds or (10.0 if args.plants else 5.0),
         "action": "chi" if args.action == "fl" else "torque",
     }
+    if args.plants:
+        from arm3dof.model.plant_distribution import PlantDistribution
+
+        spreads = {k: getattr(args, k) for k in ("mass_spread", "friction_spread") if getattr(args, k) is not None}
+        kw["plants"] = PlantDistribution(**spreads).to_dict()
     if args.action == "fl":
         kw["nominal_model"] = args.nominal_model or args.model
         kw["chi_limit"] = 100.0 if args.chi_limit is None else args.chi_limit
@@ -179,7 +207,7 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
     if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
         raise CommandError(
-            f"--episode-seconds {args.episode_seconds:g} is not a whole number of --control-period "
+            f"--episode-seconds {env_kwargs['episode_seconds']:g} is not a whole number of --control-period "
             f"{args.control_period:g}"
         )
     return TrainConfig(
@@ -237,9 +265,15 @@ def _run(argv: list[str] | None) -> int:
 
     log = (lambda *a, **k: None) if args.quiet else print
     progress = not args.quiet and sys.stderr.isatty()
+    plants = config.env_kwargs.get("plants")
     log(
         f"training {config.algo.upper()} on {ENV_ID} for {config.timesteps} steps ({config.n_envs} envs, "
-        f"seed {config.seed}, {config.env_kwargs['action']} actions, {config.env_kwargs['reference']} references)"
+        f"seed {config.seed}, {config.env_kwargs['action']} actions, {config.env_kwargs['reference']} references"
+        + (
+            f", a new arm per episode: spreads {plants['mass_spread']:g} mass, {plants['friction_spread']:g} friction)"
+            if plants
+            else ")"
+        )
     )
     model, normalizer, record = train(config, progress=progress, log=log, vec_env=args.vec_env)
     try:
@@ -288,10 +322,13 @@ def argv_from_config(config: dict[str, Any], out: Path) -> list[str]:
         raise CommandError("config.json: not a train-rl configuration")
     algo = pick(config.get("algo"), ALGOS, "algo")
     env = config["env_kwargs"]
-    expected_file = f"arm3dof/agents/hyperparams/{algo}.yml"
-    if config.get("hyperparams_file") != expected_file:
+    from arm3dof.agents.config import HYPERPARAMS_DIR
+
+    packaged = {f"arm3dof/agents/hyperparams/{p.name}": p for p in sorted(HYPERPARAMS_DIR.glob("*.yml"))}
+    hyperparams_file = config.get("hyperparams_file")
+    if not isinstance(hyperparams_file, str) or hyperparams_file not in packaged:
         raise CommandError(
-            f"config.json: hyperparams_file {config.get('hyperparams_file')!r} is not the packaged {expected_file!r}"
+            f"config.json: hyperparams_file {hyperparams_file!r} is not one of the packaged {sorted(packaged)}"
         )
     action = {"torque": "torque", "chi": "fl"}.get(env.get("action"))
     if action is None:
@@ -312,6 +349,14 @@ def argv_from_config(config: dict[str, Any], out: Path) -> list[str]:
         "--control-period", number(env.get("control_period"), "env_kwargs.control_period"),
         "--observation", pick(config.get("observation"), OBSERVATIONS, "observation"),
     ]  # fmt: skip
+    plants = env.get("plants")
+    if plants is not None:
+        if not isinstance(plants, dict) or set(plants) != {"mass_spread", "friction_spread"}:
+            raise CommandError(
+                f"config.json: env_kwargs.plants must be {{mass_spread, friction_spread}}, got {plants!r}"
+            )
+        argv += ["--plants", "--mass-spread", number(plants["mass_spread"], "env_kwargs.plants.mass_spread")]
+        argv += ["--friction-spread", number(plants["friction_spread"], "env_kwargs.plants.friction_spread")]
     if action == "fl":
         argv += ["--chi-limit", number(env.get("chi_limit"), "env_kwargs.chi_limit")]
         argv += ["--nominal-model", pick(env.get("nominal_model"), MODELS, "env_kwargs.nominal_model")]
@@ -322,4 +367,6 @@ def argv_from_config(config: dict[str, Any], out: Path) -> list[str]:
         if not isinstance(name, str) or not name.isidentifier():
             raise CommandError(f"config.json: reward weight name {name!r} is not a plain name")
         argv += ["--reward", f"{name}={number(value, f'reward_weights.{name}')}"]
+    if hyperparams_file != f"arm3dof/agents/hyperparams/{algo}.yml":  # e.g. sac_plants.yml
+        argv += ["--config", str(packaged[hyperparams_file])]
     return [*argv, "--out", str(out)]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
@@ -14,6 +15,7 @@ from gymnasium import spaces
 from arm3dof.envs import _kernels as E
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
+from arm3dof.model.plant_distribution import PlantDistribution
 from arm3dof.model.reference import REFERENCE_NAMES, Reference, StepReference, make_reference
 
 __all__ = [
@@ -193,8 +195,19 @@ class Arm3DOFEnv(gym.Env):
     ((-pi, -pi/2, -3pi/4)..(pi, pi/2, 3pi/4) rad; the model has no joint limits, so every
     joint-space target is reachable), the start at rest. ``reset(options=...)`` takes
     `q0`, `qd0` and (for step and random references) `target` to override them. The
-    random draws come from `self.np_random` in this order: target, start, then the
-    vibration noise of the whole episode (when the disturbance has noise).
+    random draws come from `self.np_random` in this order: target, start, the plant's
+    factors (with ``plants``), then the vibration noise of the whole episode (when the
+    disturbance has noise).
+
+    With ``plants`` (domain randomization) every reset draws a new arm from
+    `arm3dof.model.plant_distribution.PlantDistribution`: link masses and the payload
+    pulse amplitude x U(1 - s_m, 1 + s_m), viscous and Coulomb friction x U(1 - s_f,
+    1 + s_f), each its own draw, the factors in `info["plant"]` (m1, m2, m3, payload,
+    viscous, Coulomb) and the arm in `env.unwrapped.plant`. `model` stays the nominal arm
+    (what chi actions linearize with). With a step reference, the thesis's `"both"`
+    disturbance and `episode_seconds=10`, a reset with seed s gives exactly plant 0 of
+    `arm3dof.robust.draw_plants(1, s, s_m, s_f)` (factors and disturbance table), the
+    Monte Carlo's plants.
 
     ## Episode End
 
@@ -238,6 +251,11 @@ class Arm3DOFEnv(gym.Env):
       a whole number of `dt`); `episode_seconds`: episode length (5.0 s).
     * `torque_limit`: actuator limit in N m (default: the model's, 40).
     * `reward_weights`: a `RewardWeights` or a mapping of some of its fields.
+    * `plants`: `None` (default, the nominal arm every episode), a `PlantDistribution` or
+      a mapping of some of its fields, e.g. `{"mass_spread": 0.3, "friction_spread": 0.5}`
+      (the robustness study's spreads; plain data, so that rl-zoo3's `env_kwargs` can
+      carry it): a new arm per reset (see Starting State). Give the payload pulse room
+      with `disturbance="both", episode_seconds=10`, as `arm3dof train-rl --plants` does.
     * `action`: `"torque"` (default) or `"chi"`; `nominal_model` (chi mode: the model of
       the feedback linearization, default the plant's, may differ for model mismatch);
       `chi_limit` (chi mode: rad/s^2, default 100).
@@ -258,6 +276,7 @@ class Arm3DOFEnv(gym.Env):
     * v0: initial version. Before the first release (0.1.0) its default reward changed
       from `tracking=1, velocity=0.01` to `tracking_abs=1` (train-rl's, which trains well);
       the shipped policies were trained with explicit weights (their `config.json`).
+      `plants` was added later; without it every episode is as before.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
@@ -277,6 +296,7 @@ class Arm3DOFEnv(gym.Env):
         action: Literal["torque", "chi"] = "torque",
         nominal_model: str | ArmModel | None = None,
         chi_limit: float = CHI_LIMIT,
+        plants: PlantDistribution | Mapping[str, float] | None = None,
         render_mode: str | None = None,
     ) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -297,6 +317,8 @@ class Arm3DOFEnv(gym.Env):
         if torque_limit is not None:
             plant = type(plant)(plant.params.replace(torque_limit=_positive("torque_limit", torque_limit)))
         self.model = plant
+        self.plants = PlantDistribution.coerce(plants)
+        self.plant = plant  #: the arm of the current episode (``model`` unless ``plants`` draws one)
         self.torque_limit = plant.params.torque_limit
         self.reward_weights = RewardWeights.coerce(reward_weights)
         self.action_mode = action
@@ -534,8 +556,18 @@ class Arm3DOFEnv(gym.Env):
             self._ref[:, 3:] = 0.0
         elif self._ref_template is not None:
             self._ref[:] = self._ref_template
-        if self.disturbance.is_random:
-            self._dist[:] = self.disturbance.table(self._dist_times, rng)
+        disturbance = self.disturbance
+        if self.plants is not None:
+            factors = self.plants.draw(rng)[0]
+            self.plant = type(self.model)(PlantDistribution.apply(self.model.params, factors))
+            self._cfg[E.C_P : E.C_NP] = self.plant._P  # in place: the vector env steps this row
+            self._plant_factors = factors
+            if disturbance.payload is not None:
+                pulse = disturbance.payload
+                amplitude = tuple(factors[3] * a for a in pulse.amplitude)
+                disturbance = dataclasses.replace(disturbance, payload=dataclasses.replace(pulse, amplitude=amplitude))
+        if disturbance is not self.disturbance or disturbance.is_random:
+            self._dist[:] = disturbance.table(self._dist_times, rng)
             if getattr(self, "_accel", None) is not None:
                 self._accel[:] = self._dist
         st = self._st
@@ -551,7 +583,10 @@ class Arm3DOFEnv(gym.Env):
 
     def _reset_info(self) -> dict[str, Any]:
         st = self._st
-        return {"time": 0.0, "ee_position": np.array(E.end_effector(self._cfg[E.C_P : E.C_NP], st[0], st[1], st[2]))}
+        info = {"time": 0.0, "ee_position": np.array(E.end_effector(self._cfg[E.C_P : E.C_NP], st[0], st[1], st[2]))}
+        if self.plants is not None:
+            info["plant"] = self._plant_factors.copy()
+        return info
 
     def _step_error(self, code: int, action: Any) -> Exception:
         if code == E.ERR_NONFINITE:

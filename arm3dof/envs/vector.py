@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import copy
+import math
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
+from numba import njit, prange
 
 from arm3dof.envs import _kernels as E
 from arm3dof.envs.arm import Arm3DOFEnv
@@ -24,6 +26,46 @@ _STEP_KEYS = (
     ("reward_effort", E.O_EFFORT),
     ("reward_termination", E.O_TERMINATION),
 )
+
+
+_ERR_NONFINITE = E.ERR_NONFINITE
+
+
+@njit(cache=True, inline="always")
+def _any_nonfinite(actions, active):
+    for i in range(actions.shape[0]):
+        if active[i]:
+            for j in range(3):
+                if not math.isfinite(actions[i, j]):
+                    return True
+    return False
+
+
+@njit(cache=True)
+def _vec_step(cfg, st, actions, ref, dist, active, obs, out, codes):
+    """:func:`~arm3dof.envs._kernels.env_step` for every environment i with ``active[i]``, in order.
+
+    Environment i steps with its own configuration row ``cfg[i]``: the same settings for
+    every row, but under ``plants`` each row carries its own episode's plant. Every
+    environment is independent of the others, so each gives bit for bit the transitions of
+    a single environment. Returns ``ERR_NONFINITE`` (nothing stepped) if any active action
+    is not finite.
+    """
+    if _any_nonfinite(actions, active):
+        return _ERR_NONFINITE
+    for i in range(st.shape[0]):
+        codes[i] = E.env_step(cfg[i], st[i], actions[i], ref[i], dist[i], obs[i], out[i]) if active[i] else 0
+    return 0
+
+
+@njit(cache=True, parallel=True)
+def _vec_step_parallel(cfg, st, actions, ref, dist, active, obs, out, codes):
+    """:func:`_vec_step` on numba's threads (same results: the environments are independent)."""
+    if _any_nonfinite(actions, active):
+        return _ERR_NONFINITE
+    for i in prange(st.shape[0]):
+        codes[i] = E.env_step(cfg[i], st[i], actions[i], ref[i], dist[i], obs[i], out[i]) if active[i] else 0
+    return 0
 
 
 class Arm3DOFVectorEnv(gym.vector.VectorEnv):
@@ -42,7 +84,8 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
     arguments and reset with seed ``seed + i`` (an ``int`` seed) or ``seed[i]`` (a list)
     and stepped with the same actions: same observations, rewards, terminations,
     truncations and info values, bit for bit. Each sub-environment keeps its own random
-    generator, and episodes restart in Gymnasium's default ``AutoresetMode.NEXT_STEP``:
+    generator (and, under ``plants``, draws its own arm at each reset, in the reset's
+    ``infos["plant"]``), and episodes restart in Gymnasium's default ``AutoresetMode.NEXT_STEP``:
     the step after an episode ends resets that sub-environment (its action is ignored,
     its reward is 0) and returns the first observation of the new episode.
 
@@ -79,20 +122,21 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
                 raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
             steps = min(steps, int(max_episode_steps))
         self.max_episode_steps = steps
-        self._cfg = first._cfg.copy()
-        self._cfg[E.C_TRUNC] = steps
         # One array per kind of state, the sub-environments working on views of it, so
-        # that their own reset code fills the batch in place.
+        # that their own reset code fills the batch in place (the configuration too: a
+        # reset under plants writes its new plant's parameters into its row).
+        self._cfg = np.stack([env._cfg for env in self.envs])
+        self._cfg[:, E.C_TRUNC] = steps
         self._st = np.stack([env._st for env in self.envs])
         self._ref = np.stack([env._ref for env in self.envs])
         self._dist = np.stack([env._dist for env in self.envs])
         for i, env in enumerate(self.envs):
-            env._st, env._ref, env._dist = self._st[i], self._ref[i], self._dist[i]
+            env._cfg, env._st, env._ref, env._dist = self._cfg[i], self._st[i], self._ref[i], self._dist[i]
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
         if not isinstance(parallel, bool):
             raise ValueError(f"parallel must be True or False, got {parallel!r}")
         self.parallel = parallel
-        self._kernel = E.vec_step_parallel if parallel else E.vec_step
+        self._kernel = _vec_step_parallel if parallel else _vec_step
 
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
@@ -120,15 +164,20 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         obs = np.empty((n, E.OBS_SIZE), dtype=np.float32)
         times = np.zeros(n)
         ee = np.zeros((n, 3))
+        plants = np.ones((n, 6))
         for i in range(n):
             env = self.envs[i]
             if mask[i]:
                 obs[i], info = env.reset(seed=seeds[i], options=options)
                 ee[i] = info["ee_position"]
+                if "plant" in info:
+                    plants[i] = info["plant"]
                 self._autoreset[i] = False
             else:
                 obs[i] = env._observe()
         infos = {"time": times, "_time": mask.copy(), "ee_position": ee, "_ee_position": mask.copy()}
+        if self.envs[0].plants is not None:
+            infos["plant"], infos["_plant"] = plants, mask.copy()
         return obs, infos
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:

@@ -7,6 +7,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from arm3dof.envs import _kernels as E
 from arm3dof.envs.arm import CHI_LIMIT, Arm3DOFEnv, _positive
 from arm3dof.model.dynamics import ArmModel, make_model
 
@@ -77,6 +78,7 @@ class FeedbackLinearizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs)
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         base = self.env.unwrapped
         saved = base._cfg
+        self._cfg[E.C_P : E.C_NP] = saved[E.C_P : E.C_NP]  # the episode's plant (a new one per reset under plants)
         base._cfg = self._cfg
         try:
             return self.env.step(action)

@@ -16,8 +16,10 @@ Method
    held per 1 ms). The disturbance is always on: pulse x payload factor + noise.
 2. **Draw order.** One ``numpy.random.default_rng(seed)`` draws, in this order, the mass
    factors (n, 3), the payload factors (n,), the friction factors (n, 2) (viscous,
-   Coulomb), then plant by plant its noise samples. The defaults give exactly the plants
-   the robustness report has used since it was written (same seed, same bits).
+   Coulomb) (:meth:`arm3dof.model.plant_distribution.PlantDistribution.draw`, which the
+   domain-randomized environment uses too), then plant by plant its noise samples. The
+   defaults give exactly the plants the robustness report has used since it was written
+   (same seed, same bits).
 3. **Specification v1** (:data:`SPEC_V1`), on the 10 s step (0, 0, 0) -> (pi/2, -pi/6, -pi/4)
    with the disturbance: |e(10 s)| <= 0.05 rad on every joint, overshoot <= 100 % on every
    joint, no commanded torque beyond the 40 N m limit at any sample, no divergence. It stays
@@ -29,13 +31,19 @@ it stays the thesis's default unless a design says otherwise.
 
 from __future__ import annotations
 
-import math
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
+from arm3dof.model.plant_distribution import (
+    DEFAULT_FRICTION_SPREAD,
+    DEFAULT_MASS_SPREAD,
+    DRAW_COLUMNS,
+    PlantDistribution,
+    check_spread,
+)
 
 __all__ = [
     "DEFAULT_FRICTION_SPREAD",
@@ -45,6 +53,7 @@ __all__ = [
     "SPEC",
     "SPEC_TEXT",
     "SPEC_V1",
+    "PlantDistribution",
     "PlantSample",
     "check_spread",
     "draw_plants",
@@ -53,13 +62,8 @@ __all__ = [
     "plant_from_row",
 ]
 
-DEFAULT_MASS_SPREAD = 0.3  #: s_m: masses and pulse amplitude x U(0.7, 1.3)
-DEFAULT_FRICTION_SPREAD = 0.5  #: s_f: viscous and Coulomb friction x U(0.5, 1.5)
 SECONDS = 10.0  #: [s] horizon of every run (spec v1 reads e at 10 s)
 DT = 1e-3  #: [s] RK4 step and disturbance sample
-#: columns of :attr:`PlantSample.draws`: the factors each plant was drawn with
-DRAW_COLUMNS = ("m1", "m2", "m3", "payload", "viscous", "coulomb")
-
 #: Specification v1: what a plant's 10 s disturbed step response must meet
 SPEC_V1: dict[str, Any] = {"name": "v1", "final_error_max": 0.05, "overshoot_max": 100.0, "torque_limit": 40.0}
 SPEC = {"final_error_max": SPEC_V1["final_error_max"], "overshoot_max": SPEC_V1["overshoot_max"]}
@@ -67,17 +71,6 @@ SPEC_TEXT = (
     "|e(10 s)| <= 0.05 rad on every joint (the RL baseline's acceptance bound), overshoot <= 100 % on every joint "
     "(the nominal disturbance case reaches 68 % from the pulse), no commanded torque beyond 40 N m, no divergence"
 )
-
-
-def check_spread(name: str, value) -> float:
-    """``value`` as a float in [0, 1) (a factor range U(1 - s, 1 + s) must stay positive)."""
-    try:
-        s = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number in [0, 1), got {value!r}") from None
-    if not (math.isfinite(s) and 0.0 <= s < 1.0):
-        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
-    return s
 
 
 def _check_count(n) -> int:
@@ -129,33 +122,17 @@ def draw_plants(
     """
     n = _check_count(n)
     seed = _check_seed(seed)
-    sm = check_spread("mass_spread", mass_spread)
-    sf = check_spread("friction_spread", friction_spread)
     rng = np.random.default_rng(seed)
     base = ArmParams()
-    mass = rng.uniform(1.0 - sm, 1.0 + sm, size=(n, 3))
-    payload = rng.uniform(1.0 - sm, 1.0 + sm, size=n)
-    friction = rng.uniform(1.0 - sf, 1.0 + sf, size=(n, 2))
-    plants = [
-        ThesisModel(
-            base.replace(
-                m1=base.m1 * mass[i, 0],
-                m2=base.m2 * mass[i, 1],
-                m3=base.m3 * mass[i, 2],
-                viscous=base.viscous * friction[i, 0],
-                coulomb=base.coulomb * friction[i, 1],
-            )
-        )
-        for i in range(n)
-    ]
+    draws = PlantDistribution(mass_spread, friction_spread).draw(rng, n)
+    plants = [ThesisModel(PlantDistribution.apply(base, row)) for row in draws]
     t = np.arange(round(SECONDS / DT) + 1) * DT
     noise = BandLimitedWhiteNoise()
     n_samples = int(np.floor(t[-1] / noise.sample_time + 1e-9)) + 1
     pulse = PayloadPulse()(t)  # (n_t, 3) of 8 N m
     tables = np.empty((n, t.size, 3))
     for i in range(n):
-        tables[i] = payload[i] * pulse + noise.at(t, noise.samples(n_samples, rng))
-    draws = np.column_stack([mass, payload, friction])
+        tables[i] = draws[i, 3] * pulse + noise.at(t, noise.samples(n_samples, rng))
     return PlantSample(plants, tables, draws)
 
 
