@@ -213,3 +213,48 @@ def test_noise_is_still_the_thesis_noise():
     env = Arm3DOFEnv(plants=SPREADS, disturbance="noise", episode_seconds=10.0)
     env.reset(seed=1)
     assert env._dist.std() == pytest.approx(BandLimitedWhiteNoise().std, rel=0.02)
+
+
+def test_the_packaged_randomized_sac_file_is_sac_yml_with_fewer_gradient_steps():
+    """sac_plants.yml is sac.yml with a quarter of the gradient steps per environment step."""
+    from arm3dof.agents.config import HYPERPARAMS_DIR, build_algo_kwargs, load_hyperparams
+    from arm3dof.commands.train_rl import _config_from_args, build_parser
+
+    plants = load_hyperparams(HYPERPARAMS_DIR / "sac_plants.yml")
+    base = load_hyperparams(HYPERPARAMS_DIR / "sac.yml")
+    kwargs = build_algo_kwargs("sac", plants)
+    assert kwargs["gradient_steps"] / kwargs["train_freq"] == 0.25
+    changed = {k for k in set(plants) | set(base) if plants.get(k) != base.get(k)}
+    assert changed == {"n_timesteps", "gradient_steps"}
+    args = build_parser().parse_args(["--algo", "sac", "--plants", "--config", str(HYPERPARAMS_DIR / "sac_plants.yml")])
+    config = _config_from_args(args)
+    assert config.hyperparams_file == "arm3dof/agents/hyperparams/sac_plants.yml"
+    assert config.env_kwargs["plants"] == {"mass_spread": 0.3, "friction_spread": 0.5}
+
+
+def test_rl_zoo3_takes_the_distribution_from_its_yaml(tmp_path):
+    """plants is plain data: rl-zoo3's env_kwargs in a YAML file reach the environment as a mapping."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    pytest.importorskip("rl_zoo3")
+    conf = tmp_path / "ppo.yml"
+    conf.write_text(
+        "Arm3DOF-v0:\n  n_timesteps: 1000\n  policy: 'MlpPolicy'\n  n_envs: 1\n  n_steps: 500\n  batch_size: 100\n"
+        '  n_epochs: 1\n  policy_kwargs: "dict(net_arch=[8])"\n'
+        "  env_kwargs:\n    plants: {mass_spread: 0.2, friction_spread: 0.4}\n"
+        "    disturbance: both\n    episode_seconds: 10.0\n"
+    )
+    cmd = [
+        sys.executable, "-m", "rl_zoo3.train", "--algo", "ppo", "--env", ENV_ID, "--gym-packages", "arm3dof",
+        "--conf-file", str(conf), "-f", str(tmp_path / "logs"), "--seed", "0", "--vec-env", "dummy",
+        "--eval-freq", "-1", "--log-interval", "-1",
+    ]  # fmt: skip
+    root = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p)}
+    proc = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "'plants': {'mass_spread': 0.2, 'friction_spread': 0.4}" in proc.stdout
+    assert (tmp_path / "logs" / "ppo" / f"{ENV_ID}_1" / f"{ENV_ID}.zip").is_file()
