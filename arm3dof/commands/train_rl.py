@@ -33,9 +33,9 @@ described in :mod:`arm3dof.agents.outputs`.
 episode draws new link masses and payload pulse amplitude x U(1 - s_m, 1 + s_m) and friction
 x U(1 - s_f, 1 + s_f) (``--mass-spread``, ``--friction-spread``: 0.3 and 0.5) from the
 environment's seeded generator (``gym.make("Arm3DOF-v0", plants=...)``,
-:mod:`arm3dof.model.plant_distribution`), and its defaults become the study's disturbed
-10 s step (``--disturbance both --episode-seconds 10``), so that every episode meets the
-payload pulse at 5-5.5 s. The policy still sees only the observation: it is trained to work
+:mod:`arm3dof.model.plant_distribution`), and the defaults become the study's disturbance
+and horizon (``--disturbance both --episode-seconds 10``), so that every episode meets the
+payload pulse at 5-5.5 s; the targets stay ``--reference``'s (random by default). The policy still sees only the observation: it is trained to work
 on every arm, not told which one it has.
 
 Bad values exit with code 2 and one line on stderr before anything is trained or written.
