@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit, prange
+from numba import njit
 
 from arm3dof.model import _kernels as K
 from arm3dof.model.loop import step_held
@@ -240,38 +240,3 @@ def env_step(cfg, st, action, ref, dist, obs, out):
     if k >= int(cfg[C_TRUNC]):
         code += TRUNCATED
     return code
-
-
-@njit(cache=True, inline="always")
-def _any_nonfinite(actions, active):
-    for i in range(actions.shape[0]):
-        if active[i]:
-            for j in range(3):
-                if not math.isfinite(actions[i, j]):
-                    return True
-    return False
-
-
-@njit(cache=True)
-def vec_step(cfg, st, actions, ref, dist, active, obs, out, codes):
-    """:func:`env_step` for every environment i with ``active[i]``, one after the other.
-
-    Every environment is independent of the others, so each gives bit for bit the
-    transitions of a single environment. Returns :data:`ERR_NONFINITE` (nothing stepped)
-    if any active action is not finite.
-    """
-    if _any_nonfinite(actions, active):
-        return ERR_NONFINITE
-    for i in range(st.shape[0]):
-        codes[i] = env_step(cfg, st[i], actions[i], ref[i], dist[i], obs[i], out[i]) if active[i] else 0
-    return 0
-
-
-@njit(cache=True, parallel=True)
-def vec_step_parallel(cfg, st, actions, ref, dist, active, obs, out, codes):
-    """:func:`vec_step` on numba's threads (same results: the environments are independent)."""
-    if _any_nonfinite(actions, active):
-        return ERR_NONFINITE
-    for i in prange(st.shape[0]):
-        codes[i] = env_step(cfg, st[i], actions[i], ref[i], dist[i], obs[i], out[i]) if active[i] else 0
-    return 0
