@@ -4,6 +4,7 @@ Each tree runs in its own subprocess (``git archive`` of ``--baseline`` for the 
 kernels compiled first (a warm-up call), then every workload ``--repeats`` times, best kept:
 
 * ``ga generation``: 38 PID candidates, thesis step, 5 s (one generation of tune-pid), ms per simulation;
+* ``rigid-body plant``: the same 38 on the rigid-body model (its own nominal model);
 * ``default GA``: ``tune-pid --quiet`` on its defaults, the GA's own time (``result.json`` timing);
 * ``mpc / pid@10ms / rl policy over N plants``: ``evaluate_over_plants`` (spec v1, 10 s, disturbed), s;
 * ``vector env``: the native vector env (64 environments), env steps per second.
@@ -59,6 +60,7 @@ def env_steps():
 
 res = {
     "ga generation [ms/sim]": 1e3 * best(lambda: simulate_batch(ga, seconds=5.0)) / len(ga),
+    "rigid-body plant [ms/sim]": 1e3 * best(lambda: simulate_batch(ga, plant="rigid_body", seconds=5.0)) / len(ga),
     f"mpc over {plants} plants [s]": best(lambda: evaluate_over_plants(MPCController(), plants, 1)),
     f"pid@10ms over {plants} plants [s]": best(lambda: evaluate_over_plants(SampledLaw(PIDController(), 0.01), plants, 1)),
     f"rl policy over {plants} plants [s]": best(lambda: evaluate_over_plants(policy, plants, 1)),

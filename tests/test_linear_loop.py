@@ -98,7 +98,7 @@ def test_transfer_functions_are_the_laws():
         (MPCController(), 0, ValueError, "joint must be 1, 2 or 3, got 0"),
         (MPCController(), 4, ValueError, "joint must be 1, 2 or 3, got 4"),
         (MPCController(), True, ValueError, "joint must be 1, 2 or 3"),
-        (OpenLoop((1.0, 1.0, 1.0)), 1, ValueError, "not a feedback-linearizing law"),
+        (OpenLoop((1.0, 1.0, 1.0)), 1, ValueError, "not a feedback-linearizing linear law"),
         (object(), 1, TypeError, "no kernel_law"),
     ],
 )

@@ -8,6 +8,7 @@ import pytest
 from arm3dof import MPCController, OpenLoop, PIDController, RigidBodyModel, ThesisModel, simulate, simulate_batch
 from arm3dof.model import BandLimitedWhiteNoise, PayloadPulse, make_disturbance, make_reference
 from arm3dof.model import _kernels as K
+from arm3dof.model.loop import step_held
 from arm3dof.model.reference import THESIS_TARGET
 
 
@@ -226,5 +227,5 @@ def test_nan_never_enters_state_silently():
         tables[3, 1] = np.nan
         simulate_batch([MPCController()], seconds=1.0, disturbance_tables=tables)
     x = np.zeros(6)
-    K.step_held(K.THESIS, RigidBodyModel()._P, x, np.array([1.0, 2.0, 3.0]), np.zeros((1, 3)), 1e-3, 1)
+    step_held(K.THESIS, RigidBodyModel()._P, x, np.array([1.0, 2.0, 3.0]), np.zeros((1, 3)), 1e-3, 1)
     assert np.all(np.isfinite(x))

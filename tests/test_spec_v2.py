@@ -120,14 +120,13 @@ def test_spec_v2_result_does_not_depend_on_chunking_or_backend_and_policy_runs()
 
 def test_policy_chi_injection_is_the_torque_m_nom_q_d():
     # Recorded policy runs: at chi, replaying M_nom(q_k) d_k at the torque gives the same angles.
-    from arm3dof.robust.spec_v2 import _run_policy
+    from arm3dof.robust.spec_v2 import _run_kernel
 
     policy = load_policy(POLICY)
     sample = draw_plants(2, 3)
-    arg = {"policy": policy.kernel_arguments(), "period": policy.control_period}
-    chi = _run_policy(arg, sample.plants, sample.tables, TARGET, 10.0, "chi")
+    chi = _run_kernel([policy] * 2, sample.plants, sample.tables, TARGET, 10.0, "chi")
     torque = np.stack([_times_inertia(policy.nominal_model, chi.q[i], sample.tables[i]) for i in range(2)])
-    again = _run_policy(arg, sample.plants, torque, TARGET, 10.0, "torque")
+    again = _run_kernel([policy] * 2, sample.plants, torque, TARGET, 10.0, "torque")
     assert np.array_equal(again.q, chi.q)
     # the recording's end is the run's end state, as the unrecorded Monte Carlo sees it
     v1 = evaluate_over_plants(policy, 2, 3, disturbance_at="chi")
