@@ -261,3 +261,97 @@ def test_export_rejects_bad_arguments():
         urdf({"m1": 1.0})
     with pytest.raises(ValueError, match="dt must be a positive"):
         mjcf(dt=0.0)
+
+
+# --------------------------------------------------------------------------- URDF / PyBullet
+
+
+@pytest.mark.parametrize("params", PARAMS)
+def test_urdf_matches_rigid_body_model_in_pybullet(tmp_path, rng, params):
+    """PyBullet (DIRECT mode, inertia from the file) gives RigidBodyModel's M(q) and g(q).
+
+    Without the zero-mass ``<inertial>`` of the end effector PyBullet gives it 1 kg (M off
+    by about 2, g by about 9 N m); without ``URDF_USE_INERTIA_FROM_FILE`` it recomputes
+    the inertia from the collision cylinders.
+    """
+    pb = pytest.importorskip("pybullet")
+    path = tmp_path / "arm.urdf"
+    path.write_text(urdf(params))
+    client = pb.connect(pb.DIRECT)
+    try:
+        robot = pb.loadURDF(str(path), useFixedBase=True, flags=pb.URDF_USE_INERTIA_FROM_FILE, physicsClientId=client)
+        pb.setGravity(0.0, 0.0, -params.g, physicsClientId=client)
+        assert pb.getNumJoints(robot, physicsClientId=client) == 4  # three continuous, one fixed
+        info = [pb.getJointInfo(robot, j, physicsClientId=client) for j in range(3)]
+        assert [i[6] for i in info] == [params.viscous] * 3  # damping read; friction is not applied
+        ours = RigidBodyModel(params)
+        q = random_states(rng, 200)[0]
+        M, g = ours.inertia(q), ours.gravload(q)
+        zeros = [0.0] * 3
+        worst = np.zeros(2)
+        for i in range(len(q)):
+            qi = [float(v) for v in q[i]]
+            M_pb = np.array(pb.calculateMassMatrix(robot, qi, physicsClientId=client))
+            g_pb = np.array(pb.calculateInverseDynamics(robot, qi, zeros, zeros, physicsClientId=client))
+            worst = np.maximum(worst, [np.abs(M_pb - M[i]).max(), np.abs(g_pb - g[i]).max()])
+    finally:
+        pb.disconnect(client)
+    print(f"URDF/PyBullet max |dM| {worst[0]:.2e}, |dg| {worst[1]:.2e}")
+    assert np.all(worst <= 1e-9), worst
+
+
+def test_urdf_has_visual_and_collision_geometry_and_massless_frames():
+    p = ArmParams()
+    root = ET.fromstring(urdf(p))
+    links = {link.get("name"): link for link in root.iter("link")}
+    for name in ("base_link", "link1", "link2", "link3"):
+        assert links[name].find("visual/geometry/cylinder") is not None, name
+        assert links[name].find("collision/geometry/cylinder") is not None, name
+    lengths = [float(links[n].find("visual/geometry/cylinder").get("length")) for n in ("link1", "link2", "link3")]
+    assert lengths == [p.d1, p.a2, p.a3]
+    for name in ("base_link", "end_effector"):
+        assert float(links[name].find("inertial/mass").get("value")) == 0.0
+    text = urdf(p)
+    assert "PyBullet applies\n     damping" in text and "robotics-toolbox reads friction" in text
+
+
+def test_mjcf_has_a_light_a_floor_and_a_camera():
+    mujoco, model, _ = _mujoco(ArmParams())
+    assert model.nlight == 1 and model.ncam == 1 and model.camera("overview").id == 0
+    assert model.geom("floor").type == mujoco.mjtGeom.mjGEOM_PLANE
+    np.testing.assert_array_equal(model.geom_contype, 0)  # viewers only: no contacts, no mass
+    np.testing.assert_array_equal(model.body_mass[1:], [0.5, 0.5, 0.5])
+    assert model.geom_size[model.geom("floor").id][0] > 0
+
+
+_RENDER = """
+import sys, numpy as np, mujoco
+from arm3dof.export import mjcf
+model = mujoco.MjModel.from_xml_string(mjcf()); data = mujoco.MjData(model)
+try:
+    renderer = mujoco.Renderer(model, 120, 160)
+except Exception as exc:
+    print("no GL:", exc); sys.exit(3)
+frames = []
+for q in ([0.0, 0.0, 0.0], [1.0, 1.2, -0.8]):
+    data.qpos[:] = q; mujoco.mj_forward(model, data)
+    renderer.update_scene(data, camera="overview"); frames.append(renderer.render().astype(float))
+print(frames[0].std(), np.abs(frames[0] - frames[1]).mean())
+"""
+
+
+def test_mjcf_renders_headless_and_shows_the_arm():
+    """Off-screen render (EGL) from the file's camera: a lit scene, and the arm moves in it."""
+    import os
+    import subprocess
+    import sys
+
+    pytest.importorskip("mujoco")
+    env = {**os.environ, "MUJOCO_GL": "egl"}
+    proc = subprocess.run([sys.executable, "-c", _RENDER], capture_output=True, text=True, env=env, timeout=120)
+    if proc.returncode == 3:
+        pytest.skip(proc.stdout.strip())
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    spread, moved = map(float, proc.stdout.split())
+    assert spread > 10.0  # not a black (unlit) or empty frame
+    assert moved > 0.5  # the arm is in view: moving it changes the picture
