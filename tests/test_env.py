@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import math
 import pickle
 import subprocess
 import sys
@@ -62,6 +63,60 @@ def test_registered_by_string_entry_points():
     env = gym.make(ENV_ID)
     assert isinstance(env.unwrapped, Arm3DOFEnv)
     assert not isinstance(env, gym.wrappers.TimeLimit)
+
+
+def test_spec_carries_the_episode_length_and_the_reward_threshold():
+    from arm3dof.envs import REWARD_THRESHOLD
+
+    assert gym.spec(ENV_ID).reward_threshold == REWARD_THRESHOLD
+    for seconds, steps in ((5.0, 500), (10.0, 1000)):
+        env = gym.make(ENV_ID, episode_seconds=seconds)
+        assert env.spec.max_episode_steps == steps and env.spec.reward_threshold == REWARD_THRESHOLD
+        timed = gym.wrappers.TimeAwareObservation(env)  # raised with max_episode_steps=None
+        obs, _ = timed.reset(seed=0)
+        assert obs.shape == (13,) and obs[-1] == 0
+    assert gym.make(ENV_ID, max_episode_steps=30).spec.max_episode_steps == 30  # TimeLimit's wins
+    assert Arm3DOFEnv().spec is None  # not made by gym.make: no spec, as any Gymnasium env
+
+
+def test_reward_threshold_is_the_thesis_mpc_return():
+    """The registered threshold is the thesis MPC law's return on the default episode, rounded down."""
+    from arm3dof.envs import REWARD_THRESHOLD
+
+    env = gym.make(ENV_ID, action="chi")
+    obs, _ = env.reset(seed=0)
+    omega0, xi = 7.5, 0.74  # the thesis's MPC (Tables 5.6-5.8)
+    total, done = 0.0, False
+    while not done:
+        q, qd, r, rd = (obs[i : i + 3].astype(float) for i in (0, 3, 6, 9))
+        chi = omega0**2 * (r - q) + 2 * xi * omega0 * (rd - qd)
+        assert np.all(np.abs(chi) <= env.unwrapped.chi_limit)  # the law is applied unclipped
+        obs, reward, terminated, truncated, _ = env.step(chi / env.unwrapped.chi_limit)
+        total += reward
+        done = terminated or truncated
+    assert not terminated
+    assert math.floor(total) == REWARD_THRESHOLD, total
+
+
+def test_dt_is_the_control_step():
+    env = gym.make(ENV_ID, control_period=0.02, integration_dt=2e-3).unwrapped
+    assert (env.dt, env.integration_dt, env.n_sub) == (0.02, 2e-3, 10)
+    assert env.metadata["render_fps"] == round(1 / env.dt)  # one frame per control step
+    with pytest.raises(TypeError, match="dt"):
+        Arm3DOFEnv(dt=1e-3)  # the old name of integration_dt is refused, not reinterpreted
+
+
+def test_bare_id_needs_the_import_in_a_fresh_process():
+    """Gymnasium 1.x loads no entry points: a fresh process knows only "arm3dof:Arm3DOF-v0"."""
+    code = (
+        "import gymnasium as gym\n"
+        "try:\n"
+        "    gym.make('Arm3DOF-v0')\n"
+        "except gym.error.NameNotFound:\n"
+        "    print('NameNotFound')\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.split() == ["NameNotFound"]
 
 
 @pytest.mark.parametrize(
@@ -499,7 +554,7 @@ def test_unknown_keyword_rejected():
         ({"model": "puma"}, "unknown model"),
         ({"reference": "zigzag"}, "unknown reference"),
         ({"disturbance": "wind"}, "unknown disturbance"),
-        ({"dt": 0.0}, "dt must be a positive"),
+        ({"integration_dt": 0.0}, "integration_dt must be a positive"),
         ({"control_period": 0.0015}, r"control_period \(0.0015\) must be a whole number"),
         ({"episode_seconds": -1.0}, "episode_seconds must be a positive"),
         ({"episode_seconds": 0.015}, "episode_seconds"),
@@ -518,7 +573,9 @@ def test_bad_arguments_raise(kwargs, match):
 
 
 def test_torque_limit_and_timing_arguments():
-    env = gym.make(ENV_ID, torque_limit=20.0, dt=2e-3, control_period=2e-2, episode_seconds=1.0, max_episode_steps=50)
+    env = gym.make(
+        ENV_ID, torque_limit=20.0, integration_dt=2e-3, control_period=2e-2, episode_seconds=1.0, max_episode_steps=50
+    )
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0, -1.0, 0.5]))
     assert info["tau"].tolist() == [20.0, -20.0, 10.0] and info["time"] == 0.02

@@ -4,7 +4,13 @@
   spaces, the reward and every argument). Registered without ``max_episode_steps``: the
   environment truncates itself after ``episode_seconds`` (500 steps of the default 5 s of
   10 ms), so the episode length follows that argument (Gymnasium's ``TimeLimit`` is only
-  added when ``gym.make`` is given ``max_episode_steps``).
+  added when ``gym.make`` is given ``max_episode_steps``); the environment's own
+  ``env.spec.max_episode_steps`` is that length. ``reward_threshold`` is
+  :data:`REWARD_THRESHOLD`.
+
+Gymnasium 1.x loads no ``gymnasium.envs`` entry points, so ``gym.make("Arm3DOF-v0")``
+needs ``import arm3dof`` first; where nothing imports it (``SubprocVecEnv`` workers,
+rl-zoo3's tools) use ``gym.make("arm3dof:Arm3DOF-v0")``, which imports the package.
 * Native vector environment: :class:`arm3dof.envs.vector.Arm3DOFVectorEnv`, through
   ``gym.make_vec("Arm3DOF-v0", num_envs, vectorization_mode="vector_entry_point")``.
 * :class:`arm3dof.envs.wrappers.FeedbackLinearizationWrapper`: actions as the synthetic
@@ -23,6 +29,13 @@ from typing import Any
 ENV_ID = "Arm3DOF-v0"
 MAX_EPISODE_STEPS = 500  # the default episode (5 s of 10 ms control steps); not registered, see register_envs
 
+#: The return that counts as solving the default task: the thesis's analytic MPC law
+#: (omega0 = 7.5 rad/s, xi = 0.74, section 4.2) applied every 10 ms as a chi action scores
+#: -61.97 on the default episode (the 5 s thesis step, default reward); this is that return
+#: rounded down, so a policy that reaches it tracks the step as well as the thesis's law
+#: by the reward it is trained on (``tests/test_env.py`` recomputes it).
+REWARD_THRESHOLD = -62.0
+
 _LAZY = {
     "Arm3DOFEnv": "arm3dof.envs.arm",
     "RewardWeights": "arm3dof.envs.arm",
@@ -31,7 +44,7 @@ _LAZY = {
     "SampledPolicy": "arm3dof.envs.wrappers",
 }
 
-__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", *_LAZY, "register_envs"]
+__all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "REWARD_THRESHOLD", *_LAZY, "register_envs"]
 
 
 def register_envs() -> None:
@@ -44,6 +57,7 @@ def register_envs() -> None:
         id=ENV_ID,
         entry_point="arm3dof.envs.arm:Arm3DOFEnv",
         vector_entry_point="arm3dof.envs.vector:Arm3DOFVectorEnv",
+        reward_threshold=REWARD_THRESHOLD,
         # No max_episode_steps: the env truncates itself after episode_seconds (a fixed
         # TimeLimit of 500 would cut gym.make(..., episode_seconds=10) at 5 s).
     )

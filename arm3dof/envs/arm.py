@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
@@ -10,6 +11,7 @@ from typing import Any, ClassVar, Literal
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.envs.registration import EnvSpec
 
 from arm3dof.envs import _kernels as E
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_disturbance
@@ -132,8 +134,8 @@ class Arm3DOFEnv(gym.Env):
 
     The plant is the model core's (``model="thesis"``: the appendix code's equations,
     ``"rigid_body"``: a consistent Euler-Lagrange model), integrated by fixed-step RK4 of
-    ``dt`` (1 ms) with the torque held over each control period of ``control_period``
-    (10 ms), exactly as :func:`arm3dof.simulate` runs a sampled controller: the same
+    ``integration_dt`` (1 ms) with the torque held over each control period of
+    ``control_period`` (10 ms, also ``dt``, as in Gymnasium's MuJoCo environments), exactly as :func:`arm3dof.simulate` runs a sampled controller: the same
     seed and the same torques give the same trajectory bit for bit.
 
     ## Action Space
@@ -205,8 +207,10 @@ class Arm3DOFEnv(gym.Env):
       environment truncates by itself at the end of its episode (its reference and
       disturbance tables end there): `Arm3DOF-v0` is registered without
       `max_episode_steps`, so `gym.make` adds no `TimeLimit` unless it is given one
-      (`max_episode_steps=N` can only shorten the episode). The native vector
-      environment relies on the same truncation.
+      (`max_episode_steps=N` can only shorten the episode), and the spec the
+      environment is given carries its own length, `env.spec.max_episode_steps` =
+      `episode_seconds / control_period` (what `TimeAwareObservation` reads). The native
+      vector environment relies on the same truncation.
 
     ## Arguments
 
@@ -234,8 +238,9 @@ class Arm3DOFEnv(gym.Env):
       point that reproduces the thesis's section 6.1): the plant then receives
       M_nom(q) d, with `nominal_model`'s M at the state of each control instant, held over
       the action's integration steps; `info["disturbance"]` is that torque.
-    * `dt`: integration step (1e-3 s); `control_period`: hold time of an action (1e-2 s,
-      a whole number of `dt`); `episode_seconds`: episode length (5.0 s).
+    * `integration_dt`: RK4 step (1e-3 s); `control_period`: hold time of an action, the
+      control step (1e-2 s, a whole number of `integration_dt`; the attribute `dt` is this,
+      as in Gymnasium's MuJoCo environments); `episode_seconds`: episode length (5.0 s).
     * `torque_limit`: actuator limit in N m (default: the model's, 40).
     * `reward_weights`: a `RewardWeights` or a mapping of some of its fields.
     * `action`: `"torque"` (default) or `"chi"`; `nominal_model` (chi mode: the model of
@@ -258,9 +263,14 @@ class Arm3DOFEnv(gym.Env):
     * v0: initial version. Before the first release (0.1.0) its default reward changed
       from `tracking=1, velocity=0.01` to `tracking_abs=1` (train-rl's, which trains well);
       the shipped policies were trained with explicit weights (their `config.json`).
+      In 0.2.0 `dt` became the control step (`control_period`, 10 ms), as `dt` is in
+      Gymnasium's MuJoCo environments; the 1 ms RK4 step, the former `dt` argument and
+      attribute, is `integration_dt`. The spec gained `reward_threshold` and the
+      episode's `max_episode_steps`; dynamics and reward are unchanged.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    _spec: EnvSpec | None = None  # see the spec property
 
     def __init__(
         self,
@@ -269,7 +279,7 @@ class Arm3DOFEnv(gym.Env):
         reference: str | Reference | Callable[[float], Any] = "step",
         disturbance: str | Disturbance = "none",
         disturbance_at: Literal["torque", "chi"] = "torque",
-        dt: float = 1e-3,
+        integration_dt: float = 1e-3,
         control_period: float = 1e-2,
         episode_seconds: float = 5.0,
         torque_limit: float | None = None,
@@ -286,10 +296,10 @@ class Arm3DOFEnv(gym.Env):
         if action not in ("torque", "chi"):
             raise ValueError(f"unknown action {action!r}; expected 'torque' or 'chi'")
         self.render_mode = render_mode
-        self.dt = _positive("dt", dt)
+        self.integration_dt = _positive("integration_dt", integration_dt)
         self.control_period = _positive("control_period", control_period)
         self.episode_seconds = _positive("episode_seconds", episode_seconds)
-        self.n_sub = _multiple("control_period", self.control_period, "dt", self.dt)
+        self.n_sub = _multiple("control_period", self.control_period, "integration_dt", self.integration_dt)
         self.max_episode_steps = _multiple(
             "episode_seconds", self.episode_seconds, "control_period", self.control_period
         )
@@ -317,7 +327,7 @@ class Arm3DOFEnv(gym.Env):
             )
 
         n, n_phys = self.max_episode_steps, self.max_episode_steps * self.n_sub
-        self._times = (np.arange(n + 1) * self.n_sub) * self.dt  # control instants, as simulate's k dt
+        self._times = (np.arange(n + 1) * self.n_sub) * self.integration_dt  # control instants, as simulate's k dt
         self._random_reference = isinstance(reference, str) and reference == "random"
         if self._random_reference:
             self.reference: Reference | None = None
@@ -351,12 +361,33 @@ class Arm3DOFEnv(gym.Env):
         self._cfg = self._make_cfg(self.action_mode, self.nominal_model, self.chi_limit)
         self._st = np.zeros(E.ST_SIZE)
         self._ref = np.zeros((n + 1, 6)) if self._ref_template is None else self._ref_template.copy()
-        self._dist_times = np.arange(n_phys + 1) * self.dt  # as simulate's, so that the noise matches it
+        self._dist_times = np.arange(n_phys + 1) * self.integration_dt  # as simulate's, so that the noise matches it
         self._dist = np.zeros((n_phys + 1, 3))
         if not self.disturbance.is_random:
             self._dist[:] = self.disturbance.table(self._dist_times, None)
         self._accel = self._dist.copy() if disturbance_at == "chi" else None  # [rad/s^2] at chi
         self._renderer = None
+
+    @property
+    def dt(self) -> float:
+        """[s] the control step (``control_period``), as ``dt`` in Gymnasium's MuJoCo environments."""
+        return self.control_period
+
+    @property
+    def spec(self) -> EnvSpec | None:
+        """The spec ``gym.make`` gave this environment, with ``max_episode_steps`` its own episode length.
+
+        The registry's spec has none (the length follows ``episode_seconds``, and a registered
+        value would add a ``TimeLimit`` that cuts longer episodes); wrappers that read it, such
+        as ``TimeAwareObservation``, get ``episode_seconds / control_period``.
+        """
+        return self._spec
+
+    @spec.setter
+    def spec(self, value: EnvSpec | None) -> None:
+        if value is not None and value.max_episode_steps is None:
+            value = dataclasses.replace(value, max_episode_steps=self.max_episode_steps)
+        self._spec = value
 
     # -- Gymnasium API -------------------------------------------------------------------
 
@@ -485,7 +516,7 @@ class Arm3DOFEnv(gym.Env):
         cfg[E.C_NOM_MODEL] = nominal_model.kernel_id
         cfg[E.C_ACTION_MODE] = E.ACTION_CHI if action_mode == "chi" else E.ACTION_TORQUE
         cfg[E.C_NSUB] = self.n_sub
-        cfg[E.C_DT] = self.dt
+        cfg[E.C_DT] = self.integration_dt
         cfg[E.C_TAU_LIM] = self.torque_limit
         cfg[E.C_CHI_LIM] = chi_limit
         cfg[E.C_W_TRACK] = w.tracking
