@@ -105,3 +105,23 @@ def test_transfer_functions_are_the_laws():
 def test_linear_loop_rejects_bad_input(controller, joint, err, match):
     with pytest.raises(err, match=match):
         linear_loop(controller, joint)
+
+
+def test_step_info_needs_a_time_grid_and_then_matches_simulation():
+    """The PID's integrator makes a pole/zero pair near -4e-5 rad/s, which stretches
+    python-control's default grid to about 1e5 s (rise 0.0 s, settling 36 s for joint 1);
+    on the documented grid T = 0..5 s, step_info gives arm3dof's own step metrics."""
+    from arm3dof.metrics import step_metrics
+
+    ctrl = PIDController()
+    seconds, dt = 5.0, 1e-3
+    T = np.arange(round(seconds / dt) + 1) * dt
+    res = simulate(ctrl, reference=StepReference(TARGET), seconds=seconds, dt=dt)
+    assert np.abs(res.tau).max() < res.torque_limit  # linear: no saturation
+    assert control.step_info(linear_loop(ctrl, 1))["RiseTime"] < dt  # the default grid's answer
+    for j in (1, 2, 3):
+        info = control.step_info(linear_loop(ctrl, j), T=T)
+        ours = step_metrics(res.t, res.q[:, j - 1], TARGET[j - 1], initial=0.0)
+        assert abs(info["RiseTime"] - ours["rise_time"]) <= dt, (j, info, ours)
+        assert abs(info["SettlingTime"] - ours["settling_time"]) <= dt, (j, info, ours)
+        assert abs(info["Overshoot"] - ours["overshoot"]) <= 1e-6 * max(1.0, ours["overshoot"]), (j, info, ours)

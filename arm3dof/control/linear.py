@@ -53,13 +53,26 @@ def linear_loop(controller, joint: int, *, reference_rate: bool = False):
         Input ``r`` [rad], output ``q`` [rad]; states ``q``, ``qd`` (or ``qd - Kd r`` when
         the reference rate enters) and, when Ki != 0, ``z`` = int e.
 
+    Notes
+    -----
+    Give :func:`control.step_info` and :func:`control.step_response` a time grid for the
+    PID. Its integrator puts a pole and a zero close together near the origin (about
+    -3.8e-5 rad/s for the thesis's joint 1 gains), and python-control sizes its default
+    grid by the slowest pole, about 1e5 s long: joint 1's step then reads rise 0.0 s and
+    settling 36 s. On ``T = numpy.linspace(0, 5, 5001)`` it reads 0.249 s, 0.774 s and
+    7.9 % overshoot, arm3dof's own :func:`arm3dof.metrics.step_metrics` of the simulated
+    step (``tests/test_linear_loop.py``).
+
     Examples
     --------
-    >>> import control
-    >>> from arm3dof.control import MPCController, linear_loop
+    >>> import control, numpy as np
+    >>> from arm3dof.control import MPCController, PIDController, linear_loop
     >>> sys = linear_loop(MPCController(omega0=7.5, xi=0.74), joint=2)
     >>> [round(float(x), 4) for x in control.damp(sys, doprint=False)[1]]
     [0.74, 0.74]
+    >>> info = control.step_info(linear_loop(PIDController(), joint=1), T=np.linspace(0, 5, 5001))
+    >>> round(info["RiseTime"], 3), round(info["SettlingTime"], 3)
+    (0.249, 0.774)
     """
     import control
 
