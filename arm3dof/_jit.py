@@ -8,22 +8,31 @@ so only the first run after an install or a change of the kernels pays the compi
    and ``NUMBA_CACHE_DIR`` is not set, :func:`configure_cache` points ``NUMBA_CACHE_DIR`` at
    ``$XDG_CACHE_HOME/arm3dof/numba`` (``~/.cache/arm3dof/numba``) before numba is imported,
    so that the compiled kernels are kept between runs in a known place.
-2. **Notice.** :func:`notify_if_compiling` writes one line on stderr when a kernel is about
-   to be compiled: it is not compiled in this process yet and numba's cache index holds no
-   entry for these argument types (numba's own index key: signature, CPU, bytecode and
-   closure hashes). A warm cache stays silent; so does anything the check cannot read.
+2. **Notice.** One line on stderr each time numba compiles one of arm3dof's kernels, whichever
+   it is (simulation, lanes, environment, RL policy, cmpc): :func:`install_compile_notice`
+   registers a listener on numba's ``numba:compile`` event, which numba fires only after
+   the in-process and on-disk caches both missed. The line names the kernel, not a
+   duration: compile time ranges from seconds to a minute with the machine's load, so an
+   estimate would be wrong somewhere. A kernel compiled while another compiles (a callee
+   numba types on the way) is part of that one notice. ``arm3dof.model`` installs the
+   listener when it loads numba, so ``import arm3dof`` alone still loads no numba.
+   :func:`notify_if_compiling` lets a caller announce a kernel by a plain name (the
+   closed-loop simulation kernel) before it calls it; the listener then stays quiet for it.
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import threading
 from pathlib import Path
 
-__all__ = ["configure_cache", "notify_if_compiling"]
+__all__ = ["configure_cache", "install_compile_notice", "notify_if_compiling"]
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 _NOTIFIED: set[str] = set()
+_ANNOUNCED: set[int] = set()  # id() of the dispatchers notify_if_compiling has announced
+_LISTENER = None  # the installed _CompileNotice, once
 
 
 def user_cache_dir() -> Path:
@@ -72,10 +81,66 @@ def notify_if_compiling(dispatcher, args, what: str) -> None:
     if cached:
         return
     _NOTIFIED.add(what)
-    sys.stderr.write(
-        f"arm3dof: compiling the {what} (numba, about 15 s); this happens once, the result is cached for later runs\n"
-    )
+    _ANNOUNCED.add(id(dispatcher))
+    _write(f"the {what}")
+
+
+def _write(what: str) -> None:
+    sys.stderr.write(f"arm3dof: numba is compiling {what}; it is cached on disk for later runs\n")
     sys.stderr.flush()
+
+
+def _kernel_name(dispatcher) -> str | None:
+    """``module.function`` of an arm3dof kernel, None for anyone else's numba function."""
+    func = getattr(dispatcher, "py_func", None)
+    module = getattr(func, "__module__", "") or ""
+    if module != "arm3dof" and not module.startswith("arm3dof."):
+        return None
+    return f"{module}.{func.__name__}"
+
+
+class _CompileNotice:
+    """numba ``numba:compile`` listener: one line when an outermost arm3dof compile starts."""
+
+    def __init__(self) -> None:
+        self._local = threading.local()  # compile nesting depth, per thread
+
+    def on_start(self, event) -> None:
+        depth = getattr(self._local, "depth", 0)
+        self._local.depth = depth + 1
+        if depth:
+            return  # a callee typed on the way: part of the outer compile's notice
+        dispatcher = (event.data or {}).get("dispatcher")
+        if id(dispatcher) in _ANNOUNCED:
+            return
+        name = _kernel_name(dispatcher)
+        if name is not None:
+            _write(name)
+
+    def on_end(self, event) -> None:
+        self._local.depth = max(0, getattr(self._local, "depth", 1) - 1)
+
+
+def install_compile_notice() -> None:
+    """Register the compile notice with numba (idempotent; imports numba's event module).
+
+    Called by :mod:`arm3dof.model` once it has loaded numba, so that every kernel of the
+    package is covered from its first compile on.
+    """
+    global _LISTENER
+    if _LISTENER is not None:
+        return
+    try:
+        from numba.core import event
+    except ImportError:  # pragma: no cover - numba without its event API: stay silent
+        return
+
+    class CompileNotice(_CompileNotice, event.Listener):  # numba's base gives notify()
+        pass
+
+    listener = CompileNotice()
+    event.register("numba:compile", listener)
+    _LISTENER = listener
 
 
 configure_cache()  # at import: arm3dof/__init__.py imports this module before anything imports numba

@@ -125,3 +125,32 @@ def test_read_only_non_editable_install_caches_in_the_user_folder(tmp_path):
     finally:
         for path in [site, *site.rglob("*")]:
             path.chmod(path.stat().st_mode | stat.S_IWUSR)
+
+
+def _probe_kernels(module: str):
+    from numba import njit
+
+    ns = {"__name__": module}
+    exec("def inner(x):\n    return x * 2.0\n\n\ndef outer(x):\n    return inner(x) + 1.0\n", ns)
+    ns["inner"] = njit(ns["inner"])  # outer's global: typed (and compiled) while outer compiles
+    return njit(ns["outer"]), ns["inner"]
+
+
+def test_compile_notice_once_per_kernel_that_compiles(capsys):
+    """Every arm3dof kernel's compile says so, once, by name and with no duration; others' stay silent."""
+    import arm3dof.model  # noqa: F401  (installs the listener, as any kernel module's import does)
+
+    assert _jit._LISTENER is not None
+    outer, inner = _probe_kernels("arm3dof._notice_probe")
+    capsys.readouterr()
+    assert outer(1.0) == 3.0
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["arm3dof: numba is compiling arm3dof._notice_probe.outer; it is cached on disk for later runs"]
+    assert outer(2.0) == 5.0 and inner(1.0) == 2.0  # compiled already (inner as outer's callee)
+    other, _ = _probe_kernels("someone_else")
+    assert other(1.0) == 3.0
+    assert capsys.readouterr().err == ""
+    _jit.install_compile_notice()  # idempotent: still one listener, one line
+    again, _ = _probe_kernels("arm3dof._notice_probe_2")
+    again(1.0)
+    assert len(capsys.readouterr().err.splitlines()) == 1

@@ -1,5 +1,6 @@
 """The arm: parameters, kinematics, the two dynamics models, disturbances, references."""
 
+from arm3dof._jit import install_compile_notice
 from arm3dof.model.disturbance import (
     DISTURBANCE_NAMES,
     BandLimitedWhiteNoise,
@@ -48,3 +49,5 @@ __all__ = [
     "make_reference",
     "position",
 ]
+
+install_compile_notice()  # numba is loaded now (dynamics imports the kernels): see arm3dof._jit
