@@ -141,6 +141,8 @@ def _run(argv: list[str] | None) -> int:
 
     executor = make_executor(args.backend, address=args.ray_address)  # an unreachable address fails here
     title = f"{args.controller}, {args.plants} plants, seed {args.seed}"
+    # before the Monte Carlo, which runs for minutes at 1000 plants: say what it is doing
+    print(f"{PROG}: running {title}, spec {args.spec}, {args.backend} backend ...", file=sys.stderr, flush=True)
     try:
         if args.spec == "v1":
             ev = evaluate_over_plants(

@@ -228,6 +228,8 @@ def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, qui
     for name in SECTIONS:
         if name not in only:
             continue
+        if not quiet:  # a section runs for seconds to minutes: say which one is running
+            print(f"report: {name} ...", file=sys.stderr, flush=True)
         t0 = time.perf_counter()
         target = out if name == "index" else out / SECTION_DIRS.get(name, name)
         ctx[name] = RUNNERS[name](target, ctx)
