@@ -36,3 +36,28 @@ def test_rl_zoo3_trains_with_the_package_ppo_file(tmp_path):
     assert (run / "Arm3DOF-v0" / "vecnormalize.pkl").is_file()  # normalize: norm_obs was honoured
     config = (run / "Arm3DOF-v0" / "config.yml").read_text()
     assert "net_arch=[64, 64]" in config and "n_envs" in config
+    _check_round_trip(run)
+
+
+def _check_round_trip(run: Path) -> None:
+    """The run folder comes back into arm3dof evaluate (converted to policy.npz once) and acts as SB3 does."""
+    import pickle
+
+    import numpy as np
+    from stable_baselines3 import PPO
+
+    from arm3dof.agents.policy import load_policy
+    from arm3dof.commands import evaluate as evaluate_cmd
+
+    argv = ["--policy", str(run), "--experiment", "step", "--json"]
+    assert evaluate_cmd.main(argv) == 2  # SB3 pickles: not without --trust-pickle
+    assert not (run / "policy.npz").exists()
+    assert evaluate_cmd.main([*argv, "--trust-pickle"]) == 0
+    assert evaluate_cmd.main(argv) == 0  # converted once: policy.npz, no pickle, no flag
+    controller = load_policy(run)
+    model = PPO.load(run / "Arm3DOF-v0.zip", device="cpu")
+    with open(run / "Arm3DOF-v0" / "vecnormalize.pkl", "rb") as fh:
+        normalizer = pickle.load(fh)  # our own test run's file
+    obs = np.random.default_rng(0).uniform(-1, 1, size=(50, 12)).astype(np.float32)
+    expected, _ = model.predict(normalizer.normalize_obs(obs), deterministic=True)
+    np.testing.assert_allclose(controller.act(controller.network.normalize_obs(obs)), expected, atol=1e-5)

@@ -58,7 +58,13 @@ DEFAULT_OUT = "arm3dof-out/evaluate"  # of a bare --out; never reports/: only `a
 
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description="Evaluate a trained policy on the thesis's experiments.")
-    p.add_argument("--policy", metavar="DIR", required=True, help="directory written by arm3dof train-rl --out")
+    p.add_argument(
+        "--policy",
+        metavar="PATH",
+        required=True,
+        help="directory written by arm3dof train-rl --out, an rl-zoo3 log folder or an SB3 model .zip "
+        "(the last two converted to policy.npz once, with --trust-pickle)",
+    )
     p.add_argument(
         "--experiment",
         nargs="+",
@@ -72,8 +78,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument(
         "--trust-pickle",
         action="store_true",
-        help="read a directory without policy.npz from SB3's model.zip/vecnormalize.pkl (unpickling can run "
-        "code: only for files you trust)",
+        help="read SB3's pickles (model.zip, vecnormalize.pkl) of a directory without policy.npz, an rl-zoo3 "
+        "folder or a .zip (unpickling can run code: only for files you trust)",
     )
     p.add_argument("--json", action="store_true", help="print the metrics as one JSON document")
     p.add_argument(
@@ -121,19 +127,20 @@ def _run(argv: list[str] | None) -> int:
     from arm3dof.agents.policy import load_policy, read_policy_config
 
     experiments = _experiments(args.experiment)
+    out = None if args.out is None else check_writable_dir(args.out, own=_own, command="evaluate")
+    policy = resolve_policy_argument(args.policy, args.trust_pickle)  # an rl-zoo3 folder or SB3 zip: converted once
     try:  # validates the directory before loading anything
-        config = read_policy_config(args.policy, trust_pickle=args.trust_pickle)
+        config = read_policy_config(policy, trust_pickle=args.trust_pickle)
     except ValueError as exc:
         raise CommandError(f"--policy: {exc}") from None
     period = float(config["env_kwargs"].get("control_period", 0.01))
     n_sub = round(period / args.dt)
     if n_sub < 1 or abs(n_sub * args.dt - period) > 1e-9 * period:
         raise CommandError(f"--dt {args.dt:g} must divide the policy's control period ({period:g} s)")
-    out = None if args.out is None else check_writable_dir(args.out, own=_own, command="evaluate")
     plant = args.plant or config["env_kwargs"].get("model", "thesis")
 
     try:
-        controller = load_policy(args.policy, trust_pickle=args.trust_pickle)
+        controller = load_policy(policy, trust_pickle=args.trust_pickle)
     except ValueError as exc:
         raise CommandError(f"cannot load the policy in {args.policy!r}: {exc}") from None
     except (OSError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:  # --trust-pickle only
@@ -155,6 +162,24 @@ def _run(argv: list[str] | None) -> int:
         wrote = f"wrote {out}/metrics.json and plots"
         print(wrote if args.json else f"\n{wrote}", file=sys.stderr if args.json else sys.stdout)
     return 1 if any(m["diverged"] for m in doc.values()) else 0
+
+
+def resolve_policy_argument(policy: str, trust_pickle: bool) -> Path:
+    """``--policy`` as a policy directory: an rl-zoo3 log folder or an SB3 zip is converted once.
+
+    Shared with ``arm3dof robustness``; a conversion prints one line on stderr.
+    """
+    from arm3dof.agents.foreign import resolve_policy
+
+    try:
+        directory, note = resolve_policy(policy, trust_pickle=trust_pickle)
+    except ValueError as exc:
+        raise CommandError(f"--policy: {exc}") from None
+    except (OSError, EOFError, KeyError, pickle.UnpicklingError, zipfile.BadZipFile) as exc:  # --trust-pickle only
+        raise CommandError(f"--policy: cannot convert {policy!r}: {exc}") from None
+    if note is not None:
+        print(f"arm3dof: {note}", file=sys.stderr)
+    return directory
 
 
 def _own(name: str) -> bool:

@@ -64,7 +64,16 @@ def build_parser() -> ArgumentParser:
     for g in ("kp", "ki", "kd"):
         c.add_argument(f"--{g}", type=non_negative_float, nargs="+", metavar="K", help=f"PID {g} (1 or 3 values)")
     c.add_argument("--gains", metavar="FILE", help="PID design from a tune-pid result.json (nominal or robust)")
-    c.add_argument("--policy", metavar="DIR", help="RL policy directory (what train-rl wrote; policy.npz)")
+    c.add_argument(
+        "--policy",
+        metavar="PATH",
+        help="RL policy: what train-rl wrote (policy.npz), an rl-zoo3 log folder or an SB3 .zip (with --trust-pickle)",
+    )
+    c.add_argument(
+        "--trust-pickle",
+        action="store_true",
+        help="convert an rl-zoo3 folder or SB3 .zip by unpickling it (can run code: only for files you trust)",
+    )
     d = p.add_argument_group("plants")
     d.add_argument("--plants", type=positive_int, default=1000, metavar="N", help="plants to draw (default 1000)")
     d.add_argument("--seed", type=non_negative_int, default=2022, help="seed of plants and noise (default 2022)")
@@ -122,8 +131,9 @@ def _controller(args: argparse.Namespace) -> Any:
     if args.policy is None:
         raise CommandError("--controller rl needs --policy DIR")
     from arm3dof.agents.policy import load_policy
+    from arm3dof.commands.evaluate import resolve_policy_argument
 
-    return load_policy(args.policy)
+    return load_policy(resolve_policy_argument(args.policy, args.trust_pickle), trust_pickle=args.trust_pickle)
 
 
 def _run(argv: list[str] | None) -> int:
