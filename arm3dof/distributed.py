@@ -142,6 +142,22 @@ def _keeping_sigterm_handler() -> Iterator[None]:
             signal.signal(signal.SIGTERM, previous)
 
 
+@contextmanager
+def _sigint_held() -> Iterator[None]:
+    """Hold Ctrl-C over a block (main thread only) and deliver it to the previous handler after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    received: list[Any] = []
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(frame))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+        if received and callable(previous):
+            previous(signal.SIGINT, received[0])  # Python's default raises KeyboardInterrupt here
+
+
 def _run_task(fn: TaskFunction, shared: Any, chunk: Any, threads: int) -> Any:
     """What a Ray worker runs: the task function with numba limited to the task's CPUs."""
     try:
@@ -206,8 +222,23 @@ class RayExecutor:
         return self._ray.put(shared)
 
     def map(self, fn: TaskFunction, shared: Any, chunks: Sequence[Any]) -> list[Any]:
-        futures = [self._remote.remote(fn, shared, chunk, 1) for chunk in chunks]
-        return self._ray.get(futures)
+        # Ctrl-C is held while the tasks are submitted (Ray's Python submission code, which a
+        # KeyboardInterrupt could leave half done) and acted on after; while waiting, it stops
+        # the wait, and the tasks still queued or running are cancelled so that the cluster's
+        # CPUs are not kept busy on a batch nobody will read while the command cleans up.
+        futures: list[Any] = []
+        try:
+            with _sigint_held():
+                for chunk in chunks:
+                    futures.append(self._remote.remote(fn, shared, chunk, 1))
+            return self._ray.get(futures)
+        except KeyboardInterrupt:
+            for future in futures:
+                try:
+                    self._ray.cancel(future, force=True)
+                except Exception:  # finished already, or the cluster is gone: nothing to cancel
+                    pass
+            raise
 
     def node_addresses(self) -> list[str]:
         """IP addresses of the cluster's live nodes."""

@@ -237,3 +237,18 @@ def test_a_signal_during_a_ray_run_cleans_up_with_its_exit_code(cluster, tmp_pat
     assert stdout == ""
     assert not out.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no staging folder left either
+
+
+def test_ctrl_c_while_tasks_are_submitted_is_held_then_raised():
+    """RayExecutor.map submits its tasks with Ctrl-C held, so a KeyboardInterrupt never lands
+    inside Ray's submission code; it is raised once the block is done (then the tasks are cancelled)."""
+    from arm3dof.distributed import _sigint_held
+
+    finished = []
+    with pytest.raises(KeyboardInterrupt):
+        with _sigint_held():
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)  # the handler has run by now: recorded, not raised
+            finished.append(True)
+    assert finished == [True]
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
