@@ -71,3 +71,16 @@ def test_quickstart_installs_no_torch_and_tune_pid_runs_without_it(tmp_path):
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert (tmp_path / "ga" / "result.json").is_file()
+
+
+def test_readme_python_example_runs():
+    """The README's Python example runs as printed, and its first comment's torques are the ones it prints."""
+    import numpy as np
+
+    text = (ROOT / "README.md").read_text()
+    code = re.search(r"## In Python\n\n```python\n(.*?)```", text, re.S).group(1)
+    printed = re.search(r"starting torques \(([^)]*)\) N m", code).group(1)
+    namespace: dict = {"print": lambda *args: None}
+    exec(compile(code, "README.md", "exec"), namespace)
+    np.testing.assert_allclose(namespace["res"].tau[0], [float(v) for v in printed.split(",")], atol=5e-5)
+    assert namespace["best"].fitness > 0
