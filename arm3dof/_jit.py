@@ -55,12 +55,12 @@ def configure_cache(package_dir: Path = _PACKAGE_DIR) -> str | None:
     if "numba" in sys.modules:  # imported before arm3dof: numba's config has to be told
         from numba.core import config
 
-        config.CACHE_DIR = folder
+        setattr(config, "CACHE_DIR", folder)  # noqa: B010 (numba sets its config attributes dynamically: typed code cannot name them)
     return folder
 
 
 def _is_cached(dispatcher, args) -> bool:
-    cache = getattr(dispatcher, "_cache", None)
+    cache = dispatcher._cache  # a missing cache raises here, and notify_if_compiling stays silent
     sig = tuple(dispatcher.typeof_pyval(a) for a in args)
     key = cache._index_key(sig, dispatcher.targetctx.codegen())
     return key in cache._cache_file._load_index()
@@ -96,7 +96,7 @@ def _kernel_name(dispatcher) -> str | None:
     module = getattr(func, "__module__", "") or ""
     if module != "arm3dof" and not module.startswith("arm3dof."):
         return None
-    return f"{module}.{func.__name__}"
+    return f"{module}.{getattr(func, '__name__', '?')}"
 
 
 class _CompileNotice:

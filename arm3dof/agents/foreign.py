@@ -110,14 +110,17 @@ def _zoo_yaml(path: Path) -> dict[str, Any]:
 
 def _env_bounds(env_kwargs: dict[str, Any]) -> list[float]:
     """The observation bounds (angle, rate) of ``Arm3DOF-v0`` with these arguments, as train-rl records them."""
+    import gymnasium as gym
+
     from arm3dof.envs.arm import Arm3DOFEnv
 
     try:
         env = Arm3DOFEnv(**env_kwargs)
     except (TypeError, ValueError) as exc:
         raise ValueError(f"the run's env_kwargs {env_kwargs!r} do not make Arm3DOF-v0: {exc}") from None
-    high = env.observation_space.high
-    return [float(high[0]), float(high[3])]
+    space = env.observation_space
+    assert isinstance(space, gym.spaces.Box)  # the environment's own, always a Box
+    return [float(space.high[0]), float(space.high[3])]
 
 
 def _zoo_source(folder: Path) -> tuple[Path, dict[str, Any]] | None:
