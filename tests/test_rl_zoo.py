@@ -37,6 +37,21 @@ def test_rl_zoo3_trains_with_the_package_ppo_file(tmp_path):
     config = (run / "Arm3DOF-v0" / "config.yml").read_text()
     assert "net_arch=[64, 64]" in config and "n_envs" in config
     _check_round_trip(run)
+    _check_record_video(logs, env, tmp_path)
+
+
+def _check_record_video(logs: Path, env: dict, tmp_path: Path) -> None:
+    """rl-zoo3's record_video has no --gym-packages: the documented command imports arm3dof first."""
+    import importlib.util
+
+    if importlib.util.find_spec("moviepy") is None:
+        return  # record_video writes through moviepy
+    code = "import arm3dof, runpy; runpy.run_module('rl_zoo3.record_video', run_name='__main__')"
+    video = tmp_path / "video"
+    cmd = [sys.executable, "-c", code, "--algo", "ppo", "--env", "Arm3DOF-v0", "-f", str(logs), "-n", "50"]
+    proc = subprocess.run([*cmd, "-o", str(video)], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert [p.suffix for p in video.iterdir()] == [".mp4"]
 
 
 def _check_round_trip(run: Path) -> None:
