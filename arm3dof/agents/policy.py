@@ -337,9 +337,9 @@ def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyC
     )
 
 
-def policy_from_options(policy: str | Path | None = None) -> PolicyController:
+def policy_from_options(policy: str | Path | None = None, trust_pickle: bool = False) -> PolicyController:
     """The ``rl`` entry of the controller registry (:mod:`arm3dof.control.registry`): the policy folder
-    ``policy`` (what ``arm3dof train-rl`` wrote)."""
+    ``policy`` (what ``arm3dof train-rl`` wrote; ``trust_pickle``: an old folder's SB3 pickles)."""
     if policy is None:
         raise ValueError("--controller rl needs --policy DIR")
-    return load_policy(policy)
+    return load_policy(policy, trust_pickle=trust_pickle)

@@ -204,8 +204,8 @@ def controller_from_args(args: argparse.Namespace, default: str = "mpc") -> obje
     """
     from arm3dof.control import controller_names, controller_spec, make_controller
 
-    def given(names) -> list[str]:
-        return [n for n in names if n != "model" and getattr(args, n, None) is not None]
+    def given(names) -> list[str]:  # a flag left at None (or a switch left off) is not given
+        return [n for n in names if n != "model" and getattr(args, n, None) not in (None, False)]
 
     specs = [controller_spec(n) for n in controller_names()]
     if args.controller is None:

@@ -175,5 +175,5 @@ register_controller(
 )  # fmt: skip
 register_controller(
     "rl", "arm3dof.agents.policy:policy_from_options", "a trained RL policy (policy.npz, evaluated without torch)",
-    ("policy",),
+    ("policy", "trust_pickle"),
 )  # fmt: skip
