@@ -16,7 +16,7 @@ import argparse
 
 from arm3dof import PIDController
 from arm3dof.robust import evaluate_over_plants
-from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+from arm3dof.tuning.pid import TunePIDConfig, tune
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -26,7 +26,7 @@ def main(argv: list[str] | None = None) -> None:
     plants, population, generations, check = (3, 6, 2, 10) if args.quick else (20, 20, 10, 200)
 
     config = TunePIDConfig(population=population, generations=generations, seed=1, plants=plants, plant_seed=1)
-    result = tune_pid(config)
+    result = tune(config)
     print(f"robust GA on {plants} plants: cost {result.fitness:.3f}")
 
     for name, ctrl in (("tuned", PIDController(**result.gains)), ("thesis PIDGA", PIDController())):

@@ -1,6 +1,6 @@
 """Tune the nine PID gains with the thesis's genetic algorithm, then simulate the tuned arm.
 
-The library route of ``tune-pid``: :func:`arm3dof.tuning.pid.tune_pid` runs the GA (pygad,
+The library route of ``tune-pid``: :func:`arm3dof.tuning.pid.tune` runs the GA (pygad,
 IAE of the thesis step as fitness, every generation one compiled batch of simulations),
 and :func:`arm3dof.simulate` runs the best gains on the same step.
 
@@ -15,7 +15,7 @@ import argparse
 import numpy as np
 
 from arm3dof import PIDController, simulate
-from arm3dof.tuning.pid import TunePIDConfig, tune_pid
+from arm3dof.tuning.pid import TunePIDConfig, tune
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -23,7 +23,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--quick", action="store_true", help="a tiny GA (seconds), for a smoke test")
     args = parser.parse_args(argv)
     config = TunePIDConfig(population=8, generations=3, seed=1) if args.quick else TunePIDConfig()
-    result = tune_pid(config)
+    result = tune(config)
     print(f"GA: population {config.population}, {config.generations} generations, IAE {result.fitness:.4f} rad s")
     for name, gains in result.gains.items():
         print(f"  {name} = " + ", ".join(f"{g:.3f}" for g in gains))

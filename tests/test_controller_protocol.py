@@ -141,7 +141,7 @@ def test_the_registry_makes_it_a_controller_of_the_commands(registered, capsys):
     assert doc["run"]["controller"] == {"kind": "pdg", "kp": [300.0] * 3, "kd": [KD] * 3}
     assert simulate_cmd.main(["--controller", "pdg", "--seconds", "1"]) == 0
     assert "pdg" in capsys.readouterr().out
-    assert simulate_cmd.build_parser().format_help().count("pdg: PD + gravity compensation") == 1
+    assert " ".join(simulate_cmd.build_parser().format_help().split()).count("pdg: PD + gravity compensation") == 1
     assert robustness.main(["--controller", "pdg", "--plants", "8", "--json"]) == 0
     rob = json.loads(capsys.readouterr().out)
     assert rob["n_plants"] == 8 and 0.0 <= rob["pass_rate"] <= 1.0

@@ -64,7 +64,11 @@ def test_quickstart_installs_no_torch_and_tune_pid_runs_without_it(tmp_path):
     assert command.endswith("&& tune-pid") and "torch" not in command and "[" not in command
     code = (
         "import sys\n"
-        "sys.modules['torch'] = sys.modules['stable_baselines3'] = None  # import would raise\n"
+        "class Missing:  # as on a machine without them: importing raises, nothing enters sys.modules\n"
+        "    def find_spec(self, name, path=None, target=None):\n"
+        "        if name.split('.')[0] in ('torch', 'stable_baselines3'):\n"
+        "            raise ModuleNotFoundError(f'No module named {name!r}')\n"
+        "sys.meta_path.insert(0, Missing())\n"
         "from arm3dof.commands.tune_pid import main\n"
         f"sys.exit(main(['--population', '6', '--generations', '1', '--out', {str(tmp_path / 'ga')!r}]))\n"
     )

@@ -159,24 +159,31 @@ def test_readers_list_every_element():
     assert L._ref.py_func(W, L.R_REF + 6, 0) == tuple(W[L.R_REF + 6 : L.R_REF + 12, 0])
 
 
-def test_a_generated_driver_is_cached_across_processes(tmp_path):
-    # numba keys a closure's cache by its pickled cells; a pickled dispatcher carries a per-process
-    # UUID, so without loop._stable_cache_key every new process would compile the driver again
-    (tmp_path / "tiny_law.py").write_text(
+def test_generated_drivers_are_cached_across_processes_and_kept_apart(tmp_path):
+    # numba keys a closure's cache by its pickled cells, and a pickled dispatcher carries a per-process
+    # UUID: without loop._stable_cache_key every new process would compile a driver again. And numba
+    # names a function's code by its qualified name and a per-process counter: without loop._unique_names,
+    # a driver loaded from the cache (law A) linked to the chunk function of one just compiled (law B).
+    (tmp_path / "tiny_laws.py").write_text(
         textwrap.dedent(
             """
             from numba import njit
             from arm3dof.model.loop import CompiledLaw
 
             @njit(cache=True, inline="always")
-            def rate(W, rp, lane, x, r):
+            def p_rate(W, rp, lane, x, r):
                 return W[rp, lane] * (r[0] - x[0]), W[rp, lane] * (r[1] - x[1]), W[rp, lane] * (r[2] - x[2])
+
+            @njit(cache=True, inline="always")
+            def hold(W, rp, lane, x, r):
+                return W[rp, lane], W[rp, lane], W[rp, lane]
 
             @njit(cache=True, inline="always")
             def zdot(W, rp, lane, x, r):
                 return 0.0, 0.0, 0.0
 
-            LAW = CompiledLaw("tiny_p", 1, "chi", rate=rate, zdot=zdot)
+            A = CompiledLaw("tiny_p", 1, "chi", rate=p_rate, zdot=zdot)
+            B = CompiledLaw("tiny_hold", 1, "torque", rate=hold, zdot=zdot)
             """
         )
     )
@@ -185,25 +192,42 @@ def test_a_generated_driver_is_cached_across_processes(tmp_path):
         import sys
         sys.path.insert(0, sys.argv[1])
         import numpy as np
-        from tiny_law import LAW
+        import tiny_laws
+        from arm3dof import ThesisModel
         from arm3dof.model import loop
 
-        from arm3dof import ThesisModel
-
         P = ThesisModel()._P[None]
-        ref = np.ones((1, 21, 6))
-        met, _ = loop.run_closed_loop(LAW, [0], P, [0], P, np.array([[5.0]]), (), ref, [0], np.zeros((1, 11, 3)),
-                                      [0], np.zeros((1, 3)), np.zeros((1, 3)), 1e-3, 10)
-        kernel = loop.driver(0, 0, LAW, True)
-        print(sum(kernel.stats.cache_hits.values()), sum(kernel.stats.cache_misses.values()), met[0, 0] > 0)
+        out = []
+        for name in sys.argv[2:]:
+            law = getattr(tiny_laws, name)
+            met, _ = loop.run_closed_loop(law, [0], P, [0], P, np.array([[5.0]]), (), np.ones((1, 21, 6)), [0],
+                                          np.zeros((1, 11, 3)), [0], np.zeros((1, 3)), np.zeros((1, 3)), 1e-3, 10)
+            stats = loop.driver(0, 0, law, True).stats
+            out += [repr(met[0, 0]), str(sum(stats.cache_hits.values()))]
+        print(" ".join(out))
         """
     )
     env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
-    runs = [
-        subprocess.run([sys.executable, "-c", script, str(tmp_path)], env=env, capture_output=True, text=True)
-        for _ in range(2)
-    ]
-    for r in runs:
+
+    def run(*laws):
+        r = subprocess.run(
+            [sys.executable, "-c", script, str(tmp_path), *laws], env=env, capture_output=True, text=True
+        )
         assert r.returncode == 0, r.stderr
-    assert runs[0].stdout.split() == ["0", "1", "True"]  # compiled
-    assert runs[1].stdout.split() == ["1", "0", "True"]  # loaded from the cache
+        return r.stdout.split()
+
+    iae_a, hits = run("A")
+    assert hits == "0"  # compiled
+    iae_b, hits_b, iae_a_again, hits_a = run("B", "A")  # B compiled here, then A from the cache
+    assert (hits_b, hits_a) == ("0", "1")
+    assert iae_a_again == iae_a and iae_b != iae_a
+    # the case seen: the MPC law's driver compiled in one process, loaded from the cache in another
+    # right after a new law's driver was compiled there
+    mpc = "from arm3dof import MPCController, simulate; print(*simulate(MPCController(), seconds=0.01).tau[0])"
+    first = subprocess.run([sys.executable, "-c", mpc], env=env, capture_output=True, text=True)
+    assert first.returncode == 0, first.stderr
+    then = script.replace('print(" ".join(out))', 'print(" ".join(out))\n' + mpc.replace("; ", "\n"))
+    r = subprocess.run([sys.executable, "-c", then, str(tmp_path), "B"], env=env, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[-1] == first.stdout.strip()
+    assert np.allclose([float(v) for v in first.stdout.split()], [22.3378, -8.4406, 2.1466], atol=5e-5)

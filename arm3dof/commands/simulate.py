@@ -73,6 +73,7 @@ def build_parser() -> ArgumentParser:
     )
     c.add_argument("--mpc-horizon", type=positive_int, help="cmpc: horizon [control periods] (default 25)")
     c.add_argument("--control-period", type=positive_float, help="cmpc: control period [s] (default 0.01)")
+    c.add_argument("--policy", metavar="DIR", help="rl: a policy folder (what train-rl wrote; policy.npz)")
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")

@@ -630,9 +630,21 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                                   dist_chi, band, record, rec, met, i0, min(L, N - i0))  # fmt: skip
 
     token = _cache_token(law, plant_terms, nom_terms, same, exact)
+    _unique_names(token, run_chunk, run_batch)
     _stable_cache_key(run_chunk, token)
     _stable_cache_key(run_batch, token)
     return run_batch
+
+
+def _unique_names(token: str, *dispatchers) -> None:
+    """Name each generated function after its token: numba's symbol for a function is its qualified name
+    and a per-process counter, the same sequence in every process, and a driver loaded from the cache keeps
+    the symbols of the process that compiled it, so two drivers of one qualified name (one compiled here,
+    one loaded) could link to each other's code. (Seen: the MPC law's driver, loaded from the cache,
+    calling the chunk function of a law compiled just before it.)"""
+    suffix = hashlib.sha256(token.encode()).hexdigest()[:16]
+    for d in dispatchers:
+        d.py_func.__qualname__ = f"{d.py_func.__qualname__}_{suffix}"
 
 
 _TERMS = {THESIS: thesis_terms, RIGID_BODY: rb_full_terms}
