@@ -11,7 +11,7 @@ from __future__ import annotations
 import math
 from typing import Any
 
-__all__ = ["fmt", "fmt_g", "md_table"]
+__all__ = ["fmt", "fmt_g", "md_cell", "md_table"]
 
 
 def fmt(x: Any, digits: int = 4) -> str:
@@ -30,11 +30,23 @@ def fmt(x: Any, digits: int = 4) -> str:
     return f"{x:.{digits}f}"
 
 
+def md_cell(text: str) -> str:
+    """``text`` made safe for one GitHub-flavoured Markdown table cell.
+
+    GFM splits a table row at every unescaped ``|``, even inside a code span, so ``|tau|``
+    or ``mpc|pid`` would add cells; each ``|`` becomes ``\\|``, which renders as ``|``.
+    Newlines would end the row, so they become spaces.
+    """
+    return text.replace("\\|", "|").replace("|", "\\|").replace("\n", " ")
+
+
 def md_table(header: list[str], rows: list[list[Any]]) -> str:
-    """A Markdown table; numbers (not strings) in ``rows`` go through :func:`fmt`."""
-    lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
+    """A Markdown table; numbers (not strings) in ``rows`` go through :func:`fmt`, every cell through :func:`md_cell`."""
+    lines = ["| " + " | ".join(md_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for row in rows:
-        lines.append("| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |")
+        if len(row) != len(header):
+            raise ValueError(f"md_table: a row has {len(row)} cells, the header {len(header)}: {row!r}")
+        lines.append("| " + " | ".join(md_cell(fmt(c) if not isinstance(c, str) else c) for c in row) + " |")
     return "\n".join(lines) + "\n"
 
 
