@@ -88,8 +88,9 @@ def _reason(key: str, ours: float, thesis: float, ctx: dict[str, Any]) -> str:
         "dist.rise_time": "the rise happens before the pulse: it is the undisturbed MPC rise time",
         "chi.overshoot": (
             "joints 2-3 step downwards, so the upward pulse gives undershoot and stepinfo reports the step's own "
-            f"{c['overshoot']:.3f} %; the printed value is what a logged sample {ctx['peak_offset_ms']} ms from the "
-            f"{c['peak_time']:.3f} s peak records (a variable-step log); noise moves joints 2 and 3 apart by "
+            f"{c['overshoot']:.3f} %; the printed values are consistent with a logged sample {ctx['peak_offset_ms']} ms "
+            f"after the {c['peak_time']:.3f} s peak (a hypothesis: a variable-step log would do it, but the thesis "
+            "gives neither its solver nor its logging); noise moves joints 2 and 3 apart by "
             f"{ctx.get('noise_split', '?')} %-points here (thesis: "
             f"{abs(TV.DISTURBANCE_CASE['overshoot'][1] - TV.DISTURBANCE_CASE['overshoot'][2]):.4f})"
         ),
@@ -113,6 +114,85 @@ def _rows(label: str, key: str, thesis: tuple, ours: list, ctx, absolute: bool =
             big = not math.isfinite(d) or abs(d) > 3.0
         rows.append([f"{label} joint {j + 1}", fmt(t), fmt(o), diff_txt, _reason(key, o, t, ctx) if big else ""])
     return rows
+
+
+def _headline_under_disturbance(m: dict[str, Any]) -> str:
+    """The thesis's conclusion "MPC outperforms PIDGA" checked on its own disturbance case.
+
+    The thesis prints the section 6.1 run for MPC only; here PIDGA (Table 5.1 gains) runs the same
+    pulse and noise (seed :data:`NOISE_SEED`) at both injection points, chi first (the one that
+    reproduces section 6.1).
+    """
+    rows = []
+    for at, mk, pk in (("chi", "mpc_dist_chi", "pid_dist_chi"), ("torque", "mpc_dist", "pid_dist")):
+        a, b = m[mk], m[pk]
+        rows.append(
+            [
+                at,
+                fmt(a["iae"]),
+                fmt(b["iae"]),
+                "MPC" if a["iae"] < b["iae"] else "PIDGA",
+                fmt(a["joints"][0]["overshoot"]),
+                fmt(b["joints"][0]["overshoot"]),
+                " / ".join(fmt(j["settling_time"]) for j in a["joints"]),
+                " / ".join(fmt(j["settling_time"]) for j in b["joints"]),
+            ]
+        )
+    chi_winner = "MPC" if m["mpc_dist_chi"]["iae"] < m["pid_dist_chi"]["iae"] else "PIDGA"
+    return (
+        "\n### The thesis's headline comparison under this disturbance\n\n"
+        "The thesis concludes that MPC outperforms PIDGA, but runs the disturbance case with MPC only. With the "
+        f"Table 5.1 gains on the same pulse and noise (seed {NOISE_SEED}, nominal plant), the lower IAE is "
+        f"{chi_winner}'s at chi, the injection that reproduces section 6.1:\n\n"
+        + md_table(
+            [
+                "disturbance at",
+                "MPC IAE",
+                "PIDGA IAE",
+                "lower IAE",
+                "MPC joint-1 overshoot [%]",
+                "PIDGA joint-1 overshoot [%]",
+                "MPC settling 1 / 2 / 3 [s]",
+                "PIDGA settling 1 / 2 / 3 [s]",
+            ],
+            rows,
+        )
+    )
+
+
+def disturbance_signal_stats(run) -> dict[str, Any]:
+    """The disturbance signal of one run (section 3.6.4): pulse, noise and their sum, with the noise's statistics.
+
+    ``run.disturbance`` is the joint-space signal d(t) before its injection point scales it; the
+    pulse is :class:`~arm3dof.model.disturbance.PayloadPulse`, the rest is the band-limited noise.
+    """
+    from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
+
+    pulse = PayloadPulse()(run.t)
+    noise = np.asarray(run.disturbance) - pulse
+    return {
+        "noise_std_expected": BandLimitedWhiteNoise().std,
+        "noise_std": [float(np.std(noise[:, j])) for j in range(3)],
+        "noise_mean": [float(np.mean(noise[:, j])) for j in range(3)],
+        "noise_max_abs": [float(np.max(np.abs(noise[:, j]))) for j in range(3)],
+        "pulse_amplitude": list(PayloadPulse().amplitude),
+        "pulse_window_s": [PayloadPulse().start, PayloadPulse().stop],
+    }
+
+
+def _disturbance_signals_text(st: dict[str, Any]) -> str:
+    return (
+        "\n## Figs. 3.10-3.12: the disturbance signals (section 3.6.4)\n\n"
+        f"`disturbance_signals.png` draws the payload pulse ({st['pulse_amplitude'][0]:g}: N m when added to the "
+        "torques, rad/s^2 when added to chi; from "
+        f"{st['pulse_window_s'][0]:g} s to {st['pulse_window_s'][1]:g} s on every joint), the vibration noise "
+        f"(band-limited white noise, power 2e-6, sample time 1 ms, seed {NOISE_SEED}) and their sum, as our runs "
+        "apply them. The pulse is the thesis's. The noise has the thesis's statistics, not its samples (MATLAB's "
+        "random stream cannot be replayed in numpy), so a figure of it can only match in kind: its standard deviation "
+        f"over the 10 s run is {', '.join(fmt(v) for v in st['noise_std'])} (joints 1-3) against "
+        f"sqrt(power / sample time) = {fmt(st['noise_std_expected'])}, its largest |sample| "
+        f"{', '.join(fmt(v) for v in st['noise_max_abs'])}.\n"
+    )
 
 
 def build_thesis(
@@ -397,16 +477,30 @@ def build_thesis(
         "torque": {q: [j[q] for j in m["mpc_dist"]["joints"]] for q in ("rise_time", "settling_time", "overshoot")},
         "chi_fixed_point_iterations": runs["mpc_dist_chi"].info["chi_fixed_point_iterations"],
     }
-    recovered = [float(np.max(np.abs(runs["mpc_dist"].error[runs["mpc_dist"].t >= 7.0, j]))) for j in range(3)]
+
+    def late_error(run) -> list[float]:
+        return [float(np.max(np.abs(run.error[run.t >= 7.0, j]))) for j in range(3)]
+
+    recovered = {"chi": late_error(runs["mpc_dist_chi"]), "torque": late_error(runs["mpc_dist"])}
     sections.append(
-        f"\nAfter the pulse the arm returns to steady operation: max |e| over 7-10 s = "
-        f"{', '.join(fmt(v) for v in recovered)} rad (joints 1-3), against a step of "
-        f"{fmt(math.pi / 2)}, {fmt(math.pi / 6)}, {fmt(math.pi / 4)} rad.\n"
+        f"\nAfter the pulse the arm returns to steady operation: in the run at chi (the one that reproduces section "
+        f"6.1) max |e| over 7-10 s = {', '.join(fmt(v) for v in recovered['chi'])} rad (joints 1-3), against a step "
+        f"of {fmt(math.pi / 2)}, {fmt(math.pi / 6)}, {fmt(math.pi / 4)} rad (at the torque: "
+        f"{', '.join(fmt(v) for v in recovered['torque'])} rad).\n"
     )
+    sections.append(_headline_under_disturbance(m))
 
     sections.append(unreported_section(runs, results))
     figs = overlay_figures(out, runs)
-    sections.append("\n## Figures (cf. thesis Figs. 5.4-5.30)\n\n" + "\n".join(f"![{f}]({f})" for f in figs) + "\n")
+    results["disturbance_signals"] = disturbance_signal_stats(runs["mpc_dist_chi"])
+    sections.append(_disturbance_signals_text(results["disturbance_signals"]))
+    sections.append(
+        "\n## Figures (cf. thesis Figs. 3.10-3.12 and 5.4-5.30)\n\n"
+        "The disturbance case is drawn as the run that reproduces section 6.1 (pulse and noise added to chi); "
+        "every disturbed figure names its injection point in its title.\n\n"
+        + "\n".join(f"![{f}]({f})" for f in figs)
+        + "\n"
+    )
     results["metrics"] = m
     results["disturbance_recovery_max_error"] = recovered
     header = (

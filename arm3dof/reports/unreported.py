@@ -100,13 +100,26 @@ def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
     rows = [[f"q at t = {t_:g} s", ", ".join(fmt(v) for v in ol.q[int(round(t_ / ol.dt))])] for t_ in at]
     parts.append("\n### Fig. 5.2: open loop, 5 N m on every joint, no controller\n\n")
     parts.append(md_table(["quantity", "ours [rad]"], rows))
+    par = ThesisModel().params
+    qd1 = [float(ol.qd[int(round(t_ / ol.dt)), 0]) for t_ in at]
+    limit = (5.0 - par.coulomb) / par.viscous
     parts.append(
         "\nThe thesis gives only the figure and calls the arm unstable. Ours does not stay put either: joint 1 has no "
-        "gravity load, so its angle grows without bound while its rate approaches 5 / 2.66 = "
-        f"{5 / 2.66:.3f} rad/s (ours {fmt(ol.qd[-1, 0])} rad/s at 2 s), and links 2-3 swing under gravity and the "
-        "torque. 'Unstable' in the thesis means this: no equilibrium is held, not a growing oscillation.\n"
+        "gravity load, so its angle grows without bound; its rate is "
+        + ", ".join(fmt(v) for v in qd1)
+        + " rad/s at "
+        + ", ".join(f"{t_:g}" for t_ in at)
+        + " s, not monotone, because m11 and the Coriolis terms change while links 2-3 swing under gravity and the "
+        f"torque. Decoupled (constant inertia), it would approach the rate at which viscous and Coulomb friction "
+        f"balance the torque, (5 - {par.coulomb:g}) / {par.viscous:g} = {limit:.3f} rad/s. 'Unstable' in the thesis "
+        "means this: no equilibrium is held, not a growing oscillation.\n"
     )
-    results["open_loop"] = {"t": at, "q": [ol.q[int(round(t_ / ol.dt))].tolist() for t_ in at]}
+    results["open_loop"] = {
+        "t": at,
+        "q": [ol.q[int(round(t_ / ol.dt))].tolist() for t_ in at],
+        "qd1": qd1,
+        "qd1_decoupled_limit": limit,
+    }
     # Kinematics
     H = fk((math.pi / 2, -math.pi / 6, -math.pi / 4))
     rows = []
