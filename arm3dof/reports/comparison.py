@@ -13,18 +13,29 @@ from typing import Any
 
 from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
-from arm3dof.reports.controllers import CMPC_LABEL, SAMPLED_LAWS, SAMPLED_PERIOD, SAMPLED_SUFFIX, _controllers
+from arm3dof.reports.controllers import (
+    CMPC_LABEL,
+    SAMPLED_LAWS,
+    SAMPLED_PERIOD,
+    SAMPLED_SUFFIX,
+    _controllers,
+    robust_design_note,
+)
 
+#: (name, experiment, disturbance, where it enters): the disturbance case at both injection
+#: points, since only the one at chi reproduces the thesis's section 6.1 (../thesis/README.md)
 EXPERIMENTS = (
-    ("step", "step", "none"),
-    ("ramp", "ramp", "none"),
-    ("sine", "sine", "none"),
-    ("disturbance", "step", "both"),
+    ("step", "step", "none", "torque"),
+    ("ramp", "ramp", "none", "torque"),
+    ("sine", "sine", "none", "torque"),
+    ("disturbance at torque", "step", "both", "torque"),
+    ("disturbance at chi", "step", "both", "chi"),
 )
 COMPARE_KEYS = (
     ("rise_time", "max rise [s]"),
     ("settling_time", "max settling [s]"),
     ("overshoot", "max overshoot [%]"),
+    ("undershoot", "max undershoot [%]"),
     ("iae", "IAE [rad s]"),
     ("peak_torque", "peak |tau| [N m]"),
     ("rms_torque", "mean RMS tau [N m]"),
@@ -47,6 +58,7 @@ def _summary(m: dict) -> dict[str, float]:
         "rise_time": jmax("rise_time"),
         "settling_time": jmax("settling_time"),
         "overshoot": jmax("overshoot"),
+        "undershoot": jmax("undershoot"),
         "iae": m["iae"],
         "peak_torque": max(abs(v) for v in m["torque"]["peak"]),
         "rms_torque": sum(m["torque"]["rms"]) / 3.0,
@@ -66,18 +78,21 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         "# Comparison: MPC, PIDGA and RL on the same experiments\n\n",
         "Thesis plant and nominal model, 1 ms RK4; step 5 s, ramp and sine 10 s, disturbance = step + 8 N m pulse "
         "(5-5.5 s) + vibration noise (seed 100), 10 s. Per-joint figures are the worst joint; step metrics of the "
-        "ramp and sine runs are not defined (NaN).\n\n",
+        "ramp and sine runs are not defined (NaN). Undershoot is the largest move the wrong way, in % of the step "
+        "(a joint that starts away from its target before it turns).\n\n",
         "The ramp (r = target t / 10 s) and the sine ((0.5, 0.25, 0.25) rad at 0.2 Hz) are this project's choices: "
         "the thesis defines neither. The thesis ran ramp, sine and the disturbance case with MPC only; the PIDGA and "
-        "RL rows on them are ours. The disturbance here enters at the joint torques (`--disturbance-at torque`); the "
-        "thesis's section 6.1 figures are reproduced with it at chi instead (see ../thesis/README.md).\n\n",
+        "RL rows on them are ours. The disturbance case runs at both injection points: at the joint torques "
+        "(`--disturbance-at torque`, eq. 3.75) and at the synthetic control chi (`--disturbance-at chi`), the "
+        "injection that reproduces the thesis's section 6.1 (see ../thesis/README.md).\n\n",
+        robust_design_note(ctx),
     ]
     runs: dict[str, dict[str, Any]] = {}
-    for exp_name, exp, dist in EXPERIMENTS:
+    for exp_name, exp, dist, at in EXPERIMENTS:
         results[exp_name] = {}
         rows = []
         for name, c in ctrls.items():
-            run = run_experiment(c, exp, disturbance=dist, seed=100)
+            run = run_experiment(c, exp, disturbance=dist, seed=100, disturbance_at=at)
             runs.setdefault(exp_name, {})[name] = run
             m = compute_metrics(run)
             s = _summary(m)
@@ -87,7 +102,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
     # "MPC outperforms PIDGA", metric by metric (lower is better for all of them)
     verdict_rows = []
     verdict = {}
-    for exp_name, _, _ in EXPERIMENTS:
+    for exp_name, *_ in EXPERIMENTS:
         a = results[exp_name]["MPC (omega0 = 7.5)"]["summary"]
         for ref_name in ("PIDGA (thesis gains)", "PIDGA (our GA gains)"):
             b = results[exp_name][ref_name]["summary"]
@@ -113,6 +128,8 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         "by |(-w^2 + j beta w)/(alpha - w^2 + j beta w)| of its amplitude; PID's derivative acts on the error and "
         "tracks both. On the step the thesis's claim holds for overshoot and torque, not for rise time or IAE.\n\n"
     )
+    parts.append(_headline_under_disturbance(results))
+    parts.append(_wrong_way_note(results))
     parts.append(_sampling_note(results))
     n_yes = sum(1 for v in verdict.values() if v)
     parts.append(
@@ -131,6 +148,71 @@ def section_comparison(out: Path, ctx: dict) -> dict:
     atomic_write_text(out / "README.md", "".join(parts))
     write_json(out / "results.json", results)
     return results
+
+
+def _headline_under_disturbance(results: dict) -> str:
+    """The thesis's claim "MPC outperforms PIDGA" on the disturbance case, at both injection points.
+
+    The thesis shows the disturbance case for MPC only (section 6.1); its conclusion compares
+    the two controllers. Here both run it, with the thesis's gains, at each injection point.
+    """
+    mpc, pid = "MPC (omega0 = 7.5)", "PIDGA (thesis gains)"
+    rows = []
+    for exp_name, _, _, at in EXPERIMENTS:
+        if not exp_name.startswith("disturbance"):
+            continue
+        a, b = (results[exp_name][n]["metrics"] for n in (mpc, pid))
+        rows.append(
+            [
+                at,
+                fmt(a["iae"]),
+                fmt(b["iae"]),
+                "MPC" if a["iae"] < b["iae"] else "PIDGA",
+                fmt(a["joints"][0]["overshoot"]),
+                fmt(b["joints"][0]["overshoot"]),
+                " / ".join(fmt(j["settling_time"]) for j in a["joints"]),
+                " / ".join(fmt(j["settling_time"]) for j in b["joints"]),
+            ]
+        )
+    return (
+        "## The thesis's headline comparison under its own disturbance\n\n"
+        "The thesis concludes that MPC outperforms PIDGA; it runs the disturbance case with MPC only. Both "
+        "controllers (thesis gains, omega0 = 7.5), the same pulse and noise (seed 100), nominal plant, at each "
+        "injection point (the chi row is the run that reproduces section 6.1):\n\n"
+        + md_table(
+            [
+                "disturbance at",
+                "MPC IAE",
+                "PIDGA IAE",
+                "lower IAE",
+                "MPC joint-1 overshoot [%]",
+                "PIDGA joint-1 overshoot [%]",
+                "MPC settling 1 / 2 / 3 [s]",
+                "PIDGA settling 1 / 2 / 3 [s]",
+            ],
+            rows,
+        )
+        + "\n"
+    )
+
+
+def _wrong_way_note(results: dict) -> str:
+    """Which controllers first move a joint away from its target on the step (undershoot), and by how much."""
+    import math as _m
+
+    step = (_m.pi / 2, -_m.pi / 6, -_m.pi / 4)  # the thesis step [rad]
+    items = []
+    for name, r in results["step"].items():
+        for j, jm in enumerate(r["metrics"]["joints"]):
+            u = jm.get("undershoot")
+            if u is not None and _m.isfinite(u) and u > 0.01:
+                items.append(f"{name} joint {j + 1}: {fmt(u)} % ({fmt(1e3 * u / 100 * abs(step[j]))} mrad)")
+    if not items:
+        return ""
+    return (
+        "**Undershoot on the step.** A joint that first moves the wrong way (largest move away from the target, in "
+        "% of the step and in mrad): " + "; ".join(items) + ". The 'max overshoot' column does not show it.\n\n"
+    )
 
 
 def _sampling_note(results: dict) -> str:

@@ -1,8 +1,8 @@
 """The controllers every report section compares, built once from the shipped inputs.
 
 MPC at the thesis's omega0 = 7.5 and at the torque edge ``tune-mpc`` finds, PID with the
-thesis's and our GA's gains (and the shipped robust design, with integral action and
-anti-windup), the constrained MPC, the classical laws sampled at the RL policies' 10 ms,
+thesis's and our GA's gains (and the shipped robust design: gains, friction fraction and
+integrator clamp), the constrained MPC, the classical laws sampled at the RL policies' 10 ms,
 and the shipped RL policies (``reports/rl/<dir>``).
 """
 
@@ -20,8 +20,11 @@ SAMPLED_PERIOD = 0.01
 #: the continuous classical laws that also run sampled (label suffix SAMPLED_SUFFIX)
 SAMPLED_LAWS = ("MPC (omega0 = 7.5)", "PIDGA (thesis gains)")
 SAMPLED_SUFFIX = ", sampled 10 ms"
-#: a PID with integral action and anti-windup: the shipped robust design (tune-pid --plants), Ki 3-10, clamp
-INTEGRAL_LABEL = "PID + integral, anti-windup (robust GA)"
+#: the shipped robust design (tune-pid --plants): PID gains from wider bounds, the fraction of the
+#: viscous friction its feedback linearization cancels, and an integrator clamp. Named by how it was
+#: made, not by one of its parts: the ablation (:func:`robust_design_note`) credits the friction
+#: fraction and the wider bounds, not the integrator.
+INTEGRAL_LABEL = "PID, robust GA design (tune-pid --plants)"
 
 
 def _robust_design_path(ctx: dict) -> Path:
@@ -84,3 +87,61 @@ def _rl_controllers(ctx: dict) -> dict[str, Any]:
         if (path / "model.zip").exists():
             out[label] = load_policy(path)
     return out
+
+
+def robust_design_note(ctx: dict, label: str = INTEGRAL_LABEL) -> str:
+    """One paragraph: what the shipped robust design is, and what the ablation credits for its robustness.
+
+    Read from the shipped ``robust-tuning/result.json`` and ``ablation.json``; empty when the
+    design is not shipped. Each ablation step adds one design variable, so the held-out pass
+    rates say which one buys what.
+    """
+    import itertools
+    import json
+
+    path = _robust_design_path(ctx)
+    if not path.exists():
+        return ""
+    doc = json.loads(path.read_text())
+    design = doc.get("design") or {}
+    from arm3dof.tuning.pid import TunePIDConfig  # its defaults are the thesis's bounds
+
+    def bounds(b) -> str:
+        return f"[{b[0]:g}, {b[1]:g}]"
+
+    cfg = doc.get("config", {})
+    ours = ", ".join(
+        f"{k.capitalize()} {bounds(cfg[f'{k}_bounds'])}" for k in ("kp", "ki", "kd") if f"{k}_bounds" in cfg
+    )
+    thesis = ", ".join(
+        f"{k.capitalize()} {bounds(getattr(TunePIDConfig(), f'{k}_bounds'))}" for k in ("kp", "ki", "kd")
+    )
+    text = (
+        f"'{label}' is the shipped `tune-pid --plants` result: Kp "
+        + ", ".join(f"{v:.4g}" for v in doc["gains"]["kp"])
+        + ", Ki "
+        + ", ".join(f"{v:.4g}" for v in doc["gains"]["ki"])
+        + ", Kd "
+        + ", ".join(f"{v:.4g}" for v in doc["gains"]["kd"])
+        + f" (GA bounds {ours}; the thesis's {thesis}), its feedback linearization cancelling "
+        f"{design.get('friction_fraction', 1.0):.3g} of the nominal viscous friction, and an integrator clamp of "
+        f"{design.get('integrator_limit') or float('inf'):.3g} rad s."
+    )
+    ablation = path.parent / "ablation.json"
+    if ablation.exists():
+        runs = json.loads(ablation.read_text())["runs"]
+        steps = ", ".join(f"{r['name']} {100 * r['held_out']['pass_rate']:.1f} %" for r in runs)
+        gains = sorted(
+            (
+                (100 * (b["held_out"]["pass_rate"] - a["held_out"]["pass_rate"]), b["name"].lstrip("+ "))
+                for a, b in itertools.pairwise(runs)
+            ),
+            reverse=True,
+        )
+        text += (
+            " What makes it robust, by the ablation (smaller GA runs adding one design variable at a time; share "
+            f"of the held-out plants meeting spec v1): {steps}. Per step: "
+            + ", ".join(f"{name} {d:+.1f} points" for d, name in gains)
+            + " (see ../robust-tuning-evaluation/README.md)."
+        )
+    return text + "\n\n"

@@ -1,4 +1,4 @@
-"""Comparison figures: every controller overlaid on the thesis step and the disturbance case.
+"""Comparison figures: every controller overlaid on the thesis step and the disturbance case (at both injection points).
 
 One figure per experiment, joints in rows, and in columns the joint angle (with the
 reference), the error e = r - q and the applied torque (with the +-40 N m limit drawn and
@@ -24,10 +24,23 @@ def _shown(runs: dict[str, Any]) -> list[str]:
 
 
 def overlay_figures(out: Path, runs: dict[str, dict[str, Any]], cmpc_label: str) -> list[str]:
-    """Write ``comparison_<experiment>.png`` for the step and disturbance runs; return the file names."""
+    """Write ``comparison_step.png`` and ``comparison_disturbance_{torque,chi}.png``; return the file names."""
     plt = plt_agg()
     names = []
-    for exp, title in (("step", "Thesis step"), ("disturbance", "Disturbance case (pulse 5-5.5 s + noise)")):
+    cases = (
+        ("step", "Thesis step", "step"),
+        (
+            "disturbance at torque",
+            "Disturbance case (pulse 5-5.5 s + noise) added to the joint torques",
+            "disturbance_torque",
+        ),
+        (
+            "disturbance at chi",
+            "Disturbance case (pulse 5-5.5 s + noise) added to chi (thesis section 6.1)",
+            "disturbance_chi",
+        ),
+    )
+    for exp, title, stem in cases:
         if exp not in runs:
             continue
         chosen = _shown(runs[exp])
@@ -51,7 +64,7 @@ def overlay_figures(out: Path, runs: dict[str, dict[str, Any]], cmpc_label: str)
             axes[j, 2].set_ylabel("applied tau [N m]")
             for ax in axes[j]:
                 ax.grid(alpha=0.3)
-                if exp == "disturbance":
+                if exp.startswith("disturbance"):
                     ax.axvspan(*PULSE, color="orange", alpha=0.15, lw=0, label="payload pulse")
         if exp == "step":
             for ax in axes.ravel():
@@ -72,7 +85,7 @@ def overlay_figures(out: Path, runs: dict[str, dict[str, Any]], cmpc_label: str)
             frameon=False,
         )
         fig.tight_layout(rect=(0, 0, 1, 0.9))
-        name = f"comparison_{exp}.png"
+        name = f"comparison_{stem}.png"
         save_figure(fig, out / name)
         names.append(name)
     return names
