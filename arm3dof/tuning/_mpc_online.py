@@ -73,7 +73,7 @@ def online_constraint_paragraph(doc: dict[str, Any]) -> list[str]:
 
     rows = [
         "| controller | nominal model | max rise [s] | max settling [s] | max overshoot [%] | IAE | peak tau [N m] "
-        "| time at the limit | mean |tau| / limit | max |e(5 s)| [rad] | QP failures |",
+        "| time at the limit | mean \\|tau\\| / limit | max \\|e(5 s)\\| [rad] | QP failures |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, f, model in (

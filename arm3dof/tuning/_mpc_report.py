@@ -198,7 +198,7 @@ def _report(doc: dict[str, Any], table41: list[dict[str, Any]]) -> str:
             "",
             "Step metrics at the chosen omega0 (`arm3dof.metrics.compute_metrics`):",
             "",
-            "| joint | rise time [s] | settling time [s] | overshoot [%] | steady-state error [rad] | peak |tau| [N m] |",
+            "| joint | rise time [s] | settling time [s] | overshoot [%] | steady-state error [rad] | peak \\|tau\\| [N m] |",
             "|---|---|---|---|---|---|",
         ]
         for j, jm in enumerate(m["joints"]):

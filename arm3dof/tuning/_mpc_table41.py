@@ -61,7 +61,7 @@ def _reason(entry: dict[str, Any]) -> str:
     if beyond:
         return (
             f"our torque reaches further (at t = {entry['time']:.3f} s): exact FL gives the exact "
-            "second-order response (3.1 % overshoot at xi = 0.74), the thesis's runs are not (0.275 %, notes sec. 6)"
+            "second-order response (3.1 % overshoot at xi = 0.74), the thesis's runs are not (0.275 %, Tables 5.3-5.5; see ../thesis/README.md)"
         )
     where = "starts at its extreme" if entry["where"] != "transient" else f"peaks at t = {entry['time']:.3f} s"
     return (

@@ -7,6 +7,7 @@ Every file is returned as bytes so that the command can write the whole set at o
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -170,8 +171,11 @@ def _printed_mpc_text() -> str:
         f"{c['settling_time_at_matching_omega0']:.4f} s (printed {c['printed']['settling_time']} s). The thesis's own "
         f"disturbed run (section 6.1) prints rise 0.3006 s and overshoot 3.104 / 3.108 % on joints 2 and 3, i.e. the "
         f"exact xi = {c['xi']} loop (rise {c['rise_time']:.4f} s): Tables 5.3-5.5 come from another configuration, "
-        f"consistent with a xi = {c['xi_for_printed_overshoot']:.2f} loop at {c['omega0_matching_printed_rise']:.1f} rad/s, "
-        "which the thesis does not state."
+        "which the thesis does not state and which is not determined here. The xi = "
+        f"{c['xi_for_printed_overshoot']:.2f}, {c['omega0_matching_printed_rise']:.1f} rad/s loop that fits their "
+        f"overshoot and rise is not it: its chi(0) is alpha = omega0^2 = {c['omega0_matching_printed_rise'] ** 2:.1f} "
+        f"per rad of step, where the thesis's chi(0) = {TV.CHI_START['mpc'][0]} (which we reproduce exactly) needs "
+        f"alpha = {TV.CHI_START['mpc'][0] / (math.pi / 2):.2f} (../thesis/README.md says the same)."
     )
 
 
@@ -210,7 +214,9 @@ def _gap_section(gap: dict[str, Any]) -> str:
         f"step, so the best IAE inside the bounds is at Kp = 60, Ki = 0, Kd = {opt['kd']:.4f} on every joint: "
         f"**{opt['iae']:.5f}**. With Ki = 0 and the damping ratio fixed the response is a time-scaled copy "
         f"(IAE ~ 1/sqrt(Kp)), so 0.5607 would need Kp = {need['kp']:.2f} (Kd = {need['kd']:.3f}; simulated: "
-        f"{fmt(need['iae'])}), outside the thesis's bound of 60.",
+        f"{fmt(need['iae'])}), outside the thesis's bound of 60. The thesis widened the GA's bounds until the gains "
+        "stopped changing; with the optimum on the Kp = 60 bound and the IAE still falling like 1/sqrt(Kp) there, "
+        "that procedure cannot have converged: each wider Kp bound would have moved the gains again.",
         "- **A mechanism that does lower it**: a derivative taken as a backward difference over the solver step h "
         "(as Simulink's Derivative block does; here explicit Euler at step h) removes damping early in the response: "
         "h = 1, 5, 10, 20 ms give " + ", ".join(fmt(v) for v in bd.values()) + f"; h = {1e3 * match['h']:.1f} ms gives "
@@ -279,6 +285,13 @@ def build_report(
         runs = response_runs(cfg, result.gains, result.design)
     files = render_figures(result, runs)
     m_tuned, m_thesis = compute_metrics(runs["tuned"]), compute_metrics(runs["thesis"])
+    baseline = None
+    if result.robust is not None:  # the Table 5.1 gains on the same tuning plants, with the same objective
+        from arm3dof.model import ThesisModel
+        from arm3dof.tuning._pid_robust import RobustPIDObjective
+
+        thesis_pid = PIDController(**THESIS_PID_GAINS, model=ThesisModel())  # the nominal model the GA's designs scale
+        baseline = RobustPIDObjective(cfg).controller_summary(thesis_pid)
     random_noise = make_disturbance(cfg.disturbance).is_random
     thesis_experiment = cfg.model == "thesis" and cfg.reference == "step" and cfg.disturbance == "none"
     lines = [
@@ -310,7 +323,10 @@ def build_report(
         _gains_table(result),
         f"Best cost: **{result.fitness:.5f}**"
         + (
-            f" (the Table 5.1 gains on the same experiment: {m_thesis['iae']:.5f}; thesis printed {TV.PIDGA_FITNESS})."
+            f" (the Table 5.1 gains on the same {cfg.plants} tuning plants with the same objective: "
+            f"{baseline['cost']:.5f}, {100 * baseline['tuning_pass_rate']:.1f} % of the plants meeting spec v1)."
+            if baseline is not None
+            else f" (the Table 5.1 gains on the same experiment: {m_thesis['iae']:.5f}; thesis printed {TV.PIDGA_FITNESS})."
             if cfg.objective == "iae" and not cfg.has_constraints and thesis_experiment
             else f" (the Table 5.1 gains on the same experiment: {m_thesis[cfg.objective]:.5f})."
             if not cfg.has_constraints
@@ -344,15 +360,16 @@ def build_report(
         "",
     ]
     if result.robust is not None:
-        lines.append(_robust_section(result))
+        lines.append(_robust_section(result, baseline))
     if gap is not None:
         lines.append(_gap_section(gap))
     files["report.md"] = ("\n".join(lines)).encode("utf-8")
     return files
 
 
-def _robust_section(result: TunePIDResult) -> str:
+def _robust_section(result: TunePIDResult, baseline: dict[str, Any]) -> str:
     r = result.robust or {}
+    b = baseline
     d = result.design
     lim = d.get("integrator_limit", float("inf"))
     return "\n".join(
@@ -364,13 +381,14 @@ def _robust_section(result: TunePIDResult) -> str:
             f"disturbed 10 s step) with the `{r['objective']}` objective (per plant min(IAE, C0) + C0 if it misses "
             f"spec v1, C0 = {r['penalty_per_failing_plant']:.4g}). The experiment above is the nominal plant's.",
             "",
-            "| on the tuning plants | value |",
-            "|---|---|",
-            f"| meet spec v1 | {100 * r['tuning_pass_rate']:.1f} % |",
-            f"| mean IAE | {r['tuning_mean_iae']:.5f} |",
-            f"| mean cost, CVaR 10 % cost | {r['tuning_mean_cost']:.5f}, {r['tuning_cvar_cost']:.5f} |",
-            f"| friction fraction (viscous cancelled) | {d.get('friction_fraction', 1.0):.5f} |",
-            f"| integrator clamp [rad s] | {'none' if lim == float('inf') else f'{lim:.5g}'} |",
+            "| on the tuning plants | tuned design | Table 5.1 gains |",
+            "|---|---|---|",
+            f"| meet spec v1 | {100 * r['tuning_pass_rate']:.1f} % | {100 * b['tuning_pass_rate']:.1f} % |",
+            f"| mean IAE | {r['tuning_mean_iae']:.5f} | {b['tuning_mean_iae']:.5f} |",
+            f"| mean cost, CVaR 10 % cost | {r['tuning_mean_cost']:.5f}, {r['tuning_cvar_cost']:.5f} | "
+            f"{b['tuning_mean_cost']:.5f}, {b['tuning_cvar_cost']:.5f} |",
+            f"| friction fraction (viscous cancelled) | {d.get('friction_fraction', 1.0):.5f} | 1 |",
+            f"| integrator clamp [rad s] | {'none' if lim == float('inf') else f'{lim:.5g}'} | none |",
             "",
         ]
     )

@@ -17,7 +17,8 @@ Method
    spec v1 (a diverged or non-finite run counts as IAE ``C0`` and a failure).
 4. **Over the plants** (``config.robust_objective``):
 
-   * ``mean`` (default): the mean of ``c_p``, i.e. the mean IAE plus C0/N per failing plant.
+   * ``mean`` (default): the mean of ``c_p``, i.e. the mean of min(IAE, C0) plus C0/N per
+     failing plant.
      One failing plant costs as much as about 48 plants' worth of IAE at the nominal 0.6,
      so a candidate that fails fewer plants almost always ranks first, while among equals the
      mean IAE still orders them smoothly: the GA gets a gradient from both terms. This is the
@@ -86,7 +87,10 @@ class RobustPIDObjective:
     def plant_outcomes(self, genes: np.ndarray) -> dict[str, np.ndarray]:
         """Per-run outcomes (:func:`arm3dof.robust.evaluate.outcomes`), each reshaped to (C, N)."""
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
-        ctrls = [candidate_controller(self.config, g, nominal=self.model) for g in genes]
+        return self.outcomes_of([candidate_controller(self.config, g, nominal=self.model) for g in genes])
+
+    def outcomes_of(self, ctrls: list) -> dict[str, np.ndarray]:
+        """:meth:`plant_outcomes` of kernel controllers given as such (e.g. the Table 5.1 gains)."""
         ctrl_rows = np.stack([c.kernel_vector() for c in ctrls])
         nominal_rows = np.stack([c.model.params.to_array() for c in ctrls])
         n = self.config.plants
@@ -117,7 +121,18 @@ class RobustPIDObjective:
 
     def summary(self, genes: np.ndarray) -> dict[str, Any]:
         """The tuning plants' outcome of one design (for ``result.json``'s ``robust``)."""
-        o = {k: v[0] for k, v in self.plant_outcomes(np.asarray(genes)[None]).items()}
+        return self._summary({k: v[0] for k, v in self.plant_outcomes(np.asarray(genes)[None]).items()})
+
+    def controller_summary(self, controller: Any) -> dict[str, Any]:
+        """:meth:`summary` of one kernel controller, plus ``cost``: its objective on these plants.
+
+        The report's baseline: the Table 5.1 gains scored on the same plants with the same
+        objective as the tuned design, so that the two costs compare.
+        """
+        o = self.outcomes_of([controller])
+        return {**self._summary({k: v[0] for k, v in o.items()}), "cost": float(self.costs_from(o)[0])}
+
+    def _summary(self, o: dict[str, np.ndarray]) -> dict[str, Any]:
         c = self.plant_costs({k: v[None] for k, v in o.items()})[0]
         k = max(1, math.ceil(CVAR_SHARE * c.size))
         cfg = self.config
