@@ -187,7 +187,11 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
 def section_index(out: Path, ctx: dict) -> dict:
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
-    if comp is None:
+    if comp is not None:  # as results.json holds it (sorted keys), so that a check without comparison agrees
+        from arm3dof._io import dumps_json
+
+        comp = json.loads(dumps_json(comp))
+    else:
         path = ctx["committed"] / "comparison" / "results.json"
         comp = json.loads(path.read_text()) if path.exists() else None
     ga = _ga_result(ctx)
