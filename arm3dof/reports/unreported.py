@@ -29,6 +29,64 @@ def _crossings(x: np.ndarray, y: np.ndarray, level: float) -> list[float]:
     return out
 
 
+def lagged_velocity_step(tau: float, omega0: float = 7.5, xi: float = 0.74, seconds: float = 5.0, dt: float = 1e-3):
+    """The MPC loop under exact linearization with its velocity measured through a first-order lag.
+
+    Per joint and per radian of step: y'' = chi = alpha (1 - y) - beta v_f, with
+    tau v_f' = y' - v_f (``tau`` = 0: no lag). chi(0) = alpha stays exact whatever the lag,
+    since v_f(0) = 0. Solved exactly per step (matrix exponential of the augmented system),
+    sampled every ``dt``. Returns (t, y, chi).
+    """
+    from scipy.linalg import expm
+
+    from arm3dof.control import mpc_parameters
+
+    par = mpc_parameters(omega0, xi)
+    a, b = par.alpha, par.beta
+    if tau > 0:
+        A = np.array([[0.0, 1.0, 0.0], [-a, 0.0, -b], [0.0, 1.0 / tau, -1.0 / tau]])
+    else:
+        A = np.array([[0.0, 1.0, 0.0], [-a, -b, 0.0], [0.0, 0.0, 0.0]])
+    aug = np.zeros((4, 4))
+    aug[:3, :3], aug[1, 3] = A, a
+    step = expm(aug * dt)
+    n = int(round(seconds / dt))
+    x = np.zeros(3)
+    xs = [x]
+    for _ in range(n):
+        x = step[:3, :3] @ x + step[:3, 3]
+        xs.append(x)
+    xs = np.asarray(xs)
+    v = xs[:, 2] if tau > 0 else xs[:, 1]
+    return np.arange(n + 1) * dt, xs[:, 0], a * (1.0 - xs[:, 0]) - b * v
+
+
+def velocity_lag_check() -> dict[str, Any]:
+    """A hypothesis for Tables 5.3-5.5's MPC figures: a lag on the measured velocity.
+
+    The lag that gives the printed 0.275 % overshoot, and that loop's rise and settling times
+    and chi extreme after t = 0 per radian of step, against the printed ones.
+    """
+    from scipy.optimize import brentq
+
+    from arm3dof.metrics import step_metrics
+
+    def metrics(tau: float) -> dict[str, float]:
+        t, y, chi = lagged_velocity_step(tau)
+        m = step_metrics(t, y, 1.0, initial=0.0)
+        return {
+            "rise_time": m["rise_time"],
+            "settling_time": m["settling_time"],
+            "overshoot": m["overshoot"],
+            "chi_extreme_per_rad": float(chi[1:].min()),
+            "chi0_per_rad": float(chi[0]),
+        }
+
+    printed = TV.STEP_METRICS["mpc"]["overshoot"][0]
+    tau = brentq(lambda x: metrics(x)["overshoot"] - printed, 0.005, 0.05, xtol=1e-7)
+    return {"tau": tau, "lagged": metrics(tau), "exact": metrics(0.0)}
+
+
 def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
     """Section 5.2's chi extremes, Fig. 5.19, Fig. 5.2, the kinematics checks and eq. 3.76, side by side."""
     from arm3dof.control import OpenLoop
@@ -76,6 +134,21 @@ def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
         f"5.3-5.5's overshoot and rise (xi = {alt_xi:.4f}, omega0 = {alt_w:.3f}) gives {alt_ext:.3f} rad/s^2 per rad "
         f"of step, not the thesis's {TV.CHI_EXTREME_AFTER_START['mpc'][0] / step[0]:.3f}. PIDGA: the ratios differ by joint "
         f"(spread {spread['pid']:.3f}) because each joint has its own Ki and Kd.\n"
+    )
+    lag = velocity_lag_check()
+    results["velocity_lag_hypothesis"] = lag
+    lg, ex = lag["lagged"], lag["exact"]
+    parts.append(
+        "\nA hypothesis that keeps chi(0) exact: the xi = 0.74, omega0 = 7.5 law with its measured velocity passed "
+        f"through a first-order lag. A lag of {1e3 * lag['tau']:.1f} ms gives the printed "
+        f"{TV.STEP_METRICS['mpc']['overshoot'][0]} % overshoot, and then settling {fmt(lg['settling_time'])} s "
+        f"(printed {TV.STEP_METRICS['mpc']['settling_time'][0]}, exact loop {fmt(ex['settling_time'])}) and a chi "
+        f"extreme of {lg['chi_extreme_per_rad']:.3f} rad/s^2 per rad of step (printed "
+        f"{TV.CHI_EXTREME_AFTER_START['mpc'][0] / step[0]:.3f}, exact loop {ex['chi_extreme_per_rad']:.3f}), with "
+        f"chi(0) = alpha unchanged; but its rise time is {fmt(lg['rise_time'])} s (printed "
+        f"{TV.STEP_METRICS['mpc']['rise_time'][0]}, exact loop {fmt(ex['rise_time'])}). It comes closer on the "
+        "settling time and the chi extreme (the overshoot is matched by construction), not on the rise time: a "
+        "hypothesis, not a determination; the thesis says nothing of a velocity filter.\n"
     )
     # Fig. 5.19
     rows = []
