@@ -58,3 +58,18 @@ def test_the_stale_mappings_are_gone():
     assert Path("robust-tuning/report.md") in compared_files(REPORTS, "robust-tuning")
     assert Path("rl/ppo_torque/metrics.json") in compared_files(REPORTS, "rl")
     assert Path("robust-tuning-evaluation/README.md") in compared_files(REPORTS, "robust-tuning")
+
+
+def test_a_committed_file_that_the_section_does_not_rebuild_is_a_difference(tmp_path):
+    from arm3dof.reports.check import compare_trees
+
+    new, old = tmp_path / "new", tmp_path / "old"
+    for root in (new, old):
+        (root / "thesis").mkdir(parents=True)
+        (root / "thesis" / "results.json").write_text('{"a": 1.0}')
+    (old / "thesis" / "stale.md").write_text("# left over\n")
+    assert compare_trees(new, old, ["thesis"]) == [
+        "thesis/stale.md: committed, but section thesis did not regenerate it"
+    ]
+    (new / "thesis" / "stale.md").write_text("# left over\n")
+    assert compare_trees(new, old, ["thesis"]) == []
