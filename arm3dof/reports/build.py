@@ -5,16 +5,22 @@ Sections (``--only NAME``, repeatable):
 * ``tune-pid``   the default ``tune-pid`` run (thesis PIDGA reproduction) -> ``tune-pid/``
 * ``tune-mpc``   the default ``arm3dof tune-mpc`` run (omega0 search) -> ``tune-mpc/``
 * ``thesis``     every thesis table, thesis / ours / difference -> ``thesis/``
-* ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine, disturbance -> ``comparison/``
+* ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine and the disturbance case at
+  the torques and at chi -> ``comparison/``
+* ``rl``         the shipped policies on the same experiments -> ``rl-evaluation/``, and each policy's
+  ``rl/<dir>/metrics.json`` as ``arm3dof evaluate`` writes it
 * ``robustness`` model mismatch, a >= 1000-plant Monte Carlo per controller (spec v1, v2, both
   injection points) -> ``robustness/``
 * ``robust-tuning`` the shipped ``tune-pid --plants`` design (``robust-tuning/``) beside nominal PID, MPC and RL
-  on held-out plants -> ``robust-tuning-evaluation/``
+  on held-out plants -> ``robust-tuning-evaluation/``, and the shipped run's ``robust-tuning/report.md``
+  re-rendered from its ``result.json`` (the GA is not rerun; its cost on the tuning plants is recomputed)
 * ``index``      ``README.md`` with the headline table
 
 ``--check`` regenerates into a temporary folder and compares every number of every JSON and
-Markdown file with the committed ones (relative tolerance 1e-9; ``timing``, ``versions``
-and ``commit`` entries are provenance, not results, and are skipped); exit 1 on a difference.
+Markdown file with the committed ones (relative tolerance 1e-9; ``timing``, ``versions`` and
+``commit`` entries are provenance, not results, and are skipped); exit 1 on a difference. What
+each section compares is ``check.compared_files``; the committed files that no section rebuilds
+are listed, each with its reason, in ``check.NOT_REGENERATED``.
 """
 
 from __future__ import annotations
