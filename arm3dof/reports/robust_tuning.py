@@ -112,8 +112,77 @@ def write_evaluation(out: Path, ev, title: str) -> list[Path]:
     return [out / name for name in files]
 
 
-def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n_plants: int = 1000) -> dict:
-    """Evaluate ``controllers`` and the shipped robust design(s) on the held-out plants; write the section."""
+#: the shipped robust design's name in this section
+ROBUST_LABEL = "robust GA (tune-pid --plants)"
+#: perturbed replicas of the held-out evaluation (initial angles N(0, (1e-9 rad)^2), as the robustness section)
+N_REPLICAS = 2
+
+
+def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
+    """``report.md`` of the shipped ``tune-pid --plants`` run, re-rendered from its ``result.json``.
+
+    Its GA (about 15 minutes on 2 cores) is not rerun: the settings, gains, design and cost
+    history are read back. What is cheap is recomputed: the design's outcome and cost on its
+    own tuning plants (which must equal the recorded best cost: a ``RuntimeError`` if not),
+    the Table 5.1 gains' baseline on the same plants, the nominal responses and the gap to
+    the thesis. Returns the report's bytes and the recomputed numbers.
+    """
+    import dataclasses
+    import math
+
+    from arm3dof._io import read_json
+    from arm3dof.tuning._pid_gap import thesis_gap
+    from arm3dof.tuning._pid_report import build_report
+    from arm3dof.tuning._pid_robust import RobustPIDObjective
+    from arm3dof.tuning.pid import TunePIDConfig, TunePIDResult
+
+    doc = read_json(result_path)
+    fields = {f.name for f in dataclasses.fields(TunePIDConfig)}
+    cfg = TunePIDConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["config"].items() if k in fields})
+    lim = doc["design"].get("integrator_limit")
+    design = {
+        "friction_fraction": float(doc["design"]["friction_fraction"]),
+        "integrator_limit": math.inf if lim is None else float(lim),
+    }
+    gains = {k: tuple(float(v) for v in doc["gains"][k]) for k in ("kp", "ki", "kd")}
+    genes = np.array([*gains["kp"], *gains["ki"], *gains["kd"], *(design[n] for n in cfg.design_genes)])
+    objective = RobustPIDObjective(cfg)
+    fitness = float(objective(genes[None])[0])
+    if not math.isclose(fitness, doc["fitness"], rel_tol=1e-9):
+        raise RuntimeError(
+            f"{result_path}: the design's cost on its tuning plants is {fitness!r}, result.json records "
+            f"{doc['fitness']!r}"
+        )
+    robust = objective.summary(genes)
+    timing = doc["timing"]
+    result = TunePIDResult(
+        config=cfg,
+        gains=gains,  # type: ignore[arg-type]
+        fitness=fitness,
+        history_best=list(doc["history"]["best"]),
+        history_mean=list(doc["history"]["mean"]),
+        simulations=int(timing["simulations"]),
+        ga_seconds=float(timing["ga_seconds"]),
+        warmup_seconds=float(timing.get("kernel_load_seconds", 0.0)),
+        best=None,  # type: ignore[arg-type]  # the report does not read the GA's last batch
+        violation=0.0,
+        design=design,
+        robust=robust,
+    )
+    files = build_report(result, versions=doc["versions"], timing=timing, gap=thesis_gap(None))
+    return files["report.md"], {"fitness": fitness, "robust": robust}
+
+
+def build_robust_tuning(
+    out: Path, shipped: Path, controllers: dict[str, Any], n_plants: int = 1000, note: str = ""
+) -> dict:
+    """Evaluate ``controllers`` and the shipped robust design(s) on the held-out plants; write the section.
+
+    Every evaluation is repeated :data:`N_REPLICAS` times from initial angles perturbed by
+    ``PERTURBATION`` rad (:func:`arm3dof.reports.robustness.perturbations`, one seed per
+    replica), so that a figure that a last-digit change moves is shown with its range and a
+    dagger, as in the robustness section. ``note`` (Markdown) goes under the introduction.
+    """
     from arm3dof._io import read_json
     from arm3dof.control import PIDController, load_pid_design, pid_from_design
     from arm3dof.experiments import run_experiment
@@ -125,16 +194,51 @@ def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n
     if not result_path.exists():
         raise ValueError(f"section needs {result_path}: the shipped `tune-pid --plants` run")
     robust_doc = read_json(result_path)
-    designs = {"robust GA (tune-pid --plants)": pid_from_design(load_pid_design(result_path))}
+    designs = {ROBUST_LABEL: pid_from_design(load_pid_design(result_path))}
     ablation_doc = read_json(shipped / "ablation.json") if (shipped / "ablation.json").exists() else None
     ctrls = {**designs, **controllers}
+    from arm3dof.reports.robustness import PERTURBATION, PERTURBATION_SEED, _cell, perturbations
+
     evaluations = {name: evaluate_over_plants(c, n_plants, HELD_OUT_SEED) for name, c in ctrls.items()}
+    replicas = [
+        {
+            name: evaluate_over_plants(
+                c, n_plants, HELD_OUT_SEED, q0=perturbations(n_plants, PERTURBATION_SEED + 10 + k)
+            )
+            for name, c in ctrls.items()
+        }
+        for k in range(N_REPLICAS)
+    ]
     results: dict[str, Any] = {
         "config": {"n_plants": n_plants, "held_out_seed": HELD_OUT_SEED, "mass_spread": 0.3, "friction_spread": 0.5},
         "held_out": {name: e.summary() for name, e in evaluations.items()},
         "nominal_step": {},
         "robust_result": {k: robust_doc[k] for k in ("gains", "design", "robust", "command") if k in robust_doc},
+        "sensitivity": {
+            "perturbation_rad": PERTURBATION,
+            "replicas": N_REPLICAS,
+            "seeds": [PERTURBATION_SEED + 10 + k for k in range(N_REPLICAS)],
+            "held_out": {name: [r[name].summary() for r in replicas] for name in evaluations},
+        },
     }
+
+    def cell(name: str, *keys: str) -> str:
+        def get(doc):
+            for k in keys:
+                doc = doc[k]
+            return float(doc)
+
+        text, _ = _cell([get(results["held_out"][name])] + [get(r) for r in results["sensitivity"]["held_out"][name]])
+        return text
+
+    def share(name: str) -> str:
+        values = [100 * results["held_out"][name]["pass_rate"]] + [
+            100 * r["pass_rate"] for r in results["sensitivity"]["held_out"][name]
+        ]
+        if max(values) - min(values) < 0.05:
+            return f"{values[0]:.1f} %"
+        return f"{values[0]:.1f} % [{min(values):.1f}, {max(values):.1f}]†"
+
     rows = []
     for name in evaluations:
         s = results["held_out"][name]
@@ -147,11 +251,11 @@ def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n
         rows.append(
             [
                 name,
-                f"{100 * s['pass_rate']:.1f} %",
-                fmt(s["iae"]["median"]),
-                fmt(s["iae"]["p95"]),
-                fmt(s["overshoot"]["p95"]),
-                fmt(s["peak_torque"]["max"]),
+                share(name),
+                cell(name, "iae", "median"),
+                cell(name, "iae", "p95"),
+                cell(name, "overshoot", "p95"),
+                cell(name, "peak_torque", "max"),
                 str(s["saturated_plants"]),
                 str(s["diverged_plants"]),
                 nominal,
@@ -189,7 +293,12 @@ def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n
         f"plant seed {robust.get('plant_seed', '?')}, objective {robust.get('objective', '?')}).\n\n"
         f"## Held-out plants: {n_plants}, seed {HELD_OUT_SEED} (never used in tuning)\n\n"
         "Link masses and payload pulse x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + noise on, "
-        "10 s. 'nominal IAE' is the thesis step (5 s, no disturbance) on the nominal plant.\n\n"
+        "10 s. 'nominal IAE' is the thesis step (5 s, no disturbance) on the nominal plant. Every evaluation is "
+        f"repeated {N_REPLICAS} times from initial angles perturbed by N(0, ({PERTURBATION:g} rad)^2) (seeded); a "
+        "figure marked † changes beyond rounding (0.001 + 1 %) under that perturbation, and the bracket gives the "
+        f"range over the run and its {N_REPLICAS} replicas: only the bracket is a result. The counts of saturated "
+        "and diverged plants are the unperturbed run's.\n\n"
+        + note
         + md_table(
             [
                 "controller",
@@ -227,5 +336,12 @@ def build_robust_tuning(out: Path, shipped: Path, controllers: dict[str, Any], n
         )
     text += "Regenerate with `arm3dof report --only robust-tuning`.\n"
     atomic_write_text(out / "README.md", text)
+    # the shipped run's own report.md, re-rendered from its result.json (check.EXTRA_FILES); a
+    # design file without a run's record (settings, cost history) has no report to re-render
+    if {"config", "history", "fitness", "timing", "versions"} <= robust_doc.keys():
+        report, recomputed = shipped_report(result_path)
+        results["shipped_recomputed"] = recomputed
+        (out.parent / "robust-tuning").mkdir(parents=True, exist_ok=True)
+        atomic_write_bytes(out.parent / "robust-tuning" / "report.md", report)
     write_json(out / "results.json", results)
     return results
