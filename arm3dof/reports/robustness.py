@@ -108,8 +108,14 @@ def _cell(values: list[float]) -> tuple[str, dict | None]:
 
 
 def build_robustness(
-    out: Path, controllers: dict[str, Any], n_plants: int = 1000, seed: int = 2022, mc_exclude: tuple[str, ...] = ()
+    out: Path,
+    controllers: dict[str, Any],
+    n_plants: int = 1000,
+    seed: int = 2022,
+    mc_exclude: tuple[str, ...] = (),
+    note: str = "",
 ) -> dict:
+    """Write the robustness section into ``out``; ``note`` (Markdown) is printed under the introduction."""
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Any] = {"config": {"n_plants": n_plants, "seed": seed, "spec": SPEC, "spec_text": SPEC_TEXT}}
     # (a) model mismatch: thesis-model controllers on the rigid-body plant
@@ -119,6 +125,7 @@ def build_robustness(
     columns = (
         ("iae", lambda m: m["iae"]),
         ("overshoot", lambda m: max(j["overshoot"] for j in m["joints"])),
+        ("undershoot", lambda m: max(j["undershoot"] for j in m["joints"])),
         ("settling_time", lambda m: max(j["settling_time"] for j in m["joints"])),
         ("final_error", lambda m: max(abs(j["steady_state_error"]) for j in m["joints"])),
         ("peak_torque", lambda m: max(abs(v) for v in m["torque"]["peak"])),
@@ -244,12 +251,15 @@ def build_robustness(
         "The RL policies run in compiled float64 code, with the policy inside the simulation loop (no torch), so "
         "every figure here is the same on every x86-64 CPU.\n\n"
         f"**Sensitivity.** A closed loop near a stability boundary turns a last-digit difference into another "
-        f"settling time. Every figure is therefore recomputed from initial angles perturbed by N(0, "
-        f"({PERTURBATION:g} rad)^2) (seeded: {N_REPLICAS} replicas in (a), one whole replica of the Monte Carlo in "
-        "(b)). A figure marked † changes beyond rounding under that perturbation: the bracket gives the range over "
-        "the replicas, and only the range, not the single value, is a result. Unmarked figures agree to within "
-        "0.001 + 1 % across the replicas.\n\n"
-        "## (a) Model mismatch: thesis-model controllers on the rigid-body plant\n\n"
+        f"settling time. The figures of (a) and (b) are therefore recomputed from initial angles perturbed by N(0, "
+        f"({PERTURBATION:g} rad)^2) (seeded): {N_REPLICAS} replicas of every run in (a), where the bracket gives "
+        "the range over the run and its replicas; one whole replica of the Monte Carlo in (b), where the bracket "
+        "holds just the two values (the run and its replica), not a range. A figure marked † changes beyond "
+        "rounding under that perturbation, and only the bracket, not the single value, is a result. Unmarked "
+        "figures of (a) and (b) agree to within 0.001 + 1 % across the replicas. Spec v1 at chi and spec v2 (c) "
+        "are single runs, not checked this way: their figures carry no mark either way.\n\n"
+        + note
+        + "## (a) Model mismatch: thesis-model controllers on the rigid-body plant\n\n"
         "Step from rest to (pi/2, -pi/6, -pi/4); 'disturbance' adds the 8 N m pulse (5-5.5 s) and noise (seed 100), 10 s.\n\n"
         + md_table(
             [
@@ -258,6 +268,7 @@ def build_robustness(
                 "plant",
                 "IAE",
                 "max overshoot [%]",
+                "max undershoot [%]",
                 "max settling [s]",
                 "max |e(T)| [rad]",
                 "peak |tau| [N m]",
