@@ -131,10 +131,7 @@ def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
     import math
 
     from arm3dof._io import read_json
-    from arm3dof.tuning._pid_gap import thesis_gap
-    from arm3dof.tuning._pid_report import build_report
-    from arm3dof.tuning._pid_robust import RobustPIDObjective
-    from arm3dof.tuning.pid import TunePIDConfig, TunePIDResult
+    from arm3dof.tuning.pid import RobustPIDObjective, TunePIDConfig, TunePIDResult, report
 
     doc = read_json(result_path)
     fields = {f.name for f in dataclasses.fields(TunePIDConfig)}
@@ -168,9 +165,10 @@ def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
         violation=0.0,
         design=design,
         robust=robust,
+        threads=int(timing["workers"]),
+        backend=timing.get("backend"),
     )
-    files = build_report(result, versions=doc["versions"], timing=timing, gap=thesis_gap(None))
-    return files["report.md"], {"fitness": fitness, "robust": robust}
+    return report(result)["report.md"], {"fitness": fitness, "robust": robust}
 
 
 def build_robust_tuning(
