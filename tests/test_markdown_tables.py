@@ -83,9 +83,8 @@ def test_committed_markdown_tables_render(path):
 
 
 def test_a_fresh_tune_mpc_report_renders():
-    from arm3dof.tuning.mpc import TuneConfig, tune_mpc_outputs
+    from arm3dof.tuning.mpc import TuneConfig, report, tune
 
-    _, files = tune_mpc_outputs(TuneConfig())
-    text = files["report.md"].decode()
+    text = report(tune(TuneConfig()))["report.md"].decode()
     assert "|" in text
     assert table_problems(text, "tune-mpc/report.md") == []
