@@ -5,16 +5,22 @@ Sections (``--only NAME``, repeatable):
 * ``tune-pid``   the default ``tune-pid`` run (thesis PIDGA reproduction) -> ``tune-pid/``
 * ``tune-mpc``   the default ``arm3dof tune-mpc`` run (omega0 search) -> ``tune-mpc/``
 * ``thesis``     every thesis table, thesis / ours / difference -> ``thesis/``
-* ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine, disturbance -> ``comparison/``
+* ``comparison`` MPC, PIDGA (thesis and our gains) and RL on step, ramp, sine and the disturbance case at
+  the torques and at chi -> ``comparison/``
+* ``rl``         the shipped policies on the same experiments -> ``rl-evaluation/``, and each policy's
+  ``rl/<dir>/metrics.json`` as ``arm3dof evaluate`` writes it
 * ``robustness`` model mismatch, a >= 1000-plant Monte Carlo per controller (spec v1, v2, both
   injection points) -> ``robustness/``
 * ``robust-tuning`` the shipped ``tune-pid --plants`` design (``robust-tuning/``) beside nominal PID, MPC and RL
-  on held-out plants -> ``robust-tuning-evaluation/``
+  on held-out plants -> ``robust-tuning-evaluation/``, and the shipped run's ``robust-tuning/report.md``
+  re-rendered from its ``result.json`` (the GA is not rerun; its cost on the tuning plants is recomputed)
 * ``index``      ``README.md`` with the headline table
 
 ``--check`` regenerates into a temporary folder and compares every number of every JSON and
-Markdown file with the committed ones (relative tolerance 1e-9; ``timing``, ``versions``
-and ``commit`` entries are provenance, not results, and are skipped); exit 1 on a difference.
+Markdown file with the committed ones (relative tolerance 1e-9; ``timing``, ``versions`` and
+``commit`` entries are provenance, not results, and are skipped); exit 1 on a difference. What
+each section compares is ``check.compared_files``; the committed files that no section rebuilds
+are listed, each with its reason, in ``check.NOT_REGENERATED``.
 """
 
 from __future__ import annotations
@@ -28,8 +34,8 @@ from pathlib import Path
 from typing import Any
 
 from arm3dof._format import fmt, md_table
-from arm3dof._io import atomic_write_text, write_json
-from arm3dof.reports.check import SECTION_DIRS, compare_trees
+from arm3dof._io import atomic_write_bytes, atomic_write_text, write_json
+from arm3dof.reports.check import EXTRA_FILES, SECTION_DIRS, compare_trees
 from arm3dof.reports.common import git_commit, versions
 from arm3dof.reports.comparison import COMPARE_KEYS, EXPERIMENTS, _shown, _summary, section_comparison
 from arm3dof.reports.controllers import (
@@ -38,6 +44,7 @@ from arm3dof.reports.controllers import (
     _controllers,
     _not_kernel,
     _rl_controllers,
+    robust_design_note,
 )
 from arm3dof.reports.inputs import DEFAULT_OUT, _ga_result, _mpc_result, read_ga_result, read_mpc_result
 
@@ -120,8 +127,8 @@ def section_rl(out: Path, ctx: dict) -> dict:
     for label, policy in policies.items():
         rows = []
         results[label] = {}
-        for exp_name, exp, dist in EXPERIMENTS:
-            m = compute_metrics(run_experiment(policy, exp, disturbance=dist, seed=100))
+        for exp_name, exp, dist, at in EXPERIMENTS:
+            m = compute_metrics(run_experiment(policy, exp, disturbance=dist, seed=100, disturbance_at=at))
             results[label][exp_name] = m
             s_ = _summary(m)
             final = max(abs(j["steady_state_error"]) for j in m["joints"])
@@ -133,7 +140,27 @@ def section_rl(out: Path, ctx: dict) -> dict:
         )
     atomic_write_text(out / "README.md", "".join(parts))
     write_json(out / "results.json", results)
+    _policy_metrics(out.parent, ctx)
     return results
+
+
+def _policy_metrics(root: Path, ctx: dict) -> None:
+    """``rl/<dir>/metrics.json`` of every shipped policy, as ``arm3dof evaluate --policy DIR`` writes it.
+
+    The defaults of ``evaluate`` (every experiment, noise seed 0, dt 1 ms, the plant the policy
+    was trained on), written under ``root`` beside the section's folder (``EXTRA_FILES``).
+    """
+    from arm3dof._io import dumps_json
+    from arm3dof.agents.evaluate import evaluate_policy
+    from arm3dof.agents.policy import load_policy, read_policy_config
+
+    shipped = ctx["committed"] / "rl"
+    for path in sorted(shipped.glob("*/policy.npz")):
+        config = read_policy_config(path.parent)
+        doc, _ = evaluate_policy(load_policy(path.parent), plant=config["env_kwargs"].get("model", "thesis"), seed=0)
+        target = root / "rl" / path.parent.name
+        target.mkdir(parents=True, exist_ok=True)
+        (target / "metrics.json").write_text(dumps_json(doc), encoding="utf-8")
 
 
 def section_robustness(out: Path, ctx: dict) -> dict:
@@ -142,28 +169,36 @@ def section_robustness(out: Path, ctx: dict) -> dict:
     # cmpc solves one QP per 10 ms in Python (about 1 s per 10 s run) and the sampled laws step
     # their law in Python every 10 ms: they join the model-mismatch table but not the Monte Carlo.
     ctrls = _controllers(ctx)
-    return build_robustness(out, ctrls, n_plants=ctx.get("n_plants", 1000), mc_exclude=_not_kernel(ctrls))
+    return build_robustness(
+        out, ctrls, n_plants=ctx.get("n_plants", 1000), mc_exclude=_not_kernel(ctrls), note=robust_design_note(ctx)
+    )
 
 
 def section_robust_tuning(out: Path, ctx: dict) -> dict:
-    from arm3dof.reports.robust_tuning import build_robust_tuning
+    from arm3dof.reports.robust_tuning import ROBUST_LABEL, build_robust_tuning
 
     shipped = ctx["committed"] / "robust-tuning"
     if not (shipped / "result.json").exists():  # a custom --out: use the repository's shipped run
         shipped = DEFAULT_OUT / "robust-tuning"
     # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, RL), but cmpc (a
     # Python loop: about 20 minutes for 1000 plants), the sampled laws (the robustness section has
-    # them) and the integral PID, which is the shipped robust design this section evaluates already.
+    # them) and the robust GA design, which this section evaluates already under its own name.
     ctrls = _controllers(ctx)
     skip = set(_not_kernel(ctrls)) | {k for k in ctrls if k.endswith(SAMPLED_SUFFIX)} | {INTEGRAL_LABEL}
     ctrls = {k: v for k, v in ctrls.items() if k not in skip}
-    return build_robust_tuning(out, shipped, ctrls, n_plants=ctx.get("n_plants", 1000))
+    return build_robust_tuning(
+        out, shipped, ctrls, n_plants=ctx.get("n_plants", 1000), note=robust_design_note(ctx, ROBUST_LABEL)
+    )
 
 
 def section_index(out: Path, ctx: dict) -> dict:
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
-    if comp is None:
+    if comp is not None:  # as results.json holds it (sorted keys), so that a check without comparison agrees
+        from arm3dof._io import dumps_json
+
+        comp = json.loads(dumps_json(comp))
+    else:
         path = ctx["committed"] / "comparison" / "results.json"
         comp = json.loads(path.read_text()) if path.exists() else None
     ga = _ga_result(ctx)
@@ -171,15 +206,38 @@ def section_index(out: Path, ctx: dict) -> dict:
     lines = [
         "# arm3dof reports\n\n",
         "Everything here is generated by `arm3dof report` (a few minutes on 2 cores; `arm3dof report --check` "
-        "regenerates into a temporary folder and compares every number with these files).\n\n",
-        "| report | what it shows |\n|---|---|\n",
-        "| [thesis/](thesis/README.md) | every table of the thesis: thesis / ours / difference, with reasons |\n",
-        "| [tune-pid/](tune-pid/report.md) | the default `tune-pid` run (PIDGA reproduction) |\n",
-        "| [tune-mpc/](tune-mpc/report.md) | the omega0 search under the torque constraint, Table 4.1 |\n",
-        "| [comparison/](comparison/README.md) | MPC vs PIDGA vs RL on step, ramp, sine, disturbance |\n",
-        "| [rl/](rl/README.md), [rl-evaluation/](rl-evaluation/README.md) | the shipped RL policy, its curve and metrics |\n",
-        "| [robustness/](robustness/README.md) | model mismatch and a 1000-plant Monte Carlo per controller: spec v1 and "
-        "v2 (tracking and rejection apart), the disturbance at the torques and at chi |\n\n",
+        "regenerates into a temporary folder and compares every number with these files), except the trained RL "
+        "policies (`rl/`, by `arm3dof train-rl`; their `metrics.json` are regenerated) and the shipped robust GA run "
+        "(`robust-tuning/`, by the `tune-pid --plants` command it records; its `report.md` is re-rendered from its "
+        "`result.json`).\n\n",
+        md_table(
+            ["report", "what it shows"],
+            [
+                ["[thesis/](thesis/README.md)", "every table of the thesis: thesis / ours / difference, with reasons"],
+                ["[tune-pid/](tune-pid/report.md)", "the default `tune-pid` run (PIDGA reproduction)"],
+                ["[tune-mpc/](tune-mpc/report.md)", "the omega0 search under the torque constraint, Table 4.1"],
+                [
+                    "[comparison/](comparison/README.md)",
+                    "MPC vs PIDGA vs RL on step, ramp, sine, disturbance (at the torques and at chi)",
+                ],
+                [
+                    "[rl/](rl/README.md), [rl-evaluation/](rl-evaluation/README.md)",
+                    "the shipped RL policies, their curves and metrics",
+                ],
+                [
+                    "[robustness/](robustness/README.md)",
+                    "model mismatch and a 1000-plant Monte Carlo per controller: spec v1 and v2 (tracking and "
+                    "rejection apart), the disturbance at the torques and at chi",
+                ],
+                [
+                    "[robust-tuning/](robust-tuning/report.md), "
+                    "[robust-tuning-evaluation/](robust-tuning-evaluation/README.md)",
+                    "the shipped `tune-pid --plants` design (robust GA) and its evaluation on held-out plants, "
+                    "with the ablation of its design variables",
+                ],
+            ],
+        )
+        + "\n",
         "## Headline\n\n",
         f"- PIDGA: `tune-pid` defaults find IAE {fmt(ga['fitness'])} (thesis printed 0.5607) with Kp "
         f"{', '.join(fmt(v) for v in ga['gains']['kp'])}, Ki {', '.join(fmt(v) for v in ga['gains']['ki'])}, "
@@ -191,10 +249,12 @@ def section_index(out: Path, ctx: dict) -> dict:
         )
     if comp:
         lines.append(
-            "\n| step | " + " | ".join(lab for _, lab in COMPARE_KEYS) + " |\n|---|" + "---|" * len(COMPARE_KEYS) + "\n"
+            "\n"
+            + md_table(
+                ["step"] + [lab for _, lab in COMPARE_KEYS],
+                [[name] + [_shown(k, r["summary"][k]) for k, _ in COMPARE_KEYS] for name, r in comp["step"].items()],
+            )
         )
-        for name, r in comp["step"].items():
-            lines.append(f"| {name} | " + " | ".join(_shown(k, r["summary"][k]) for k, _ in COMPARE_KEYS) + " |\n")
     atomic_write_text(root / "README.md", "".join(lines))
     return {}
 
@@ -287,6 +347,11 @@ def write_reports(
             else:
                 sub = SECTION_DIRS.get(name, name)
                 commit(tmp_root / sub, out / sub)
+            for pattern in EXTRA_FILES.get(name, ()):  # single files beside other commands' outputs
+                for path in sorted(tmp_root.glob(pattern)):
+                    rel = path.relative_to(tmp_root)
+                    (out / rel).parent.mkdir(parents=True, exist_ok=True)
+                    atomic_write_bytes(out / rel, path.read_bytes())
             written.append(name)
     finally:
         discard_stage(tmp_root)

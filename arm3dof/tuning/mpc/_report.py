@@ -207,7 +207,7 @@ def _report(doc: dict[str, Any], table41: list[dict[str, Any]]) -> str:
             "",
             "Step metrics at the chosen omega0 (`arm3dof.metrics.compute_metrics`):",
             "",
-            "| joint | rise time [s] | settling time [s] | overshoot [%] | steady-state error [rad] | peak |tau| [N m] |",
+            "| joint | rise time [s] | settling time [s] | overshoot [%] | steady-state error [rad] | peak \\|tau\\| [N m] |",
             "|---|---|---|---|---|---|",
         ]
         for j, jm in enumerate(m["joints"]):
@@ -336,7 +336,7 @@ def online_constraint_paragraph(doc: dict[str, Any]) -> list[str]:
 
     rows = [
         "| controller | nominal model | max rise [s] | max settling [s] | max overshoot [%] | IAE | peak tau [N m] "
-        "| time at the limit | mean |tau| / limit | max |e(5 s)| [rad] | QP failures |",
+        "| time at the limit | mean \\|tau\\| / limit | max \\|e(5 s)\\| [rad] | QP failures |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, f, model in (
