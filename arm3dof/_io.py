@@ -8,14 +8,17 @@ one rename (:func:`write_result_set`, :func:`staged_result`):
    ``evaluate`` writes its plots there, a user's notes) are carried into the staging folder
    as hard links (copies where the file system has none), so they survive the swap; a
    ``DIR`` holding folders that are not the command's, or many files, is refused up front
-   (:func:`check_destination`): point ``--out`` at a new or dedicated folder. The command's
+   (:func:`check_destination`): point ``--out`` at a new or dedicated folder. Whether a path
+   can be a destination at all is checked by the commands before any work
+   (``arm3dof.commands._cli.check_path``). The command's
    own names from an earlier run are replaced as a set (a file the new run does not write
    disappears with the old set).
 2. Under an exclusive ``fcntl.flock`` on the folder that holds ``DIR`` (so two runs cannot
    interleave; no lock file is left behind), the staging folder and ``DIR`` are exchanged by one ``renameat2(...,
    RENAME_EXCHANGE)`` on Linux (where the file system lacks it: ``DIR`` renamed to
    ``.DIR.old-PID-XXXX``, the staging folder renamed to ``DIR``, two renames); the old set,
-   now under the staging name, is then removed. Ctrl-C and SIGTERM are held over these steps.
+   now under the staging name, is then removed. Ctrl-C and SIGTERM are held over these steps
+   and acted on once the new set is in place.
 3. Leftovers of a killed run (staging folders and ``.old`` folders whose process is gone,
    ``.NAME.*.tmp`` files) are removed by the next run writing the same destination, which
    says so on stderr; an ``.old`` folder left with ``DIR`` missing (a kill between the two
@@ -41,7 +44,7 @@ import signal
 import sys
 import tempfile
 import threading
-from collections.abc import Callable, Collection, Iterator, Mapping, Sequence
+from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
@@ -128,62 +131,6 @@ def read_json(path: str | Path, *, max_bytes: int = MAX_JSON_BYTES) -> Any:
         raise ValueError(f"{str(path)!r} is nested too deeply to be a result file") from None
 
 
-def write_file_set(out: str | os.PathLike, files: Mapping[str, bytes], order: Sequence[str] = ()) -> list[Path]:
-    """Write ``files`` into ``out`` as one set: all staged first, then renamed into place.
-
-    Every file is first written in full (and fsynced) under a temporary name in ``out``;
-    only then are they renamed over their final names, those named in ``order`` in that
-    order, then the rest sorted, with Ctrl-C held. An error or interrupt before
-    the renames removes the temporary files (and ``out`` if this call created it), leaving
-    the directory as it was.
-    """
-    out = Path(out)
-    created = not out.exists()
-    out.mkdir(parents=True, exist_ok=True)
-    names = [n for n in order if n in files] + sorted(n for n in files if n not in order)
-    staged: dict[str, str] = {}
-    try:
-        for name in names:
-            fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=out)
-            staged[name] = tmp
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(files[name])
-                fh.flush()
-                os.fsync(fh.fileno())
-            os.chmod(tmp, 0o666 & ~_umask())
-        with _sigint_deferred():
-            for name in names:
-                os.replace(staged[name], out / name)
-                del staged[name]
-    except BaseException:
-        for tmp in staged.values():
-            try:
-                os.unlink(tmp)
-            except FileNotFoundError:
-                pass
-        if created:
-            try:
-                out.rmdir()
-            except OSError:
-                pass
-        raise
-    return [out / n for n in names]
-
-
-@contextmanager
-def _sigint_deferred():
-    """Hold Ctrl-C while the output files are moved into place (a few renames)."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    received: list[int] = []
-    previous = signal.signal(signal.SIGINT, lambda signum, frame: received.append(signum))
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
-
-
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -192,8 +139,6 @@ def _umask() -> int:
 
 # --------------------------------------------------------------------------- result sets
 
-#: Paths a result may not be written under (kernel interfaces, not storage).
-FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
 #: A destination holding more files than this that the command does not write is refused.
 MAX_CARRIED_FILES = 200
 
@@ -208,65 +153,17 @@ def _is_leftover(name: str) -> bool:
     return name.startswith(".") and name.endswith(".tmp")
 
 
-def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = False) -> Path:
-    """Reject a destination that cannot be a result's path; ValueError naming ``option`` and the value.
-
-    Refused: the empty string, a name or path longer than the file system allows, a path
-    under ``/proc``, ``/sys`` or ``/dev``, a dangling symbolic link, an existing non-folder
-    (with ``file=True``: an existing folder), and a path whose nearest existing folder is
-    not writable. Nothing is created.
-    """
-    text = os.fspath(path)
-    what = "file" if file else "folder"
-    if not isinstance(text, str) or text.strip() == "":
-        raise ValueError(f"{option} must name a {what}, got {text!r}")
-    if "\0" in text:
-        raise ValueError(f"{option} {text!r} contains a NUL character")
-    p = Path(text)
-    shown = text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)"
-    probe = Path(p.absolute().anchor)  # the deepest existing folder, walked down from the root
-    for part in p.absolute().parts[1:]:
-        if len(os.fsencode(part)) > 255 or not (probe / part).is_dir():
-            break
-        probe = probe / part
-    try:
-        name_max = os.pathconf(probe, "PC_NAME_MAX")
-        path_max = os.pathconf(probe, "PC_PATH_MAX")
-    except (OSError, ValueError):  # pragma: no cover
-        name_max, path_max = 255, 4096
-    if len(os.fsencode(str(p.absolute()))) >= path_max:
-        raise ValueError(f"{option} {shown!r} is longer than the {path_max} bytes a path may have")
-    for part in p.parts:
-        if len(os.fsencode(part)) > name_max:
-            raise ValueError(f"{option} {shown!r}: a name is longer than the {name_max} bytes the file system allows")
-    resolved = Path(os.path.realpath(p))
-    for root in FORBIDDEN_ROOTS:
-        if resolved == Path(root) or Path(root) in resolved.parents:
-            raise ValueError(f"{option} {text!r} is under {root}, which holds no files to write results in")
-    if p.is_symlink() and not p.exists():
-        raise ValueError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
-    if file and (p.is_dir() or text.endswith(os.sep)):
-        raise ValueError(f"{option} {text!r} is a directory; give a file name")
-    if not file and p.exists() and not p.is_dir():
-        raise ValueError(f"{option} {text!r} exists and is not a directory")
-    probe = resolved if not file else resolved.parent
-    while not probe.exists():
-        probe = probe.parent
-    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise ValueError(f"{option} {text!r} is not writable ({str(probe)!r} is not a writable folder)")
-    return p
-
-
 def check_destination(path: str | os.PathLike, own: Own, *, command: str, option: str = "--out") -> Path:
-    """:func:`check_path`, then refuse a folder whose other content could not be carried over.
+    """Refuse a folder whose other content could not be carried through the swap; the folder written.
 
     ``own(name)`` (or ``name in own``) says whether a file name is one of the command's
     outputs. An existing ``--out`` may hold, besides those, at most :data:`MAX_CARRIED_FILES`
     other files (kept through the swap) and no folder that is not one of the command's.
     Returns the folder the set is written to (a symbolic link to a folder is followed).
+    Whether the path itself can be a destination (not under ``/proc``, writable parent) is
+    the command's check, made before any work (``arm3dof.commands._cli.check_path``).
     """
-    p = check_path(path, option)
-    real = Path(os.path.realpath(p))
+    real = Path(os.path.realpath(path))
     if not real.is_dir():
         return real
     foreign = []
@@ -287,9 +184,9 @@ def check_destination(path: str | os.PathLike, own: Own, *, command: str, option
     return real
 
 
-def write_result_file(path: str | os.PathLike, data: bytes, option: str = "--out") -> Path:
-    """Write one file as a result: checked, under the lock beside it, leftovers of killed runs removed."""
-    real = Path(os.path.realpath(check_path(path, option, file=True)))
+def write_result_file(path: str | os.PathLike, data: bytes) -> Path:
+    """Write one file as a result: under the lock beside it, leftovers of killed runs removed."""
+    real = Path(os.path.realpath(path))
     with locked(real):
         for line in recover(real):
             _note(line)
@@ -414,7 +311,13 @@ def _carry(dest: Path, stage: Path, own: Own) -> None:
 
 
 def commit(stage: Path, dest: Path, own: Own = lambda name: True) -> None:
-    """Swap the finished ``stage`` folder in as ``dest`` (see the module docstring, steps 1-3)."""
+    """Swap the finished ``stage`` folder in as ``dest`` (see the module docstring, steps 1-3).
+
+    Once the new set is in place nothing raises: an old set that cannot be removed (a file
+    in it the user made immutable) is named on stderr and left for the next run, since an
+    error would report a failure while the new set is in fact written. A Ctrl-C or SIGTERM
+    received during the swap is delivered once it is complete (:func:`_signals_deferred`).
+    """
     with locked(dest), _signals_deferred():
         for line in recover(dest):
             _note(line)
@@ -424,17 +327,32 @@ def commit(stage: Path, dest: Path, own: Own = lambda name: True) -> None:
         mode = dest.stat().st_mode & 0o7777 if dest.is_dir() else 0o777 & ~_umask()
         os.chmod(stage, mode)
         _fsync_dir(stage)
+        old = None
         if not dest.exists():
             os.rename(stage, dest)
         elif _exchange(stage, dest):
-            shutil.rmtree(stage)  # the old set, now under the staging name
+            old = stage  # the old set, now under the staging name
         else:
             old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.old-{os.getpid()}-", dir=dest.parent))
             os.rmdir(old)
             os.rename(dest, old)
             os.rename(stage, dest)
-            shutil.rmtree(old)
+        _SWAPPED.append(dest)
+        if old is not None:
+            try:
+                shutil.rmtree(old)
+            except OSError as exc:
+                _note(f"wrote {str(dest)!r}, but could not remove the previous set in {str(old)!r}: {exc}")
         _fsync_dir(dest.parent)
+
+
+#: Destinations swapped in by this process, in order (what a command reports after a signal).
+_SWAPPED: list[Path] = []
+
+
+def swapped() -> tuple[Path, ...]:
+    """The result sets this process has swapped in so far, oldest first."""
+    return tuple(_SWAPPED)
 
 
 def new_stage(dest: Path) -> Path:
@@ -496,8 +414,14 @@ def _fsync_dir(path: Path) -> None:
 
 
 @contextmanager
-def _signals_deferred():
-    """Ignore Ctrl-C and SIGTERM over a swap (a few system calls): once begun, it completes."""
+def _signals_deferred() -> Iterator[None]:
+    """Hold Ctrl-C and SIGTERM over a swap (a few system calls), then act on the first one received.
+
+    Once begun, the swap completes; a signal that arrived meanwhile is raised again with the
+    previous handlers back in place, so the process stops right after the swap (Ctrl-C as
+    ``KeyboardInterrupt``, SIGTERM by its handler or its default action), with the new set
+    in place. Outside the main thread signals cannot be handled, and nothing is held.
+    """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -510,3 +434,5 @@ def _signals_deferred():
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)
+        if received:
+            signal.raise_signal(received[0])

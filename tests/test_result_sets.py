@@ -441,3 +441,92 @@ def test_concurrent_lock_waits(tmp_path):
         order.append("first")
     t.join(5)
     assert order == ["first", "second"]
+
+
+@pytest.mark.parametrize("sig, rc, word", [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")])
+def test_signal_during_the_swap_is_acted_on_after_it(tmp_path, monkeypatch, capsys, sig, rc, word):
+    """Issue 34 item 4: a signal in the swap window is held, then ends the command with the new set in place."""
+    from arm3dof.commands._cli import run_command
+
+    dest = _setup(tmp_path)
+    real_exchange = _io._exchange
+    after = []
+
+    def exchange_with_signal(a, b):
+        signal.raise_signal(sig)  # arrives in the middle of the swap
+        done = real_exchange(a, b)
+        after.append(_state(dest))  # still running: the signal waits for the swap to finish
+        return done
+
+    monkeypatch.setattr(_io, "_exchange", exchange_with_signal)
+
+    def body():
+        _io.write_result_set(dest, NEW, OWN, command="test")
+        pytest.fail("the signal was not acted on after the swap")
+
+    assert run_command("arm3dof test", body) == rc
+    assert after == [NEW]
+    assert _state(dest) == NEW
+    assert (dest / "notes.txt").read_bytes() == b"mine"
+    assert capsys.readouterr().err == f"arm3dof test: {word} after writing {dest}\n"
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
+
+
+def test_sigterm_in_the_swap_window_exits_143_in_a_process(tmp_path):
+    """The same through a real process and a real SIGTERM (default action): 143, the new set in place."""
+    dest = _setup(tmp_path)
+    script = tmp_path / "swap.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import os, signal, sys
+            from arm3dof import _io
+            real = _io._exchange
+            def exchange(a, b):
+                os.kill(os.getpid(), signal.SIGTERM)
+                return real(a, b)
+            _io._exchange = exchange
+            _io.write_result_set(sys.argv[1], {"a.txt": b"new-a", "c.txt": b"new-c"}, ("a.txt", "b.txt", "c.txt"),
+                                 command="t")
+            print("not reached")
+            """
+        )
+    )
+    proc = subprocess.run([sys.executable, str(script), str(dest)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == -signal.SIGTERM, proc.stderr
+    assert "not reached" not in proc.stdout
+    assert _state(dest) == NEW
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
+
+
+def test_an_old_set_that_cannot_be_removed_is_not_an_error(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 3: after the swap, failing to delete the old set is reported, not raised."""
+    dest = _setup(tmp_path)
+    real_rmtree = shutil.rmtree
+
+    def rmtree(path, *a, **k):
+        if ".stage-" in str(path) and not k.get("ignore_errors"):
+            raise PermissionError(1, "Operation not permitted", str(path))
+        return real_rmtree(path, *a, **k)
+
+    monkeypatch.setattr(shutil, "rmtree", rmtree)
+    _io.write_result_set(dest, NEW, OWN, command="test")
+    assert _state(dest) == NEW
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "could not remove the previous set" in err
+
+
+def test_the_up_front_check_probes_the_parent_where_the_swap_happens(tmp_path, monkeypatch):
+    """Issue 33 class 10: an --out that exists but whose parent is read-only is refused before any work."""
+    from arm3dof.commands._cli import CommandError, check_path
+
+    dest = tmp_path / "ro" / "out"
+    dest.mkdir(parents=True)
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == dest.parent else real_access(p, mode))
+    with pytest.raises(CommandError, match=r"is not writable \(.*/ro' is not a writable folder"):
+        check_path(dest)
+    monkeypatch.setattr(os.path, "ismount", lambda p: Path(p) == dest)
+    monkeypatch.setattr(os, "access", real_access)
+    with pytest.raises(CommandError, match="is a mount point"):
+        check_path(dest)

@@ -23,6 +23,7 @@ __all__ = [
     "ArgumentParser",
     "CommandError",
     "as_program",
+    "check_path",
     "check_steps",
     "check_writable_dir",
     "finite_float",
@@ -57,14 +58,20 @@ class ArgumentParser(argparse.ArgumentParser):
 
 
 def run_command(prog: str, fn: Callable[[], int | None]) -> int:
-    """Run ``fn``; turn bad input into one line on stderr and exit code 2.
+    """Run ``fn``; turn bad input and failed file-system calls into one line on stderr and exit code 2.
 
-    Ctrl-C exits 130 and SIGTERM 143, each with one line, after the staging folders of an
-    unfinished result are removed (:mod:`arm3dof._io`); the destination keeps the old set.
+    An ``OSError`` (a full disk, a file-size limit, a read-only or foreign folder) reaches
+    here only after the result set's staging folder was removed, so the destination keeps
+    its old set. Ctrl-C exits 130 and SIGTERM 143, each with one line saying which result
+    sets, if any, were swapped in before it (:func:`arm3dof._io.swapped`); unfinished ones
+    are removed and their destinations keep the old set.
     """
+    from arm3dof._io import swapped
+
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
+    mark = len(swapped())
     try:
         rc = fn()
     except CommandError as exc:
@@ -74,18 +81,30 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     except (ValueError, TypeError) as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    except OSError as exc:
+        print(f"{prog}: error: {_os_error(exc)}", file=sys.stderr)
+        return 2
     except SystemExit as exc:  # argparse's --help / --version
         return exc.code if isinstance(exc.code, int) else 0
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted; no result written", file=sys.stderr)
-        return 130
-    except Terminated:
-        print(f"{prog}: terminated; no result written", file=sys.stderr)
-        return 143
+    except (KeyboardInterrupt, Terminated) as exc:
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "terminated"
+        done = swapped()[mark:]
+        if done:
+            print(f"{prog}: {what} after writing {', '.join(map(str, done))}", file=sys.stderr)
+        else:
+            print(f"{prog}: {what}; no result written", file=sys.stderr)
+        return 130 if isinstance(exc, KeyboardInterrupt) else 143
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
     return 0 if rc is None else int(rc)
+
+
+def _os_error(exc: OSError) -> str:
+    """One line for a failed file-system call: what failed, on which file, and the system's reason."""
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    name = exc.filename if exc.filename is not None else None
+    return f"cannot write or read {str(name)!r}: {reason}" if name is not None else reason
 
 
 def as_program(run: Callable[[], int]) -> int:
@@ -181,20 +200,78 @@ def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt
     return round(steps)
 
 
+#: Paths a result may not be written under (kernel interfaces, not storage).
+FORBIDDEN_ROOTS = ("/proc", "/sys", "/dev")
+
+
+def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = False) -> Path:
+    """Reject a destination that cannot be a result's path; CommandError naming ``option`` and the value.
+
+    Refused: the empty string, a name or path longer than the file system allows, a path
+    under ``/proc``, ``/sys`` or ``/dev``, a dangling symbolic link, an existing non-folder
+    (with ``file=True``: an existing folder), a mount point (it cannot be renamed), and a
+    path whose parent (where the staging folder is made and the swap happens) or nearest
+    existing ancestor is not a writable folder. Nothing is created.
+    """
+    text = os.fspath(path)
+    what = "file" if file else "folder"
+    if not isinstance(text, str) or text.strip() == "":
+        raise CommandError(f"{option} must name a {what}, got {text!r}")
+    if "\0" in text:
+        raise CommandError(f"{option} {text!r} contains a NUL character")
+    p = Path(text)
+    shown = text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)"
+    probe = Path(p.absolute().anchor)  # the deepest existing folder, walked down from the root
+    for part in p.absolute().parts[1:]:
+        if len(os.fsencode(part)) > 255 or not (probe / part).is_dir():
+            break
+        probe = probe / part
+    try:
+        name_max = os.pathconf(probe, "PC_NAME_MAX")
+        path_max = os.pathconf(probe, "PC_PATH_MAX")
+    except (OSError, ValueError):  # pragma: no cover
+        name_max, path_max = 255, 4096
+    if len(os.fsencode(str(p.absolute()))) >= path_max:
+        raise CommandError(f"{option} {shown!r} is longer than the {path_max} bytes a path may have")
+    for part in p.parts:
+        if len(os.fsencode(part)) > name_max:
+            raise CommandError(f"{option} {shown!r}: a name is longer than the {name_max} bytes the file system allows")
+    resolved = Path(os.path.realpath(p))
+    for root in FORBIDDEN_ROOTS:
+        if resolved == Path(root) or Path(root) in resolved.parents:
+            raise CommandError(f"{option} {text!r} is under {root}, which holds no files to write results in")
+    if p.is_symlink() and not p.exists():
+        raise CommandError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
+    if file and (p.is_dir() or text.endswith(os.sep)):
+        raise CommandError(f"{option} {text!r} is a directory; give a file name")
+    if not file and p.exists() and not p.is_dir():
+        raise CommandError(f"{option} {text!r} exists and is not a directory")
+    if resolved.exists() and os.path.ismount(resolved):
+        raise CommandError(f"{option} {text!r} is a mount point, which cannot be swapped; give a folder inside it")
+    probe = resolved.parent
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise CommandError(f"{option} {text!r} is not writable ({str(probe)!r} is not a writable folder)")
+    return p
+
+
 def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None, command: str = "") -> Path:
     """The one check of every command's output folder, before any work; creates nothing.
 
-    :func:`arm3dof._io.check_path` (empty, too long, under ``/proc``, ``/sys`` or ``/dev``,
-    a dangling link, not a folder, not writable) and, given ``own`` (the command's output
-    names, or a predicate on a name), :func:`arm3dof._io.check_destination` (other folders
-    or too many other files in an existing ``--out``). Raises :class:`CommandError`.
+    :func:`check_path` (empty, too long, under ``/proc``, ``/sys`` or ``/dev``, a dangling
+    link, not a folder, a mount point, parent not writable) and, given ``own`` (the
+    command's output names, or a predicate on a name), :func:`arm3dof._io.check_destination`
+    (other folders or too many other files in an existing ``--out``). Raises
+    :class:`CommandError`.
     """
-    from arm3dof._io import check_destination, check_path
+    from arm3dof._io import check_destination
 
+    p = check_path(path, option)
+    if own is None:
+        return p
     try:
-        if own is None:
-            return check_path(path, option)
         check_destination(path, own, command=command or "this command's", option=option)
-        return Path(path)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
+    return Path(path)

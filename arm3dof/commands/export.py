@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import sys
 
-from arm3dof.commands._cli import ArgumentParser, CommandError, positive_float, run_command
+from arm3dof.commands._cli import ArgumentParser, CommandError, check_path, positive_float, run_command
 
 PROG = "arm3dof export"
 
@@ -36,17 +36,14 @@ def build_parser() -> ArgumentParser:
 def _run(argv: list[str] | None) -> int:
     from pathlib import Path
 
-    from arm3dof._io import check_path, write_result_file
+    from arm3dof._io import write_result_file
     from arm3dof.export import mjcf, urdf
 
     args = build_parser().parse_args(argv)
     if args.dt is not None and args.format != "mjcf":
         raise CommandError("--dt applies to --format mjcf only")
     out = Path(args.out)
-    try:
-        check_path(args.out, "--out", file=True)
-    except ValueError as exc:
-        raise CommandError(str(exc)) from None
+    check_path(args.out, "--out", file=True)
     text = urdf() if args.format == "urdf" else mjcf(dt=1e-3 if args.dt is None else args.dt)
     try:
         write_result_file(out, text.encode("utf-8"))

@@ -20,8 +20,10 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from arm3dof.commands._cli import ArgumentParser, CommandError, check_writable_dir, run_command
+from arm3dof._io import swapped
+from arm3dof.commands._cli import ArgumentParser, CommandError, Terminated, check_writable_dir, run_command
 from arm3dof.reports.build import SECTIONS, check_inputs, check_reports, write_reports
+from arm3dof.reports.check import SECTION_DIRS
 from arm3dof.reports.controllers import RL_POLICIES
 from arm3dof.reports.inputs import DEFAULT_OUT
 
@@ -107,17 +109,22 @@ def _run(argv: list[str] | None) -> int:
         print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
         return 1 if diffs else 0
     written: list[str] = []
+    swaps = len(swapped())
     try:
         timing = write_reports(out, only, n_plants=args.n_plants, quiet=args.quiet, written=written)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
+        # a signal held over a section's swap is raised once that section is in place
+        done = {p.name for p in swapped()[swaps:]}
+        written += [n for n in only if n not in written and SECTION_DIRS.get(n, n) in done]
         kept = [name for name in only if name not in written]
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "terminated"
         print(
-            f"{PROG}: interrupted; "
+            f"{PROG}: {what}; "
             + (f"written: {', '.join(written)}; " if written else "")
             + f"left as they were: {', '.join(kept)}",
             file=sys.stderr,
         )
-        return 130
+        return 130 if isinstance(exc, KeyboardInterrupt) else 143
     if not args.quiet:
         print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
     return 0
