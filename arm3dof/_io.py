@@ -49,6 +49,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
+from arm3dof.limits import MAX_JSON_BYTES
+
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it into place."""
@@ -104,9 +106,6 @@ def _clean(obj: Any) -> Any:
 
 def write_json(path: str | Path, obj: Any) -> None:
     atomic_write_text(path, dumps_json(obj))
-
-
-MAX_JSON_BYTES = 64 * 2**20
 
 
 def read_json(path: str | Path, *, max_bytes: int = MAX_JSON_BYTES) -> Any:

@@ -22,6 +22,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from arm3dof.limits import MAX_STEPS
 from arm3dof.model import _kernels as K
 from arm3dof.model.disturbance import Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
@@ -56,10 +57,6 @@ def check_dt(dt: float, name: str = "dt") -> float:
     if not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"{name} must be a positive finite number of seconds, got {dt!r}")
     return dt
-
-
-#: most recorded steps of one run (runs x steps for a batch): about 1.8 GB of trajectory
-MAX_STEPS = 10_000_000
 
 
 @contextmanager

@@ -4,7 +4,7 @@ Every module of ``arm3dof/`` is parsed with :mod:`ast` (nothing is imported), an
 ``import`` statements, at any depth (lazy imports inside functions count), is resolved to
 the ``arm3dof`` module it names. The layers, lowest first (README, "Architecture"):
 
-    model, thesis_values, _format, _io, _jit, _figure_process  <-  simulation  <-  control, experiments, metrics, envs
+    model, thesis_values, _format, _io, _jit, _figure_process, limits  <-  simulation  <-  control, experiments, metrics, envs
         <-  tuning, agents  <-  reports  <-  commands, cli
 
 A module may import its own layer or lower ones, never a higher one.
@@ -29,6 +29,7 @@ LAYERS = {
     "_format": 0,
     "_io": 0,
     "_jit": 0,
+    "limits": 0,  # every size limit, checked by every layer above
     "_figure_process": 0,  # draws figures in a child process: imports nothing of the package (loaded there by path)
     "simulation": 1,
     "export": 1,  # URDF / MJCF writer: reads model/ only (was missing here after the export merge)

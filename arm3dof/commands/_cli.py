@@ -188,16 +188,13 @@ def three_floats(values: Sequence[float], name: str) -> tuple[float, float, floa
 
 
 def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt_option: str = "--dt") -> int:
-    """Refuse, before any work, a run longer than :data:`arm3dof.simulation.MAX_STEPS` steps."""
-    from arm3dof.simulation import MAX_STEPS
+    """Refuse, before any work, a run longer than :data:`arm3dof.limits.MAX_STEPS` steps."""
+    from arm3dof.limits import check_steps as check
 
-    steps = seconds / dt
-    if steps > MAX_STEPS:
-        raise CommandError(
-            f"{seconds_option} {seconds:g} at {dt_option} {dt:g} is {steps:.4g} steps; at most {MAX_STEPS} "
-            f"(about {MAX_STEPS * 176 / 1e9:.2g} GB of trajectory) are simulated"
-        )
-    return round(steps)
+    try:
+        return check(seconds, dt, seconds_name=seconds_option, dt_name=dt_option)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
 
 
 #: Paths a result may not be written under (kernel interfaces, not storage).

@@ -22,6 +22,7 @@ from pathlib import Path
 
 from arm3dof._io import swapped
 from arm3dof.commands._cli import ArgumentParser, CommandError, Terminated, check_writable_dir, run_command
+from arm3dof.limits import MAX_PLANTS
 from arm3dof.reports.build import SECTIONS, check_inputs, check_reports, write_reports
 from arm3dof.reports.check import SECTION_DIRS
 from arm3dof.reports.controllers import RL_POLICIES
@@ -30,8 +31,6 @@ from arm3dof.reports.inputs import DEFAULT_OUT
 __all__ = ["main"]
 
 PROG = "arm3dof report"
-#: Monte Carlo plants per controller: the default takes seconds; their noise tables take about 2.4 GB at this limit
-MAX_N_PLANTS = 10_000
 
 
 def _parser() -> ArgumentParser:
@@ -85,8 +84,8 @@ def _retrain(argvs: list[list[str]]) -> int:
 
 def _run(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
-    if not 1 <= args.n_plants <= MAX_N_PLANTS:
-        raise CommandError(f"--n-plants must be between 1 and {MAX_N_PLANTS}, got {args.n_plants}")
+    if not 1 <= args.n_plants <= MAX_PLANTS:
+        raise CommandError(f"--n-plants must be between 1 and {MAX_PLANTS}, got {args.n_plants}")
     only = list(dict.fromkeys(args.only or SECTIONS))
     out = Path(args.out)
     if args.check and not out.exists():

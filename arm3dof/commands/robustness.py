@@ -47,6 +47,7 @@ from arm3dof.commands._cli import (
     spread,
     three_floats,
 )
+from arm3dof.limits import MAX_PLANTS
 
 __all__ = ["CONTROLLERS", "OUTPUT_FILES", "build_parser", "main"]
 
@@ -129,6 +130,8 @@ def _controller(args: argparse.Namespace) -> Any:
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     # Everything is checked before any plant is drawn or anything written.
+    if args.plants > MAX_PLANTS:
+        raise CommandError(f"--plants must be at most {MAX_PLANTS}, got {args.plants}")
     if args.ray_address is not None and args.backend != "ray":
         raise CommandError("--ray-address needs --backend ray")
     if args.controller == "cmpc" and (args.spec == "v2" or args.disturbance_at != "torque"):

@@ -59,12 +59,13 @@ from arm3dof.commands._cli import (
     positive_int,
     run_command,
 )
+from arm3dof.limits import MAX_ENVS
 
 __all__ = ["build_parser", "main", "make_env_kwargs"]
 
 PROG = "arm3dof train-rl"
 #: parallel environments: each is an ``Arm3DOF-v0`` in this process (``DummyVecEnv``)
-MAX_N_ENVS = 1024
+MAX_N_ENVS = MAX_ENVS
 MODELS = ("thesis", "rigid_body")
 REFERENCES = ("random", "step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")

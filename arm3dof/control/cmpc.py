@@ -59,6 +59,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from arm3dof.limits import MAX_CONTROL_PERIOD, MAX_MPC_HORIZON
 from arm3dof.model._kernels import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
 
@@ -215,8 +216,12 @@ class ConstrainedMPC:
     ) -> None:
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be a positive whole number of control periods, got {horizon!r}")
+        if horizon > MAX_MPC_HORIZON:  # building the QP grows as the cube of the horizon
+            raise ValueError(f"horizon must be at most {MAX_MPC_HORIZON} control periods, got {horizon!r}")
         self.horizon = int(horizon)
         self.control_period = _positive("control_period", control_period)
+        if self.control_period > MAX_CONTROL_PERIOD:  # the prediction's matrix exponentials overflow beyond
+            raise ValueError(f"control_period must be at most {MAX_CONTROL_PERIOD:g} s, got {control_period!r}")
         self.model = make_model(model)
         limit = self.model.params.torque_limit if torque_limit is None else torque_limit
         self.torque_limit = _positive("torque_limit", limit)

@@ -12,6 +12,7 @@ import numpy as np
 from gymnasium import spaces
 
 from arm3dof.envs import _kernels as E
+from arm3dof.limits import MAX_CONTROL_PERIOD, MAX_REFERENCE, MAX_REFERENCE_RATE, MAX_REWARD_WEIGHT, check_steps
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import REFERENCE_NAMES, Reference, StepReference, make_reference
@@ -65,6 +66,8 @@ class RewardWeights:
                 raise TypeError(f"reward weight {f.name!r} must be a real number, got {value!r}")
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"reward weight {f.name!r} must be finite and non-negative, got {value!r}")
+            if value > MAX_REWARD_WEIGHT:  # with the errors within the observation bounds, the reward stays finite
+                raise ValueError(f"reward weight {f.name!r} must be at most {MAX_REWARD_WEIGHT:g}, got {value!r}")
             object.__setattr__(self, f.name, float(value))
 
     @classmethod
@@ -289,6 +292,9 @@ class Arm3DOFEnv(gym.Env):
         self.dt = _positive("dt", dt)
         self.control_period = _positive("control_period", control_period)
         self.episode_seconds = _positive("episode_seconds", episode_seconds)
+        if self.control_period > MAX_CONTROL_PERIOD:
+            raise ValueError(f"control_period must be at most {MAX_CONTROL_PERIOD:g} s, got {control_period!r}")
+        check_steps(self.episode_seconds, self.dt, seconds_name="episode_seconds")  # before the tables below
         self.n_sub = _multiple("control_period", self.control_period, "dt", self.dt)
         self.max_episode_steps = _multiple(
             "episode_seconds", self.episode_seconds, "control_period", self.control_period
@@ -337,6 +343,11 @@ class Arm3DOFEnv(gym.Env):
                 )
             self._ref_template = table
             r_max, rd_max = float(np.max(np.abs(r))), float(np.max(np.abs(rd)))
+            if r_max > MAX_REFERENCE or rd_max > MAX_REFERENCE_RATE:  # the float32 observation must stay finite
+                raise ValueError(
+                    f"reference {reference!r} reaches {r_max:.4g} rad and {rd_max:.4g} rad/s; at most "
+                    f"{MAX_REFERENCE:g} rad and {MAX_REFERENCE_RATE:g} rad/s"
+                )
         self._step_like = self._random_reference or isinstance(self.reference, StepReference)
         self.reference_bound = _f32_ceil(max(math.pi, r_max))
         self.angle_bound = _f32_ceil(self.reference_bound + ANGLE_MARGIN)
@@ -504,7 +515,9 @@ class Arm3DOFEnv(gym.Env):
         if name not in options:
             return None
         try:
-            value = np.asarray(options[name], dtype=np.float64)
+            raw = np.asarray(options[name])
+            # booleans and text are refused, as in step(): True is not 1 rad
+            value = raw.astype(np.float64) if raw.dtype.kind in "fiu" else np.full(1, np.nan)
         except (TypeError, ValueError):
             value = np.full(1, np.nan)
         if value.shape != _SHAPE3 or not np.all(np.isfinite(value)) or np.any(np.abs(value) > bound):

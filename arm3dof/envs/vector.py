@@ -12,6 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from arm3dof.envs import _kernels as E
 from arm3dof.envs.arm import Arm3DOFEnv
+from arm3dof.limits import MAX_ENVS
 
 __all__ = ["Arm3DOFVectorEnv"]
 
@@ -60,6 +61,10 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
     ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if num_envs > MAX_ENVS:
+            raise ValueError(
+                f"num_envs must be at most {MAX_ENVS} (one copy of the episode tables each), got {num_envs}"
+            )
         if kwargs.get("render_mode") not in (None, "rgb_array"):
             raise ValueError(f"the vector environment renders only 'rgb_array', got {kwargs['render_mode']!r}")
         first = Arm3DOFEnv(**kwargs)

@@ -34,6 +34,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from arm3dof.limits import MAX_PLANTS
 from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
 
@@ -83,6 +84,8 @@ def check_spread(name: str, value) -> float:
 def _check_count(n) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"the number of plants must be a positive integer, got {n!r}")
+    if n > MAX_PLANTS:
+        raise ValueError(f"the number of plants must be at most {MAX_PLANTS} (their noise tables), got {n!r}")
     return int(n)
 
 

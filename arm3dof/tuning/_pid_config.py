@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof.limits import MAX_GENERATIONS, MAX_PLANTS, MAX_POPULATION, check_steps
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, make_disturbance
 from arm3dof.model.dynamics import MODEL_NAMES, make_model
 from arm3dof.model.reference import REFERENCE_NAMES
@@ -109,12 +110,6 @@ def _optional_positive(name: str, value, *, allow_zero: bool = False) -> float |
     return value
 
 
-#: largest GA population: one generation then takes minutes and its batch some GB
-MAX_POPULATION = 20_000
-#: largest number of generations
-MAX_GENERATIONS = 100_000
-
-
 @dataclass(frozen=True)
 class TunePIDConfig:
     """Everything that determines a tuning run (the ``config`` of ``result.json``).
@@ -193,6 +188,7 @@ class TunePIDConfig:
         horizon = _optional_positive("horizon", self.horizon)
         if horizon < self.dt:  # type: ignore[operator]
             raise ValueError(f"horizon ({horizon!r} s) must be at least one step of dt ({self.dt!r} s)")
+        check_steps(horizon, self.dt, seconds_name="horizon")  # before any reference table is built
         object.__setattr__(self, "horizon", horizon)
         limit = _optional_positive("torque_limit", self.torque_limit)
         plant_limit = make_model(self.model).params.torque_limit
@@ -237,6 +233,8 @@ class TunePIDConfig:
         n = self.plants
         if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
             raise ValueError(f"plants must be a positive integer, got {n!r}")
+        if n > MAX_PLANTS:
+            raise ValueError(f"plants must be at most {MAX_PLANTS}, got {n!r}")
         object.__setattr__(self, "plants", int(n))
         # The plants' experiment is spec v1's: the disturbed 10 s step on the thesis model.
         if self.model != "thesis" or self.reference != "step" or self.disturbance != "none":
