@@ -41,6 +41,7 @@ import os
 import re
 import shutil
 import signal
+import stat
 import sys
 import tempfile
 import threading
@@ -111,23 +112,34 @@ def write_json(path: str | Path, obj: Any) -> None:
 def read_json(path: str | Path, *, max_bytes: int = MAX_JSON_BYTES) -> Any:
     """Parse a JSON file from outside as data; ValueError naming the file on anything malformed.
 
-    Oversized files, invalid UTF-8 or JSON, and nesting deep enough to exhaust the parser's
-    recursion are all reported as ``ValueError`` rather than escaping as tracebacks.
+    Only a regular file is read (``/dev/zero`` or a FIFO would read without end), and at
+    most ``max_bytes`` of it. Invalid UTF-8 or JSON, ``NaN`` and ``Infinity`` (not JSON, and
+    never written by :func:`dumps_json`), integers beyond Python's digit limit, and nesting
+    deep enough to exhaust the parser's recursion are all reported as ``ValueError``.
     """
     path = Path(path)
     try:
-        size = path.stat().st_size
-        if size > max_bytes:
-            raise ValueError(f"{str(path)!r} is {size} bytes; at most {max_bytes} are read")
-        text = path.read_text(encoding="utf-8")
+        with open(path, "rb") as fh:
+            if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+                raise ValueError(f"{str(path)!r} is not a regular file")
+            data = fh.read(max_bytes + 1)
+        if len(data) > max_bytes:
+            raise ValueError(f"{str(path)!r} is over {max_bytes} bytes, the most that is read")
+        text = data.decode("utf-8")
     except (OSError, UnicodeDecodeError) as exc:
-        raise ValueError(f"cannot read {str(path)!r}: {exc}") from None
+        raise ValueError(f"cannot read {str(path)!r}: {getattr(exc, 'strerror', None) or exc}") from None
+
+    def constant(name: str) -> Any:
+        raise ValueError(f"{name} is not a JSON number")
+
     try:
-        return json.loads(text)
+        return json.loads(text, parse_constant=constant)
     except json.JSONDecodeError as exc:
         raise ValueError(f"{str(path)!r} is not valid JSON: {exc.msg} (line {exc.lineno})") from None
     except RecursionError:
         raise ValueError(f"{str(path)!r} is nested too deeply to be a result file") from None
+    except ValueError as exc:  # parse_constant, or an integer over sys.get_int_max_str_digits()
+        raise ValueError(f"{str(path)!r} is not valid JSON: {exc}") from None
 
 
 def _umask() -> int:

@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from arm3dof.limits import MAX_POLICY_BYTES
+
 __all__ = [
     "ACTIVATIONS",
     "FORMAT",
@@ -267,13 +269,18 @@ class PolicyNetwork:
         """Read a ``policy.npz`` (no pickle: ``allow_pickle=False``); ValueError on anything malformed."""
         path = Path(path)
         source = str(path)
+        size = 0
         try:
             with np.load(path, allow_pickle=False) as f:
-                data = {k: f[k] for k in f.files}
+                # sizes as the archive declares them (zipfile reads no more): checked before decompressing
+                size = sum(info.file_size for info in f.zip.infolist()) if hasattr(f, "zip") else 0
+                data = {k: f[k] for k in f.files} if size <= MAX_POLICY_BYTES else {}
         except (OSError, ValueError, EOFError) as exc:
             raise _fail(source, f"not a readable policy file ({exc})") from None
         except Exception as exc:  # zipfile.BadZipFile and the like: malformed data
             raise _fail(source, f"not a readable policy file ({type(exc).__name__}: {exc})") from None
+        if size > MAX_POLICY_BYTES:
+            raise _fail(source, f"its arrays take {size} bytes once decompressed; at most {MAX_POLICY_BYTES} are read")
         for key in ("format", "layout", "params", "normalization"):
             if key not in data:
                 raise _fail(source, f"no {key!r} array")

@@ -27,6 +27,7 @@ A policy directory (what ``arm3dof train-rl --out DIR`` writes) holds
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,7 @@ import numpy as np
 
 from arm3dof.agents.network import POLICY_FILE, PolicyNetwork
 from arm3dof.agents.wrappers import OBSERVATIONS, tracking_features
+from arm3dof.limits import MAX_CONTROL_PERIOD
 
 __all__ = [
     "CONFIG_FILE",
@@ -78,6 +80,7 @@ def read_policy_config(directory: str | Path, *, trust_pickle: bool = False) -> 
             raise ValueError(f"{str(path)!r}: {key!r} has the wrong type ({type(config[key]).__name__})")
     if config["observation"] not in OBSERVATIONS:
         raise ValueError(f"{str(path)!r}: unknown observation {config['observation']!r}")
+    _check_env_kwargs(path, config["env_kwargs"])
     bounds = config["env_bounds"]
     if (
         not isinstance(bounds, list)
@@ -97,6 +100,44 @@ def read_policy_config(directory: str | Path, *, trust_pickle: bool = False) -> 
     if config["normalize"] and not (directory / NORMALIZE_FILE).is_file():
         raise ValueError(f"policy directory {str(directory)!r} has no {NORMALIZE_FILE} (trained with normalisation)")
     return config
+
+
+#: env_kwargs of a policy's config.json: key -> (lowest, highest) of a positive number [SI units]
+_ENV_NUMBERS = {
+    "control_period": (0.0, MAX_CONTROL_PERIOD),
+    "dt": (0.0, MAX_CONTROL_PERIOD),
+    "episode_seconds": (0.0, 1e6),
+    "torque_limit": (0.0, 1e6),
+    "chi_limit": (0.0, 1e6),
+}
+
+
+def _check_env_kwargs(path: Path, env_kwargs: dict[str, Any]) -> None:
+    """The schema of ``config.json``'s ``env_kwargs``, with the environment's types and ranges.
+
+    Numbers must be JSON numbers (not ``true``, not text), finite and positive within the
+    ranges of :data:`_ENV_NUMBERS` (a negative ``torque_limit`` would invert the policy's
+    torques); ``action``, ``model`` and ``nominal_model`` must be known names. Errors name
+    the file and the key.
+    """
+    from arm3dof.model.dynamics import MODEL_NAMES
+
+    for key, (lowest, highest) in _ENV_NUMBERS.items():
+        value = env_kwargs.get(key)
+        if value is None and key in ("torque_limit", "chi_limit", "dt", "episode_seconds"):
+            continue
+        if value is None and key == "control_period":
+            continue
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or not lowest < value <= highest:
+            raise ValueError(
+                f"{str(path)!r}: env_kwargs.{key} must be a number in ({lowest:g}, {highest:g}], got {value!r}"
+            )
+    allowed = {"action": ("torque", "chi"), "model": MODEL_NAMES, "nominal_model": MODEL_NAMES}
+    for key, names in allowed.items():
+        value = env_kwargs.get(key)
+        if value is not None and (not isinstance(value, str) or value not in names):
+            raise ValueError(f"{str(path)!r}: env_kwargs.{key} must be one of {list(names)}, got {value!r}")
 
 
 class PolicyController:

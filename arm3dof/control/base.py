@@ -111,13 +111,22 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
     for key in ("kp", "ki", "kd"):
         if key not in gains:
             raise ValueError(f"gains file {str(path)!r} lacks gains.{key}")
-        try:
-            out[key] = _three(f"gains.{key} in {str(path)!r}", gains[key])
-        except (TypeError, ValueError) as exc:
-            raise ValueError(
-                str(exc) if "three values" in str(exc) else f"gains.{key} in {str(path)!r}: {exc}"
-            ) from None
+        out[key] = _file_three(path, f"gains.{key}", gains[key])
     return out
+
+
+def _file_three(path: Path, key: str, value: Any) -> tuple[float, float, float]:
+    """Three finite JSON numbers (or one, for every joint) from a file: strings, booleans and null refused."""
+    values = value if isinstance(value, list) else [value]
+    if len(values) not in (1, 3) or not all(_json_number(v) for v in values):
+        raise ValueError(
+            f"gains file {str(path)!r}: {key} takes three values (one per joint), finite JSON numbers, got {value!r}"
+        )
+    return tuple(float(v) for v in (values * 3 if len(values) == 1 else values))  # type: ignore[return-value]
+
+
+def _json_number(value: Any) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _design_value(path: Path, doc: dict, key: str, default: float, lo: float, hi: float) -> float:
@@ -149,7 +158,8 @@ def load_pid_design(path: str | Path) -> dict[str, Any]:
     doc = read_json(path)
     doc = doc if isinstance(doc, dict) else {}
     out["integrator_limit"] = _design_value(path, doc, "integrator_limit", math.inf, 1e-12, math.inf)
-    out["friction_fraction"] = _design_value(path, doc, "friction_fraction", 1.0, 0.0, 1e6)
+    # the tuner's gene lies in [0, 1] (TunePIDConfig.friction_bounds)
+    out["friction_fraction"] = _design_value(path, doc, "friction_fraction", 1.0, 0.0, 1.0)
     return out
 
 
