@@ -14,8 +14,13 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING, Any
 
-# First, before numba is imported: a read-only install caches its kernels under ~/.cache/arm3dof.
+# isort: off
+# First: a Ctrl-C while an arm3dof program imports is one line, not a traceback (arm3dof._startup).
+from arm3dof import _startup  # noqa: F401
+
+# Before numba is imported: a read-only install caches its kernels under ~/.cache/arm3dof.
 from arm3dof import _jit  # noqa: F401  (runs arm3dof._jit.configure_cache())
+# isort: on
 
 __version__ = "0.1.0"
 

@@ -29,7 +29,8 @@ LAYERS = {
     "_format": 0,
     "_io": 0,
     "_jit": 0,
-    "limits": 0,  # every size limit, checked by every layer above
+    "limits": 0,
+    "_startup": 0,  # signal handling while a program imports: the standard library only  # every size limit, checked by every layer above
     "_figure_process": 0,  # draws figures in a child process: imports nothing of the package (loaded there by path)
     "simulation": 1,
     "export": 1,  # URDF / MJCF writer: reads model/ only (was missing here after the export merge)

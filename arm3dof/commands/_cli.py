@@ -66,8 +66,10 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     sets, if any, were swapped in before it (:func:`arm3dof._io.swapped`); unfinished ones
     are removed and their destinations keep the old set.
     """
+    from arm3dof import _startup
     from arm3dof._io import swapped
 
+    held = _startup.release()  # the start-up's one-line exit, if this is an arm3dof program
     previous = None
     if threading.current_thread() is threading.main_thread():
         previous = signal.signal(signal.SIGTERM, _terminate)
@@ -97,6 +99,8 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     finally:
         if previous is not None:
             signal.signal(signal.SIGTERM, previous)
+        if held:
+            _startup.hold()  # and again while the interpreter shuts down
     return 0 if rc is None else int(rc)
 
 
