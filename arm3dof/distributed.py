@@ -99,20 +99,61 @@ def parse_address(address: str) -> tuple[str, int]:
     return host, port
 
 
-def check_ray_address(address: str, timeout: float = 3.0) -> tuple[str, int]:
-    """Fail fast: open a TCP connection to the cluster's head (GCS) port within ``timeout`` seconds.
+#: HTTP/2's client connection preface and an empty SETTINGS frame (RFC 9113, section 3.4)
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+_H2_SETTINGS = 0x4
 
-    Raises ValueError naming the address when nothing answers, before any work is done.
+
+def check_ray_address(address: str, timeout: float = 3.0) -> tuple[str, int]:
+    """Fail fast: the cluster's head (GCS) port must answer as a gRPC server within ``timeout`` seconds.
+
+    A TCP connection alone is not enough: a port that accepts it but is not Ray made
+    ``ray.init`` retry for 850 s. The GCS is a gRPC (HTTP/2) server, which answers a
+    client's connection preface with a SETTINGS frame (RFC 9113, section 3.4); anything
+    else, or silence, is reported. Raises ValueError naming the address, before any work.
     """
     host, port = parse_address(address)
     try:
-        with socket.create_connection((host, port), timeout=timeout):
-            pass
+        with socket.create_connection((host, port), timeout=timeout) as sock:
+            sock.settimeout(timeout)
+            sock.sendall(_H2_PREFACE)
+            header = b""
+            while len(header) < 9:
+                chunk = sock.recv(9 - len(header))
+                if not chunk:
+                    break
+                header += chunk
+    except TimeoutError:
+        raise ValueError(f"the service at {address!r} does not answer as a Ray head within {timeout:g} s") from None
     except OSError as exc:
         raise ValueError(
             f"no Ray cluster answers at {address!r} within {timeout:g} s ({exc.strerror or exc})"
         ) from None
+    if len(header) < 9 or header[3] != _H2_SETTINGS:
+        raise ValueError(f"the service at {address!r} is not a Ray head (it does not speak gRPC)")
     return host, port
+
+
+def _connect(ray: Any, address: str | None, **kw: Any) -> None:
+    """``ray.init``, its failures as one ValueError line (a missing auth token was a 42-line traceback)."""
+    try:
+        if address is not None:
+            ray.init(address=address, **kw)
+        else:  # "local": a new instance, never one found in Ray's temp files
+            ray.init(address="local", **kw)
+    except Exception as exc:  # Ray raises ConnectionError, RuntimeError, AuthenticationError, ...
+        try:
+            ray.shutdown()
+        except Exception:  # pragma: no cover - nothing more to release
+            pass
+        where = f"the Ray cluster at {address!r}" if address is not None else "a local Ray instance"
+        first = (str(exc).strip().splitlines() or [""])[0][:300]
+        if type(exc).__name__ == "AuthenticationError":
+            raise ValueError(
+                f"{where} refused this client's authentication ({first}); set the cluster's token "
+                "(RAY_AUTH_TOKEN or RAY_AUTH_TOKEN_PATH) where this command runs"
+            ) from None
+        raise ValueError(f"cannot connect to {where}: {type(exc).__name__}: {first}") from None
 
 
 def _import_ray():
@@ -195,11 +236,10 @@ class RayExecutor:
             env = {k: os.environ[k] for k in ("PYTHONPATH",) if k in os.environ}
             if env:
                 kw["runtime_env"] = {"env_vars": env}
+            if address is None:
+                kw["num_cpus"] = num_cpus
             with _keeping_sigterm_handler():
-                if address is not None:
-                    ray.init(address=address, **kw)
-                else:  # "local": a new instance, never one found in Ray's temp files
-                    ray.init(address="local", num_cpus=num_cpus, **kw)
+                _connect(ray, address, **kw)
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_task)
 
     def put(self, shared: Any) -> Any:
