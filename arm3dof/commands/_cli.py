@@ -22,6 +22,7 @@ from pathlib import Path
 __all__ = [
     "ArgumentParser",
     "CommandError",
+    "DefaultPath",
     "as_program",
     "check_path",
     "check_steps",
@@ -257,20 +258,90 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     return p
 
 
+#: The result files of each command that writes a folder (``tests/test_result_folders.py`` keeps this
+#: equal to each command's ``OUTPUT_FILES``): a folder holding another command's result is refused.
+RESULT_FILES: dict[str, tuple[str, ...]] = {
+    "simulate": ("trajectory.csv", "joints.png", "errors.png", "torques.png", "torque.png", "metrics.json"),
+    "tune-pid": ("fitness.png", "joints.png", "torques.png", "chi.png", "report.md", "result.json"),
+    "tune-mpc": ("peak_torque.png", "report.md", "result.json"),
+    "robustness": ("robustness.json", "plants.csv", "cdf.png"),
+    "train-rl": (
+        "model.zip",
+        "policy.npz",
+        "vecnormalize.pkl",
+        "training_curve.csv",
+        "evaluations.csv",
+        "training_curve.png",
+        "training.json",
+        "config.json",
+    ),
+    "evaluate": ("metrics.json",),  # and EXPERIMENT_{joints,errors,torques}.png
+}
+#: results written beside another command's on purpose: evaluate's plots in a policy folder
+_BESIDE = {"evaluate": ("train-rl",), "train-rl": ("evaluate",)}
+
+
+def _other_result(folder: Path, own: Callable[[str], bool], command: str) -> tuple[str, str] | None:
+    """(file, command) of the first file in ``folder`` that is another command's result and not ``command``'s."""
+    try:
+        names = sorted(os.listdir(folder))
+    except OSError:
+        return None
+    allowed = (command, *_BESIDE.get(command, ()))
+    for name in names:
+        writers = [other for other, files in RESULT_FILES.items() if name in files]
+        if not own(name) and writers and not any(w in allowed for w in writers):
+            return name, writers[0]
+    return None
+
+
+class DefaultPath(str):
+    """An output folder the user did not give (an option's default): :func:`check_writable_dir` numbers it."""
+
+
+def numbered_default(path: str | os.PathLike) -> Path:
+    """A default output folder that no earlier run fills: ``PATH`` if new or empty, else ``PATH-2``, ``PATH-3``, ...
+
+    A run without ``--out`` never replaces the result of another run (as rl-zoo3 numbers its
+    log folders); a given ``--out`` is replaced as a set.
+    """
+    base = Path(path)
+    for n in range(1, 10_000):
+        candidate = base if n == 1 else base.with_name(f"{base.name}-{n}")
+        if not candidate.exists() and not candidate.is_symlink():
+            return candidate
+        if candidate.is_dir() and not candidate.is_symlink() and not any(candidate.iterdir()):
+            return candidate
+    raise CommandError(f"{str(base)!r} and 9,999 numbered folders beside it are taken; give --out")
+
+
 def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None, command: str = "") -> Path:
-    """The one check of every command's output folder, before any work; creates nothing.
+    """The one check of every command's output folder, before any work; creates nothing. The folder to write.
 
     :func:`check_path` (empty, too long, under ``/proc``, ``/sys`` or ``/dev``, a dangling
     link, not a folder, a mount point, parent not writable) and, given ``own`` (the
     command's output names, or a predicate on a name), :func:`arm3dof._io.check_destination`
-    (other folders or too many other files in an existing ``--out``). Raises
+    (other folders or too many other files in an existing ``--out``) and a folder holding
+    another command's result (:data:`RESULT_FILES`: sets of two commands would merge).
+    A :class:`DefaultPath` (the option was not given) picks :func:`numbered_default`. Raises
     :class:`CommandError`.
     """
     from arm3dof._io import check_destination
 
+    if isinstance(path, DefaultPath):
+        path = numbered_default(path)
     p = check_path(path, option)
     if own is None:
         return p
+    owns = own if callable(own) else (lambda name: name in own)
+    real = Path(os.path.realpath(p))
+    if command and real.is_dir():
+        found = _other_result(real, owns, command)
+        if found is not None:
+            raise CommandError(
+                f"{option} {os.fspath(path)!r} holds {found[0]!r}, a {found[1]} result; "
+                f"give a new folder (results of two commands would merge)"
+            )
     try:
         check_destination(path, own, command=command or "this command's", option=option)
     except ValueError as exc:

@@ -43,6 +43,7 @@ from arm3dof.agents.evaluate import EVALUATIONS, evaluate_policy
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_writable_dir,
     integer,
     positive_float,
@@ -79,7 +80,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument(
         "--out",
         nargs="?",
-        const=DEFAULT_OUT,
+        const=DefaultPath(DEFAULT_OUT),
         metavar="DIR",
         help=f"write metrics.json and plots here (a bare --out: {DEFAULT_OUT}; without --out nothing is written)",
     )
@@ -129,7 +130,15 @@ def _run(argv: list[str] | None) -> int:
     n_sub = round(period / args.dt)
     if n_sub < 1 or abs(n_sub * args.dt - period) > 1e-9 * period:
         raise CommandError(f"--dt {args.dt:g} must divide the policy's control period ({period:g} s)")
-    out = None if args.out is None else check_writable_dir(args.out, own=_own, command="evaluate")
+    out = (
+        None
+        if args.out is None
+        else check_writable_dir(
+            args.out,
+            own=_own,
+            command="evaluate",
+        )
+    )
     plant = args.plant or config["env_kwargs"].get("model", "thesis")
 
     try:

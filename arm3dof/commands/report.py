@@ -40,7 +40,7 @@ def _parser() -> ArgumentParser:
         "come out.",
     )
     p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
+    p.add_argument("--out", help="reports folder (default: the source checkout's reports/; needed outside a checkout)")
     p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
     p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
     p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
@@ -50,6 +50,18 @@ def _parser() -> ArgumentParser:
         help="print no per-section progress nor the final line (--check still prints its differences and their count)",
     )
     return p
+
+
+def _out(given: str | None) -> Path:
+    """``--out``, or the checkout's ``reports/``: an installed package has no reports to regenerate or check."""
+    if given is not None:
+        return Path(given)
+    if not (DEFAULT_OUT.parent / "pyproject.toml").is_file():
+        raise CommandError(
+            f"arm3dof is not run from a source checkout (no reports/ beside {str(DEFAULT_OUT.parent)!r}): "
+            "give --out DIR"
+        )
+    return DEFAULT_OUT
 
 
 def _retrain_argvs(out: Path) -> list[list[str]]:
@@ -87,7 +99,7 @@ def _run(argv: list[str] | None) -> int:
     if not 1 <= args.n_plants <= MAX_PLANTS:
         raise CommandError(f"--n-plants must be between 1 and {MAX_PLANTS}, got {args.n_plants}")
     only = list(dict.fromkeys(args.only or SECTIONS))
-    out = Path(args.out)
+    out = _out(args.out)
     if args.check and not out.exists():
         raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
     if not args.check:

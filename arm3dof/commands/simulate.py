@@ -32,6 +32,7 @@ from arm3dof._format import fmt_g
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_steps,
     check_writable_dir,
     finite_float,
@@ -111,7 +112,7 @@ def build_parser() -> ArgumentParser:
     o.add_argument(
         "--out",
         nargs="?",
-        const=DEFAULT_OUT,
+        const=DefaultPath(DEFAULT_OUT),
         metavar="DIR",
         help=f"write trajectory.csv, metrics.json and plots here (a bare --out: {DEFAULT_OUT}; "
         "without --out nothing is written)",
@@ -294,7 +295,15 @@ def _run(argv: list[str] | None) -> int:
     if round(kw["seconds"] / args.dt) < 1:
         raise CommandError(f"--seconds {kw['seconds']:g} is shorter than one step (--dt {args.dt:g})")
     check_steps(kw["seconds"], args.dt)
-    out = None if args.out is None else check_writable_dir(args.out, own=OUTPUT_FILES, command="simulate")
+    out = (
+        None
+        if args.out is None
+        else check_writable_dir(
+            args.out,
+            own=OUTPUT_FILES,
+            command="simulate",
+        )
+    )
 
     result = run_experiment(
         controller,

@@ -53,6 +53,7 @@ from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_writable_dir,
     non_negative_int,
     positive_float,
@@ -229,11 +230,8 @@ def _run(argv: list[str] | None) -> int:
     build_algo_kwargs(config.algo, config.hyperparams)
     env, _ = check_env(config)
     env.close()
-    out = check_writable_dir(
-        args.out or f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}",
-        own=OUTPUT_FILES,
-        command="train-rl",
-    )
+    default = DefaultPath(f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}")
+    out = check_writable_dir(args.out or default, own=OUTPUT_FILES, command="train-rl")
     command = "arm3dof train-rl " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     log = (lambda *a, **k: None) if args.quiet else print

@@ -29,6 +29,7 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_steps,
     check_writable_dir,
     non_negative_int,
@@ -110,7 +111,9 @@ def _parser() -> ArgumentParser:
     p.add_argument("--dt", type=positive_float, default=1e-3, help="integration step [s] (default 1e-3)")
     p.add_argument("--seed", type=non_negative_int, default=0, help="seed of the noise disturbance (default 0)")
     p.add_argument(
-        "--out", default=DEFAULT_OUT, help=f"output directory (default {DEFAULT_OUT}, under the current folder)"
+        "--out",
+        default=DefaultPath(DEFAULT_OUT),
+        help=f"output directory (default {DEFAULT_OUT}, under the current folder)",
     )
     p.add_argument("--json", action="store_true", help="print result.json on stdout instead of the table")
     return p

@@ -48,6 +48,7 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     as_program,
     check_writable_dir,
     integer,
@@ -153,7 +154,7 @@ def build_parser() -> ArgumentParser:
     run.add_argument("--workers", type=positive_int, help="threads of the batch simulator (default: all cores)")
     run.add_argument(
         "--out",
-        default=DEFAULT_OUT,
+        default=DefaultPath(DEFAULT_OUT),
         metavar="DIR",
         help=f"output directory (default {DEFAULT_OUT}, under the current folder)",
     )

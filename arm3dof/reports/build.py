@@ -86,7 +86,7 @@ def check_inputs(committed: Path, only: list[str]) -> None:
     if readers and "tune-pid" not in only:
         path = committed / "tune-pid" / "result.json"
         if not path.exists():
-            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid --out {committed}` first")
         read_ga_result(path)
     path = committed / "tune-mpc" / "result.json"
     if readers and "tune-mpc" not in only and path.exists():

@@ -55,7 +55,9 @@ def _ga_result(ctx: dict) -> dict:
     if "tune-pid" not in ctx:
         path = ctx["committed"] / "tune-pid" / "result.json"
         if not path.exists():
-            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+            raise ValueError(
+                f"section needs {path}: run `arm3dof report --only tune-pid --out {ctx['committed']}` first"
+            )
         ctx["tune-pid"] = read_ga_result(path)
     return ctx["tune-pid"]
 
