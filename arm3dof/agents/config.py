@@ -27,6 +27,8 @@ from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+from arm3dof.limits import MAX_CONFIG_BYTES, MAX_TIMESTEPS
+
 __all__ = [
     "ALGOS",
     "DEFAULT_ALGO",
@@ -92,7 +94,9 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict[str, Any]:
     if not path.is_file():
         raise ValueError(f"hyperparameter file {str(path)!r} does not exist")
     try:
-        doc = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = _read_config(path)
+        _check_yaml_shape(yaml, text, path)
+        doc = yaml.safe_load(text)
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise ValueError(f"hyperparameter file {str(path)!r} is not valid YAML: {first}") from None
@@ -108,6 +112,41 @@ def load_hyperparams(path: str | Path, env_id: str = ENV_ID) -> dict[str, Any]:
         if key in _UNSUPPORTED_ZOO_KEYS:
             raise ValueError(f"hyperparameter {key!r} (rl-zoo3) is not supported by arm3dof train-rl")
     return dict(section)
+
+
+#: deepest nesting of mappings and lists in a config (rl-zoo3's files use 3)
+MAX_CONFIG_DEPTH = 16
+
+
+def _read_config(path: Path) -> str:
+    """The file's text, at most :data:`~arm3dof.limits.MAX_CONFIG_BYTES` of a regular file (a 300 MB file took 137 s)."""
+    import os
+    import stat
+
+    with open(path, "rb") as fh:
+        if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
+            raise ValueError(f"hyperparameter file {str(path)!r} is not a regular file")
+        data = fh.read(MAX_CONFIG_BYTES + 1)
+    if len(data) > MAX_CONFIG_BYTES:
+        raise ValueError(f"hyperparameter file {str(path)!r} is over {MAX_CONFIG_BYTES} bytes, the most that is read")
+    return data.decode("utf-8")
+
+
+def _check_yaml_shape(yaml: Any, text: str, path: Path) -> None:
+    """Refuse aliases (an alias bomb grew to 4.4 GB) and nesting over :data:`MAX_CONFIG_DEPTH`, before building.
+
+    Read from the parser's events, so nothing is constructed and no recursion can overflow.
+    """
+    depth = 0
+    for event in yaml.parse(text, Loader=yaml.SafeLoader):
+        if isinstance(event, yaml.AliasEvent):
+            raise ValueError(f"hyperparameter file {str(path)!r} uses a YAML alias (*{event.anchor}); write values out")
+        if isinstance(event, (yaml.MappingStartEvent, yaml.SequenceStartEvent)):
+            depth += 1
+            if depth > MAX_CONFIG_DEPTH:
+                raise ValueError(f"hyperparameter file {str(path)!r} is nested deeper than {MAX_CONFIG_DEPTH} levels")
+        elif isinstance(event, (yaml.MappingEndEvent, yaml.SequenceEndEvent)):
+            depth -= 1
 
 
 # --------------------------------------------------------------------------- string values
@@ -226,6 +265,75 @@ _POSITIVE_INTS = {
 _FRACTIONS = ("gamma", "gae_lambda", "tau")
 
 
+#: real hyperparameters and their accepted range [lowest, highest] (beyond them training turns into NaN)
+_REALS = {
+    "learning_rate": (0.0, 1.0),
+    "ent_coef": (0.0, 1e3),
+    "vf_coef": (0.0, 1e3),
+    "max_grad_norm": (0.0, 1e6),
+    "clip_range": (0.0, 1e3),
+    "clip_range_vf": (0.0, 1e3),
+    "target_kl": (0.0, 1e6),
+}
+#: the SB3 policies for Arm3DOF-v0's Box observation (CnnPolicy needs images, MultiInputPolicy a Dict)
+POLICIES = ("MlpPolicy",)
+
+
+def _check_values(hyperparams: Mapping[str, Any], out: Mapping[str, Any]) -> None:
+    """Types and ranges of the values SB3 and torch would only fail on later, or train into NaN with."""
+    import math
+
+    from arm3dof.agents.network import MAX_LAYERS, MAX_WIDTH
+
+    policy = hyperparams.get("policy", "MlpPolicy")
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {list(POLICIES)} (Arm3DOF-v0 observes a vector), got {policy!r}")
+    timesteps = hyperparams.get("n_timesteps")
+    if timesteps is not None and (isinstance(timesteps, (int, float)) and not isinstance(timesteps, bool)):
+        if not 1 <= timesteps <= MAX_TIMESTEPS:
+            raise ValueError(f"n_timesteps must be in [1, {MAX_TIMESTEPS:.0e}], got {timesteps!r}")
+    for key, (lowest, highest) in _REALS.items():
+        value = out.get(key)
+        if (
+            value is None
+            or callable(value)
+            or (key == "ent_coef" and isinstance(value, str) and value.startswith("auto"))
+        ):
+            continue
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or not lowest <= value <= highest:
+            raise ValueError(
+                f"hyperparameter {key} must be a finite number in [{lowest:g}, {highest:g}], got {value!r}"
+            )
+    if "learning_rate" in hyperparams and isinstance(hyperparams["learning_rate"], str):
+        initial = (
+            float(str(hyperparams["learning_rate"])[4:])
+            if str(hyperparams["learning_rate"]).startswith("lin_")
+            else None
+        )
+        if initial is not None and initial > _REALS["learning_rate"][1]:
+            raise ValueError(f"hyperparameter learning_rate must start at most 1, got {hyperparams['learning_rate']!r}")
+    arch = parse_policy_kwargs(hyperparams.get("policy_kwargs")).get("net_arch")
+    if arch is not None:
+        nets = arch.values() if isinstance(arch, dict) else [arch]
+        for net in nets:
+            ok = isinstance(net, (list, tuple)) and len(net) <= MAX_LAYERS - 1
+            ok = ok and all(isinstance(w, int) and not isinstance(w, bool) and 1 <= w <= MAX_WIDTH for w in net)
+            if not ok:
+                raise ValueError(
+                    f"policy_kwargs net_arch must be lists of at most {MAX_LAYERS - 1} layer widths in "
+                    f"[1, {MAX_WIDTH}], got {arch!r}"
+                )
+    normalize = parse_normalize(hyperparams.get("normalize"))
+    for key in ("clip_obs", "clip_reward", "epsilon"):
+        value = None if normalize is None else normalize.get(key)
+        if value is None:
+            continue
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        if not ok or not 0 < value <= 1e6:
+            raise ValueError(f"normalize {key} must be a positive finite number (at most 1e6), got {value!r}")
+
+
 def build_algo_kwargs(algo: str, hyperparams: Mapping[str, Any], n_actions: int = 3) -> dict[str, Any]:
     """Keyword arguments for the SB3 constructor from a hyperparameter section.
 
@@ -262,6 +370,7 @@ def build_algo_kwargs(algo: str, hyperparams: Mapping[str, Any], n_actions: int 
             v = out[key]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not 0.0 <= v <= 1.0:
                 raise ValueError(f"hyperparameter {key} must be a number in [0, 1], got {value!r}")
+    _check_values(hyperparams, out)
     noise_type = hyperparams.get("noise_type")
     if noise_type is not None:
         if "action_noise" not in params:

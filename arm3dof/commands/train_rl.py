@@ -60,7 +60,7 @@ from arm3dof.commands._cli import (
     positive_int,
     run_command,
 )
-from arm3dof.limits import MAX_ENVS
+from arm3dof.limits import MAX_ENVS, MAX_EVAL_EPISODES, MAX_THREADS, MAX_TIMESTEPS
 
 __all__ = ["build_parser", "main", "make_env_kwargs"]
 
@@ -177,6 +177,13 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
             f"--n-envs / n_envs must be at most {MAX_N_ENVS} (one environment each, in one process), got {n_envs}"
         )
     hyper = {**hyper, "n_timesteps": timesteps, "n_envs": n_envs}
+    for option, value, highest in (
+        ("--timesteps / n_timesteps", timesteps, MAX_TIMESTEPS),
+        ("--threads", args.threads, MAX_THREADS),
+        ("--eval-episodes", args.eval_episodes, MAX_EVAL_EPISODES),
+    ):
+        if value > highest:
+            raise CommandError(f"{option} must be at most {highest}, got {value}")
     env_kwargs = make_env_kwargs(args)
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
     if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
@@ -227,7 +234,10 @@ def _run(argv: list[str] | None) -> int:
     # Validate everything (hyperparameters against the algorithm, the environment's
     # keywords, the output directory) before training or writing anything.
     config = _config_from_args(args)
-    build_algo_kwargs(config.algo, config.hyperparams)
+    try:  # every value SB3 and torch would fail on later, or train into NaN with
+        build_algo_kwargs(config.algo, config.hyperparams)
+    except ValueError as exc:
+        raise CommandError(f"{config.hyperparams_file}: {exc}") from None
     env, _ = check_env(config)
     env.close()
     default = DefaultPath(f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}")
