@@ -266,19 +266,33 @@ def recover(dest: Path) -> list[str]:
 
 @contextmanager
 def locked(dest: Path) -> Iterator[None]:
-    """Hold an exclusive ``flock`` on the folder that holds ``dest`` (waits for another run's swap).
+    """Hold an exclusive ``flock`` on the folder that holds ``dest``, and shared ones on the folders above it.
 
     Locking the parent folder itself, rather than a lock file beside ``dest``, leaves no
     file behind; runs writing other results into the same folder wait for each other's
-    swap too, which takes milliseconds.
+    swap too, which takes milliseconds. The shared locks on every ancestor (taken root
+    first, so two runs cannot deadlock) make a swap of ``X/Y`` wait for a swap of ``X``
+    and the other way round: without them ``X/Y`` could land in the old ``X`` just before
+    it was deleted, while its command said it was written. An ancestor that cannot be
+    opened (no read permission) is skipped.
     """
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(dest.parent, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0))
+    flags = os.O_RDONLY | getattr(os, "O_DIRECTORY", 0)
+    fds: list[int] = []
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)
+        for folder in reversed(Path(os.path.realpath(dest.parent)).parents):
+            try:
+                fd = os.open(folder, flags)
+            except OSError:
+                continue
+            fds.append(fd)
+            fcntl.flock(fd, fcntl.LOCK_SH)
+        fds.append(os.open(dest.parent, flags))
+        fcntl.flock(fds[-1], fcntl.LOCK_EX)
         yield
     finally:
-        os.close(fd)  # releases the lock
+        for fd in fds:
+            os.close(fd)  # releases the locks
 
 
 _RENAME_EXCHANGE = 2

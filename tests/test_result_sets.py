@@ -530,3 +530,22 @@ def test_the_up_front_check_probes_the_parent_where_the_swap_happens(tmp_path, m
     monkeypatch.setattr(os, "access", real_access)
     with pytest.raises(CommandError, match="is a mount point"):
         check_path(dest)
+
+
+def test_a_nested_destination_waits_for_the_swap_of_its_ancestor(tmp_path):
+    """Issue 33 class 10: --out X/Y and --out X lock each other out (X/Y landed in the old X, then deleted)."""
+    outer = tmp_path / "X"
+    inner = outer / "Y"
+    order = []
+    with _io.locked(outer):
+
+        def nested():
+            with _io.locked(inner):
+                order.append("inner")
+
+        t = threading.Thread(target=nested)
+        t.start()
+        t.join(0.3)
+        order.append("outer done")
+    t.join(5)
+    assert order == ["outer done", "inner"]
