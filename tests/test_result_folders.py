@@ -9,6 +9,7 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
@@ -93,3 +94,22 @@ def test_the_missing_input_hint_names_the_same_out(tmp_path, capsys):
     assert report.main(["--out", str(out), "--only", "comparison", "--quiet"]) == 2
     err = capsys.readouterr().err
     assert f"run `arm3dof report --only tune-pid --out {out}` first" in err, err
+
+
+def test_report_retrain_refuses_a_linked_policy_folder(tmp_path, capsys):
+    """Issue 33 class 10: the retrained policy would have been written into the link's target."""
+    from arm3dof.commands import report
+    from arm3dof.reports.controllers import RL_POLICIES
+
+    out = tmp_path / "reports"
+    (out / "rl").mkdir(parents=True)
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    name = next(iter(RL_POLICIES))
+    shipped = Path(__file__).resolve().parents[1] / "reports" / "rl" / name / "config.json"
+    (elsewhere / "config.json").write_bytes(shipped.read_bytes())  # a valid config: only the link is wrong
+    (out / "rl" / name).symlink_to(elsewhere)
+    assert report.main(["--out", str(out), "--only", "rl", "--retrain", "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is a symbolic link" in err, err
+    assert sorted(p.name for p in elsewhere.iterdir()) == ["config.json"]

@@ -75,7 +75,10 @@ def _retrain_argvs(out: Path) -> list[list[str]]:
 
     argvs = []
     for sub in RL_POLICIES:  # validate every config before training anything
-        path = out / "rl" / sub / "config.json"
+        folder = out / "rl" / sub
+        if folder.is_symlink():  # the retrained policy would land in the link's target, outside --out
+            raise CommandError(f"--retrain: {str(folder)!r} is a symbolic link; replace it with a folder")
+        path = folder / "config.json"
         try:
             config = read_json(path)
         except ValueError as exc:
