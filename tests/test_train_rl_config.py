@@ -75,3 +75,17 @@ def test_the_shipped_files_pass(tmp_path):
     for algo in ("ppo", "sac", "td3"):
         hyper = C.load_hyperparams(C.default_hyperparams_path(algo))
         C.build_algo_kwargs(algo, hyper)
+
+
+@pytest.mark.parametrize(
+    "flags, match",
+    [(("--episode-seconds", "1e308"), "--episode-seconds"), (("--reward", "effort=1e308"), "at most 1e+06")],
+)
+def test_env_flags_that_cannot_be_finite(tmp_path, capsys, flags, match):
+    from arm3dof.commands import train_rl
+
+    out = tmp_path / "o"
+    assert train_rl.main(["--algo", "ppo", "--timesteps", "100", "--out", str(out), *flags]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err, err
+    assert not out.exists()

@@ -54,6 +54,7 @@ from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
     DefaultPath,
+    check_steps,
     check_writable_dir,
     non_negative_int,
     positive_float,
@@ -185,6 +186,8 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
         if value > highest:
             raise CommandError(f"{option} must be at most {highest}, got {value}")
     env_kwargs = make_env_kwargs(args)
+    # the env's integration steps (1 ms unless given): --episode-seconds 1e308 was an OverflowError below
+    check_steps(env_kwargs["episode_seconds"], env_kwargs.get("dt", 1e-3), "--episode-seconds", "dt")
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
     if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
         raise CommandError(
