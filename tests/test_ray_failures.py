@@ -92,3 +92,18 @@ def test_an_authentication_failure_is_one_line(server, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1, err
     assert "refused this client's authentication" in err and "RAY_AUTH_TOKEN" in err
+
+
+@pytest.mark.parametrize("rc, word", [(143, "terminated"), (130, "interrupted")])
+def test_a_signal_raised_inside_c_code_is_still_one_line(capsys, rc, word):
+    """Issue 33 class 8: SIGTERM during ray.get came back as a SystemError wrapping it (exit 1, a traceback)."""
+    from arm3dof.commands._cli import Terminated, run_command
+
+    def body():
+        try:
+            raise Terminated if rc == 143 else KeyboardInterrupt
+        except BaseException as exc:
+            raise SystemError("<built-in method __new__> returned a result with an exception set") from exc
+
+    assert run_command("arm3dof robustness", body) == rc
+    assert capsys.readouterr().err == f"arm3dof robustness: {word}; no result written\n"

@@ -76,7 +76,15 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
         previous = signal.signal(signal.SIGTERM, _terminate)
     mark = len(swapped())
     try:
-        rc = fn()
+        try:
+            rc = fn()
+        except (SystemError, RuntimeError) as exc:
+            # A signal whose exception was raised inside C code (Ray's ray.get deserialising a
+            # result) comes back wrapped: "returned a result with an exception set".
+            signalled = _signal_cause(exc)
+            if signalled is None:
+                raise
+            raise signalled from None
     except CommandError as exc:
         msg = str(exc)
         print(msg if msg.startswith(prog) else f"{prog}: error: {msg}", file=sys.stderr)
@@ -103,6 +111,17 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
         if held:
             _startup.hold()  # and again while the interpreter shuts down
     return 0 if rc is None else int(rc)
+
+
+def _signal_cause(exc: BaseException) -> BaseException | None:
+    """The KeyboardInterrupt or Terminated that ``exc`` was raised from, if any."""
+    seen = 0
+    cause = exc.__cause__ or exc.__context__
+    while cause is not None and seen < 20:
+        if isinstance(cause, (KeyboardInterrupt, Terminated)):
+            return cause
+        cause, seen = cause.__cause__ or cause.__context__, seen + 1
+    return None
 
 
 def _os_error(exc: OSError) -> str:
