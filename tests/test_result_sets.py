@@ -549,3 +549,20 @@ def test_a_nested_destination_waits_for_the_swap_of_its_ancestor(tmp_path):
         order.append("outer done")
     t.join(5)
     assert order == ["outer done", "inner"]
+
+
+def test_the_up_front_check_tries_the_parent(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 3: a parent that access() calls writable but is not (immutable) is refused before the work."""
+    import tempfile
+
+    from arm3dof.commands import simulate
+
+    def refuse(*a, **k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    monkeypatch.setattr(simulate, "simulate", lambda *a, **k: pytest.fail("simulated first"), raising=False)
+    assert simulate.main(["--seconds", "0.05", "--out", str(tmp_path / "ro" / "X")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Operation not permitted" in err, err
+    assert list(tmp_path.iterdir()) == []

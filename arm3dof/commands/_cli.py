@@ -15,6 +15,7 @@ import math
 import os
 import signal
 import sys
+import tempfile
 import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -232,7 +233,7 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     under ``/proc``, ``/sys`` or ``/dev``, a dangling symbolic link, an existing non-folder
     (with ``file=True``: an existing folder), a mount point (it cannot be renamed), and a
     path whose parent (where the staging folder is made and the swap happens) or nearest
-    existing ancestor is not a writable folder. Nothing is created.
+    existing ancestor is not a writable folder (tried: a folder made there and removed at once).
     """
     text = os.fspath(path)
     what = "file" if file else "folder"
@@ -274,6 +275,10 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
         raise CommandError(f"{option} {text!r} is not writable ({str(probe)!r} is not a writable folder)")
+    try:  # access() cannot see an immutable folder, a read-only bind mount for root, or a full inode table
+        os.rmdir(tempfile.mkdtemp(prefix=".arm3dof-probe-", dir=probe))
+    except OSError as exc:
+        raise CommandError(f"{option} {text!r} is not writable ({str(probe)!r}: {exc.strerror or exc})") from None
     return p
 
 
