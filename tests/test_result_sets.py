@@ -566,3 +566,19 @@ def test_the_up_front_check_tries_the_parent(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Operation not permitted" in err, err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_report_removes_a_killed_runs_provenance_temporary(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 10: a provenance.json temporary file of a killed run was left behind."""
+    from arm3dof.commands import report
+    from arm3dof.reports import build
+
+    out = tmp_path / "reports"
+    out.mkdir()
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (out / f".provenance.json.{dead.pid}-abc.tmp").write_text("{")
+    monkeypatch.setitem(build.RUNNERS, "tune-pid", lambda target, ctx: target.mkdir(parents=True) or {})
+    assert report.main(["--out", str(out), "--only", "tune-pid", "--quiet"]) == 0
+    assert f".provenance.json.{dead.pid}-abc.tmp" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["provenance.json", "tune-pid"]

@@ -267,7 +267,7 @@ def write_reports(
     check_inputs(out, only)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out / "report"):
-        lines = recover(out / "report")
+        lines = recover(out / "report") + recover(out / "provenance.json")  # a killed run's temporary files
         for entry in sorted(out.glob(".report-*")):  # staging folders of versions before the swap
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry, ignore_errors=True)
