@@ -23,6 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from arm3dof.limits import MAX_STEPS
 from arm3dof.model import loop as L
 from arm3dof.model._kernels import as_kernel_array
 from arm3dof.model.disturbance import Disturbance, make_disturbance
@@ -58,10 +59,6 @@ def check_dt(dt: float, name: str = "dt") -> float:
     if not math.isfinite(dt) or dt <= 0:
         raise ValueError(f"{name} must be a positive finite number of seconds, got {dt!r}")
     return dt
-
-
-#: most recorded steps of one run (runs x steps for a batch): about 1.8 GB of trajectory
-MAX_STEPS = 10_000_000
 
 
 @contextmanager

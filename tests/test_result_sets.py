@@ -441,3 +441,144 @@ def test_concurrent_lock_waits(tmp_path):
         order.append("first")
     t.join(5)
     assert order == ["first", "second"]
+
+
+@pytest.mark.parametrize("sig, rc, word", [(signal.SIGTERM, 143, "terminated"), (signal.SIGINT, 130, "interrupted")])
+def test_signal_during_the_swap_is_acted_on_after_it(tmp_path, monkeypatch, capsys, sig, rc, word):
+    """Issue 34 item 4: a signal in the swap window is held, then ends the command with the new set in place."""
+    from arm3dof.commands._cli import run_command
+
+    dest = _setup(tmp_path)
+    real_exchange = _io._exchange
+    after = []
+
+    def exchange_with_signal(a, b):
+        signal.raise_signal(sig)  # arrives in the middle of the swap
+        done = real_exchange(a, b)
+        after.append(_state(dest))  # still running: the signal waits for the swap to finish
+        return done
+
+    monkeypatch.setattr(_io, "_exchange", exchange_with_signal)
+
+    def body():
+        _io.write_result_set(dest, NEW, OWN, command="test")
+        pytest.fail("the signal was not acted on after the swap")
+
+    assert run_command("arm3dof test", body) == rc
+    assert after == [NEW]
+    assert _state(dest) == NEW
+    assert (dest / "notes.txt").read_bytes() == b"mine"
+    assert capsys.readouterr().err == f"arm3dof test: {word} after writing {dest}\n"
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
+
+
+def test_sigterm_in_the_swap_window_exits_143_in_a_process(tmp_path):
+    """The same through a real process and a real SIGTERM (default action): 143, the new set in place."""
+    dest = _setup(tmp_path)
+    script = tmp_path / "swap.py"
+    script.write_text(
+        textwrap.dedent(
+            """
+            import os, signal, sys
+            from arm3dof import _io
+            real = _io._exchange
+            def exchange(a, b):
+                os.kill(os.getpid(), signal.SIGTERM)
+                return real(a, b)
+            _io._exchange = exchange
+            _io.write_result_set(sys.argv[1], {"a.txt": b"new-a", "c.txt": b"new-c"}, ("a.txt", "b.txt", "c.txt"),
+                                 command="t")
+            print("not reached")
+            """
+        )
+    )
+    proc = subprocess.run([sys.executable, str(script), str(dest)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == -signal.SIGTERM, proc.stderr
+    assert "not reached" not in proc.stdout
+    assert _state(dest) == NEW
+    assert sorted(p.name for p in dest.parent.iterdir()) == ["out"]
+
+
+def test_an_old_set_that_cannot_be_removed_is_not_an_error(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 3: after the swap, failing to delete the old set is reported, not raised."""
+    dest = _setup(tmp_path)
+    real_rmtree = shutil.rmtree
+
+    def rmtree(path, *a, **k):
+        if ".stage-" in str(path) and not k.get("ignore_errors"):
+            raise PermissionError(1, "Operation not permitted", str(path))
+        return real_rmtree(path, *a, **k)
+
+    monkeypatch.setattr(shutil, "rmtree", rmtree)
+    _io.write_result_set(dest, NEW, OWN, command="test")
+    assert _state(dest) == NEW
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "could not remove the previous set" in err
+
+
+def test_the_up_front_check_probes_the_parent_where_the_swap_happens(tmp_path, monkeypatch):
+    """Issue 33 class 10: an --out that exists but whose parent is read-only is refused before any work."""
+    from arm3dof.commands._cli import CommandError, check_path
+
+    dest = tmp_path / "ro" / "out"
+    dest.mkdir(parents=True)
+    real_access = os.access
+    monkeypatch.setattr(os, "access", lambda p, mode: False if Path(p) == dest.parent else real_access(p, mode))
+    with pytest.raises(CommandError, match=r"is not writable \(.*/ro' is not a writable folder"):
+        check_path(dest)
+    monkeypatch.setattr(os.path, "ismount", lambda p: Path(p) == dest)
+    monkeypatch.setattr(os, "access", real_access)
+    with pytest.raises(CommandError, match="is a mount point"):
+        check_path(dest)
+
+
+def test_a_nested_destination_waits_for_the_swap_of_its_ancestor(tmp_path):
+    """Issue 33 class 10: --out X/Y and --out X lock each other out (X/Y landed in the old X, then deleted)."""
+    outer = tmp_path / "X"
+    inner = outer / "Y"
+    order = []
+    with _io.locked(outer):
+
+        def nested():
+            with _io.locked(inner):
+                order.append("inner")
+
+        t = threading.Thread(target=nested)
+        t.start()
+        t.join(0.3)
+        order.append("outer done")
+    t.join(5)
+    assert order == ["outer done", "inner"]
+
+
+def test_the_up_front_check_tries_the_parent(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 3: a parent that access() calls writable but is not (immutable) is refused before the work."""
+    import tempfile
+
+    from arm3dof.commands import simulate
+
+    def refuse(*a, **k):
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    monkeypatch.setattr(simulate, "simulate", lambda *a, **k: pytest.fail("simulated first"), raising=False)
+    assert simulate.main(["--seconds", "0.05", "--out", str(tmp_path / "ro" / "X")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Operation not permitted" in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_report_removes_a_killed_runs_provenance_temporary(tmp_path, monkeypatch, capsys):
+    """Issue 33 class 10: a provenance.json temporary file of a killed run was left behind."""
+    from arm3dof.commands import report
+    from arm3dof.reports import build
+
+    out = tmp_path / "reports"
+    out.mkdir()
+    dead = subprocess.Popen(["true"])
+    dead.wait()
+    (out / f".provenance.json.{dead.pid}-abc.tmp").write_text("{")
+    monkeypatch.setitem(build.RUNNERS, "tune-pid", lambda target, ctx: target.mkdir(parents=True) or {})
+    assert report.main(["--out", str(out), "--only", "tune-pid", "--quiet"]) == 0
+    assert f".provenance.json.{dead.pid}-abc.tmp" in capsys.readouterr().err
+    assert sorted(p.name for p in out.iterdir()) == ["provenance.json", "tune-pid"]

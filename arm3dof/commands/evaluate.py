@@ -43,6 +43,7 @@ from arm3dof.agents.evaluate import EVALUATIONS, evaluate_policy
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_writable_dir,
     integer,
     positive_float,
@@ -85,7 +86,7 @@ def build_parser() -> ArgumentParser:
     p.add_argument(
         "--out",
         nargs="?",
-        const=DEFAULT_OUT,
+        const=DefaultPath(DEFAULT_OUT),
         metavar="DIR",
         help=f"write metrics.json and plots here (a bare --out: {DEFAULT_OUT}; without --out nothing is written)",
     )

@@ -20,16 +20,17 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from arm3dof.commands._cli import ArgumentParser, CommandError, check_writable_dir, run_command
+from arm3dof._io import swapped
+from arm3dof.commands._cli import ArgumentParser, CommandError, Terminated, check_writable_dir, run_command
+from arm3dof.limits import MAX_PLANTS
 from arm3dof.reports.build import SECTIONS, check_inputs, check_reports, write_reports
+from arm3dof.reports.check import SECTION_DIRS
 from arm3dof.reports.controllers import RL_POLICIES
 from arm3dof.reports.inputs import DEFAULT_OUT
 
 __all__ = ["main"]
 
 PROG = "arm3dof report"
-#: Monte Carlo plants per controller: the default takes seconds; their noise tables take about 2.4 GB at this limit
-MAX_N_PLANTS = 10_000
 
 
 def _parser() -> ArgumentParser:
@@ -39,7 +40,7 @@ def _parser() -> ArgumentParser:
         "come out.",
     )
     p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
-    p.add_argument("--out", default=str(DEFAULT_OUT), help="reports folder (default: the repository's reports/)")
+    p.add_argument("--out", help="reports folder (default: the source checkout's reports/; needed outside a checkout)")
     p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
     p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
     p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
@@ -49,6 +50,18 @@ def _parser() -> ArgumentParser:
         help="print no per-section progress nor the final line (--check still prints its differences and their count)",
     )
     return p
+
+
+def _out(given: str | None) -> Path:
+    """``--out``, or the checkout's ``reports/``: an installed package has no reports to regenerate or check."""
+    if given is not None:
+        return Path(given)
+    if not (DEFAULT_OUT.parent / "pyproject.toml").is_file():
+        raise CommandError(
+            f"arm3dof is not run from a source checkout (no reports/ beside {str(DEFAULT_OUT.parent)!r}): "
+            "give --out DIR"
+        )
+    return DEFAULT_OUT
 
 
 def _retrain_argvs(out: Path) -> list[list[str]]:
@@ -62,7 +75,10 @@ def _retrain_argvs(out: Path) -> list[list[str]]:
 
     argvs = []
     for sub in RL_POLICIES:  # validate every config before training anything
-        path = out / "rl" / sub / "config.json"
+        folder = out / "rl" / sub
+        if folder.is_symlink():  # the retrained policy would land in the link's target, outside --out
+            raise CommandError(f"--retrain: {str(folder)!r} is a symbolic link; replace it with a folder")
+        path = folder / "config.json"
         try:
             config = read_json(path)
         except ValueError as exc:
@@ -83,10 +99,10 @@ def _retrain(argvs: list[list[str]]) -> int:
 
 def _run(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
-    if not 1 <= args.n_plants <= MAX_N_PLANTS:
-        raise CommandError(f"--n-plants must be between 1 and {MAX_N_PLANTS}, got {args.n_plants}")
+    if not 1 <= args.n_plants <= MAX_PLANTS:
+        raise CommandError(f"--n-plants must be between 1 and {MAX_PLANTS}, got {args.n_plants}")
     only = list(dict.fromkeys(args.only or SECTIONS))
-    out = Path(args.out)
+    out = _out(args.out)
     if args.check and not out.exists():
         raise CommandError(f"--out {str(out)!r} does not exist: nothing to check against")
     if not args.check:
@@ -107,17 +123,22 @@ def _run(argv: list[str] | None) -> int:
         print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")
         return 1 if diffs else 0
     written: list[str] = []
+    swaps = len(swapped())
     try:
         timing = write_reports(out, only, n_plants=args.n_plants, quiet=args.quiet, written=written)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, Terminated) as exc:
+        # a signal held over a section's swap is raised once that section is in place
+        done = {p.name for p in swapped()[swaps:]}
+        written += [n for n in only if n not in written and SECTION_DIRS.get(n, n) in done]
         kept = [name for name in only if name not in written]
+        what = "interrupted" if isinstance(exc, KeyboardInterrupt) else "terminated"
         print(
-            f"{PROG}: interrupted; "
+            f"{PROG}: {what}; "
             + (f"written: {', '.join(written)}; " if written else "")
             + f"left as they were: {', '.join(kept)}",
             file=sys.stderr,
         )
-        return 130
+        return 130 if isinstance(exc, KeyboardInterrupt) else 143
     if not args.quiet:
         print(f"report: wrote {', '.join(only)} into {out} in {sum(timing.values()):.1f} s")
     return 0

@@ -64,6 +64,8 @@ from arm3dof.agents.wrappers import OBSERVATIONS
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
+    check_steps,
     check_writable_dir,
     non_negative_int,
     positive_float,
@@ -71,12 +73,13 @@ from arm3dof.commands._cli import (
     run_command,
     spread,
 )
+from arm3dof.limits import MAX_ENVS, MAX_EVAL_EPISODES, MAX_THREADS, MAX_TIMESTEPS
 
 __all__ = ["build_parser", "main", "make_env_kwargs"]
 
 PROG = "arm3dof train-rl"
 #: parallel environments: each is an ``Arm3DOF-v0`` in this process (``DummyVecEnv``)
-MAX_N_ENVS = 1024
+MAX_N_ENVS = MAX_ENVS
 MODELS = ("thesis", "rigid_body")
 REFERENCES = ("random", "step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
@@ -203,7 +206,16 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
             f"--n-envs / n_envs must be at most {MAX_N_ENVS} (one environment each, in one process), got {n_envs}"
         )
     hyper = {**hyper, "n_timesteps": timesteps, "n_envs": n_envs}
+    for option, value, highest in (
+        ("--timesteps / n_timesteps", timesteps, MAX_TIMESTEPS),
+        ("--threads", args.threads, MAX_THREADS),
+        ("--eval-episodes", args.eval_episodes, MAX_EVAL_EPISODES),
+    ):
+        if value > highest:
+            raise CommandError(f"{option} must be at most {highest}, got {value}")
     env_kwargs = make_env_kwargs(args)
+    # the env's integration steps (1 ms unless given): --episode-seconds 1e308 was an OverflowError below
+    check_steps(env_kwargs["episode_seconds"], env_kwargs.get("dt", 1e-3), "--episode-seconds", "dt")
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
     if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
         raise CommandError(
@@ -253,14 +265,14 @@ def _run(argv: list[str] | None) -> int:
     # Validate everything (hyperparameters against the algorithm, the environment's
     # keywords, the output directory) before training or writing anything.
     config = _config_from_args(args)
-    build_algo_kwargs(config.algo, config.hyperparams)
+    try:  # every value SB3 and torch would fail on later, or train into NaN with
+        build_algo_kwargs(config.algo, config.hyperparams)
+    except ValueError as exc:
+        raise CommandError(f"{config.hyperparams_file}: {exc}") from None
     env, _ = check_env(config)
     env.close()
-    out = check_writable_dir(
-        args.out or f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}",
-        own=OUTPUT_FILES,
-        command="train-rl",
-    )
+    default = DefaultPath(f"{DEFAULT_OUT}/{config.algo}-seed{config.seed}")
+    out = check_writable_dir(args.out or default, own=OUTPUT_FILES, command="train-rl")
     command = "arm3dof train-rl " + shlex.join(sys.argv[1:] if argv is None else argv)
 
     log = (lambda *a, **k: None) if args.quiet else print

@@ -48,6 +48,7 @@ from arm3dof._io import write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
+    DefaultPath,
     check_writable_dir,
     integer,
     non_negative_float,
@@ -157,7 +158,7 @@ def build_parser() -> ArgumentParser:
     run.add_argument("--workers", type=positive_int, help="threads of the batch simulator (default: all cores)")
     run.add_argument(
         "--out",
-        default=DEFAULT_OUT,
+        default=DefaultPath(DEFAULT_OUT),
         metavar="DIR",
         help=f"output directory (default {DEFAULT_OUT}, under the current folder)",
     )

@@ -94,7 +94,7 @@ def check_inputs(committed: Path, only: list[str]) -> None:
     if readers and "tune-pid" not in only:
         path = committed / "tune-pid" / "result.json"
         if not path.exists():
-            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid` first")
+            raise ValueError(f"section needs {path}: run `arm3dof report --only tune-pid --out {committed}` first")
         read_ga_result(path)
     path = committed / "tune-mpc" / "result.json"
     if readers and "tune-mpc" not in only and path.exists():
@@ -330,7 +330,7 @@ def write_reports(
     check_inputs(out, only)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out / "report"):
-        lines = recover(out / "report")
+        lines = recover(out / "report") + recover(out / "provenance.json")  # a killed run's temporary files
         for entry in sorted(out.glob(".report-*")):  # staging folders of versions before the swap
             if entry.is_dir() and not entry.is_symlink():
                 shutil.rmtree(entry, ignore_errors=True)

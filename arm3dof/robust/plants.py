@@ -35,6 +35,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from arm3dof.limits import MAX_PLANTS
 from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
 from arm3dof.model.plant_distribution import (
@@ -76,6 +77,8 @@ SPEC_TEXT = (
 def _check_count(n) -> int:
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
         raise ValueError(f"the number of plants must be a positive integer, got {n!r}")
+    if n > MAX_PLANTS:
+        raise ValueError(f"the number of plants must be at most {MAX_PLANTS} (their noise tables), got {n!r}")
     return int(n)
 
 
