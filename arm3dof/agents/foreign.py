@@ -222,7 +222,7 @@ def _write_converted(target: Path, model: Path, normalizer: Path | None, config:
     import shutil
     import tempfile
 
-    from arm3dof._io import dumps_json, write_file_set
+    from arm3dof._io import dumps_json, write_result_set
     from arm3dof.agents.network import network_from_sb3
     from arm3dof.agents.policy import _load_sb3
 
@@ -232,7 +232,6 @@ def _write_converted(target: Path, model: Path, normalizer: Path | None, config:
         if normalizer is not None:
             shutil.copyfile(normalizer, staged / NORMALIZE_FILE)
         network = network_from_sb3(*_load_sb3(config["algo"], staged, normalizer is not None))
-    # the policy last: a directory with policy.npz and an older config.json is never left behind
-    write_file_set(
-        target, {CONFIG_FILE: dumps_json(config).encode(), POLICY_FILE: network.to_bytes()}, order=[CONFIG_FILE]
-    )
+    # one result set: the folder holds both new files or neither (other files in it are kept)
+    files = {CONFIG_FILE: dumps_json(config).encode(), POLICY_FILE: network.to_bytes()}
+    write_result_set(target, files, set(files), command="the policy conversion", option="--policy")
