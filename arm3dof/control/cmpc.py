@@ -29,7 +29,11 @@ constraint:
    the applied torque larger; replanning every period corrects it.
 5. **Optional joint position limits** ``q_min <= q[k] <= q_max`` (hard; they can make the
    QP infeasible, e.g. when started outside them).
-6. **Solver.** OSQP: the sparsity pattern is built once (:meth:`reset`); every period
+6. **Solver.** By default (``qp_solver="compiled"``) the compiled projected-Newton solver
+   of :mod:`arm3dof.control._cmpc_qp`, which changes variables to the torques so that the
+   constraint is a box and solves the QP exactly (its docstring says how and why); it does
+   the whole period (observer, QP, fallback) in compiled code, and refuses the position
+   limits of 5. ``qp_solver="osqp"`` keeps OSQP as the reference: the sparsity pattern is built once (:meth:`reset`); every period
    only the linear cost, the bounds and the values of the M-dependent rows are updated,
    and the solver warm-starts from the previous solution. An infeasible or unconverged QP
    (any status but solved) falls back to the previous plan shifted by one period, its
@@ -59,6 +63,8 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from arm3dof.control._cmpc_qp import S_CHI, S_D, S_FAILURES, S_MAX_CLIP, S_PLAN
+from arm3dof.control._cmpc_qp import cmpc_init, cmpc_params, cmpc_sample, cmpc_state_size
 from arm3dof.model._kernels import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
 
@@ -66,6 +72,8 @@ __all__ = ["ConstrainedMPC"]
 
 #: default horizon [control periods] (0.25 s at the default 10 ms; see the module docstring)
 DEFAULT_HORIZON = 25
+#: the QP solvers: the compiled box-QP solver (default) and OSQP (the reference)
+QP_SOLVERS = ("compiled", "osqp")
 
 
 # The prediction's matrix products, with sums in index order: numpy's ``@`` goes to BLAS,
@@ -139,7 +147,7 @@ def _limits(name: str, value: Any, default: float) -> np.ndarray:
 
 
 class ConstrainedMPC:
-    """Constrained receding-horizon MPC on the feedback-linearized arm (OSQP), a sampled controller.
+    """Constrained receding-horizon MPC on the feedback-linearized arm, a sampled controller.
 
     Parameters
     ----------
@@ -172,9 +180,13 @@ class ConstrainedMPC:
     q_min, q_max
         [rad] optional joint position limits (one value or three; default none).
     max_iter
-        OSQP iteration limit per solve (default 4000).
+        Iteration limit per solve (default 4000): OSQP's, or the compiled solver's Newton
+        iterations per part (it needs a handful).
     eps
-        OSQP absolute and relative tolerance (default 1e-6).
+        OSQP absolute and relative tolerance (default 1e-6); the compiled solver is exact.
+    qp_solver
+        ``"compiled"`` (default: the torque-box QP solved exactly in compiled code, no
+        position limits) or ``"osqp"``.
 
     Attributes
     ----------
@@ -182,7 +194,7 @@ class ConstrainedMPC:
         QPs since :meth:`reset` that were not solved (infeasible, unconverged), each
         answered by the shifted previous plan.
     solve_times : list of float
-        [s] wall time of every OSQP solve since :meth:`reset`.
+        [s] wall time of every solve since :meth:`reset` (compiled: the whole period).
     max_clip : float
         [N m] largest amount the final clip to the limit removed since :meth:`reset`.
     chi, disturbance : ndarray (3,)
@@ -212,7 +224,11 @@ class ConstrainedMPC:
         q_max: float | Sequence[float] | None = None,
         max_iter: int = 4000,
         eps: float = 1e-6,
+        qp_solver: str = "compiled",
     ) -> None:
+        if qp_solver not in QP_SOLVERS:
+            raise ValueError(f"qp_solver must be one of {', '.join(QP_SOLVERS)}, got {qp_solver!r}")
+        self.qp_solver = qp_solver
         if isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1:
             raise ValueError(f"horizon must be a positive whole number of control periods, got {horizon!r}")
         self.horizon = int(horizon)
@@ -239,7 +255,13 @@ class ConstrainedMPC:
         self.max_iter = int(max_iter)
         self.eps = _positive("eps", eps)
         self._position_limited = bool(np.any(np.isfinite(self.q_min)) or np.any(np.isfinite(self.q_max)))
+        if self._position_limited and qp_solver == "compiled":
+            raise ValueError(
+                f"q_min/q_max (q_min={q_min!r}, q_max={q_max!r}) need qp_solver='osqp': the compiled "
+                "solver takes the torque constraint only (a box in the torques)"
+            )
         self._build_matrices()
+        self._params = cmpc_params(self)
         self.reset()
 
     # -- QP structure (fixed) -------------------------------------------------------------
@@ -333,7 +355,9 @@ class ConstrainedMPC:
 
     def reset(self) -> None:
         """Forget the previous run: a fresh solver (no warm start), zero estimate and counters."""
-        self._solver = self._new_solver()
+        self._solver = self._new_solver() if self.qp_solver == "osqp" else None
+        self._state = np.zeros(cmpc_state_size(self._params))
+        cmpc_init(self._params, self._state)
         self._plan = np.zeros((self.horizon, 3))
         self._prev_qd: np.ndarray | None = None
         self.chi = np.zeros(3)
@@ -347,6 +371,8 @@ class ConstrainedMPC:
         qd = np.asarray(qd, dtype=np.float64)
         r = np.asarray(r, dtype=np.float64)
         rd = np.asarray(rd, dtype=np.float64)
+        if self._solver is None:
+            return self._compiled_call(q, qd, r, rd)
         N, T = self.horizon, self.control_period
         if self._prev_qd is not None and self.observer_gain > 0:
             mismatch = (qd - self._prev_qd) / T - self.chi
@@ -396,6 +422,23 @@ class ConstrainedMPC:
         self._prev_qd = qd.copy()
         return tau
 
+    def _compiled_call(self, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        M = self.model.inertia(q)
+        h = self.model.bias(q, qd)
+        s = self._state
+        start = time.perf_counter()
+        tau = cmpc_sample(
+            self._params, s, *q.tolist(), *qd.tolist(), *r.tolist(), *rd.tolist(),
+            M[0, 0], M[1, 1], M[1, 2], M[2, 1], M[2, 2], *h.tolist(),
+        )  # fmt: skip
+        self.solve_times.append(time.perf_counter() - start)
+        self._plan = s[S_PLAN : S_PLAN + 3 * self.horizon].reshape(self.horizon, 3)
+        self.chi = s[S_CHI : S_CHI + 3].copy()
+        self.disturbance = s[S_D : S_D + 3].copy()
+        self.qp_failures = int(s[S_FAILURES])
+        self.max_clip = float(s[S_MAX_CLIP])
+        return np.array(tau)
+
     @property
     def plan(self) -> np.ndarray:
         """The current plan chi[0..N-1], shape (N, 3) [rad/s^2] (a copy): solved, or the fallback."""
@@ -409,6 +452,7 @@ class ConstrainedMPC:
         """
         return {
             "kind": "cmpc",
+            "qp_solver": self.qp_solver,
             "model": self.model.name,
             "horizon": self.horizon,
             "control_period": self.control_period,
@@ -430,5 +474,5 @@ class ConstrainedMPC:
     def __repr__(self) -> str:
         return (
             f"ConstrainedMPC(horizon={self.horizon}, control_period={self.control_period!r}, "
-            f"model={self.model.name!r}, torque_limit={self.torque_limit!r})"
+            f"model={self.model.name!r}, torque_limit={self.torque_limit!r}, qp_solver={self.qp_solver!r})"
         )

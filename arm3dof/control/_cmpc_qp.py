@@ -1,0 +1,373 @@
+"""The constrained MPC's control period in compiled float64 code: observer, QP, plan shift.
+
+:class:`~arm3dof.control.ConstrainedMPC` poses one QP per control period (its module
+docstring: prediction, cost, observer, torque constraint). This module solves that QP
+without a general sparse solver, by its structure:
+
+1. **Torques as variables.** The constraint ``tau_min <= M chi[k] + h <= tau_max`` uses the
+   same M and h (nominal model, measured state) for every k, and M is block diagonal
+   (``M[0, 1] = M[0, 2] = 0``, both models). With ``v[k] = M chi[k]`` the constraint is a
+   box on v, and the problem splits in two independent box-constrained QPs: joint 1 alone
+   (solved in chi itself, whose box is ``[(tau_min - h1) / m11, (tau_max - h1) / m11]``:
+   its Hessian, the fixed ``H_1``, needs no change of variables) and joints 2 and 3
+   together (2 N torques v2, v3; ``chi = B v`` with ``B`` the inverse of M's lower 2 x 2
+   block, so the Hessian ``[B^T diag(H_2, H_3) B]`` is dense, 2 N x 2 N, rebuilt each
+   period from the two fixed N x N blocks). Every point of a box is feasible, so the QP is
+   never infeasible: an unsolved QP can only be an iteration limit reached.
+2. **Projected Newton** (Bertsekas 1982, as in Tassa, Mansard and Todorov 2014's box QP
+   for control-limited DDP). At x: the gradient; the *clamped* set, variables at a bound
+   whose gradient pushes outwards; a Cholesky factor of the Hessian restricted to the free
+   variables (refactored only when the clamped set changes); the Newton step on the free
+   variables with the clamped ones held; a backtracking line search (factor 0.6, Armijo
+   0.1) along the projection of that step onto the box. The decrease of the objective is
+   computed from the step (``grad . dx + dx . H dx / 2``), not as a difference of two
+   objective values, so rounding cannot break the line search near the optimum.
+3. **Exact stopping rule, no tolerance.** The iteration stops when a full, unclipped
+   Newton step has been taken and the clamped set at the new point is the one the step was
+   computed for: then the free variables minimise the objective with the clamped ones
+   held (to rounding), are within their bounds, and each clamped variable's multiplier
+   (its gradient) has the sign that holds it at its bound; these are the KKT conditions of
+   the box QP, so the result is its exact solution, not one within a tolerance (OSQP's
+   ADMM stops at ``eps``). It also stops when every variable is clamped, or when the Newton
+   step is no descent (the free variables already solve their system to rounding).
+   Reaching ``max_iter`` iterations, a line-search step below 1e-12 or a non-positive
+   Cholesky pivot is a failure: the caller applies the previous plan shifted and counts it.
+4. **Warm start.** The previous plan shifted by one period (as OSQP's warm start), mapped
+   to the new torque variables and projected onto the new box; when the active set carries
+   over, one factorization and one Newton step solve the QP.
+
+Why not accelerated projected gradient: the Hessian's condition number is about 1e6 (the
+move weight 1e-7 against positions over 25 periods), so a first-order method needs
+thousands of iterations for a solution comparable with OSQP's; a Newton method on the
+identified free set is exact after one step. Why not OSQP's ADMM in compiled code: it
+stops at a tolerance and its rho adaptation is a heuristic; the box structure allows the
+exact answer at less cost. No move blocking: the full horizon's QP is solved.
+
+Everything is plain float64 loops (sums in index order, ``math.sqrt``), no BLAS, no numpy
+maths: the same bits on every CPU. Nothing is allocated per period: the workspace lives in
+the state array.
+
+Parameter array ``p`` (:func:`cmpc_params`), N the horizon::
+
+    p[0] N            p[1] T [s]        p[2] torque limit [N m]
+    p[3:6] w_q        p[6:9] w_v        p[9:12] w_dchi     p[12] observer gain L
+    p[13] max_iter    p[14:16] unused
+    then kT (N), Sq row sums (N), Sv row sums (N), Sq (N x N), Sv (N x N), H_1, H_2, H_3
+    (N x N each, the chi-space Hessians of ConstrainedMPC), all row-major
+
+State array ``s`` (:func:`cmpc_state_size`, :func:`cmpc_init`)::
+
+    s[0] 1 once a period has run      s[1:4] previous qd      s[4:7] chi applied
+    s[7:10] disturbance estimate d    s[10] QP failures       s[11] max clip [N m]
+    s[12] QPs solved or failed        s[13] iterations of the last QP (both parts)
+    s[14] most iterations in one QP   s[15] unused
+    s[16:16+3N] the plan chi[k, j] at 16 + 3 k + j, then the workspace (Hessian and vectors
+    of the joint-2-3 QP, the linear cost, joint 1's solution, the box QP's own)
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["cmpc_init", "cmpc_params", "cmpc_sample", "cmpc_state_size"]
+
+P_HEADER = 16
+S_HAS_PREV, S_PREV_QD, S_CHI, S_D = 0, 1, 4, 7
+S_FAILURES, S_MAX_CLIP, S_SOLVES, S_ITERS, S_MAX_ITERS = 10, 11, 12, 13, 14
+S_PLAN = 16
+#: line search: Armijo fraction, backtracking factor, smallest step before it counts as failed
+ARMIJO, BACKTRACK, MIN_STEP = 0.1, 0.6, 1e-12
+
+
+def cmpc_params(ctrl) -> np.ndarray:
+    """The flat parameter array of ``ctrl`` (a :class:`~arm3dof.control.ConstrainedMPC`).
+
+    Its prediction matrices and Hessians are copied as ConstrainedMPC built them (sums in
+    index order), so both solvers pose the same QP. The layout is in the module docstring.
+    """
+    N = ctrl.horizon
+    head = np.zeros(P_HEADER)
+    head[0], head[1], head[2] = N, ctrl.control_period, ctrl.torque_limit
+    head[3:6], head[6:9], head[9:12] = ctrl.position_weight, ctrl.velocity_weight, ctrl.move_weight
+    head[12], head[13] = ctrl.observer_gain, ctrl.max_iter
+    parts = [head, ctrl._kT, ctrl._Sq_rows, ctrl._Sv_rows, ctrl._Sq.ravel(), ctrl._Sv.ravel()]
+    parts += [H.ravel() for H in ctrl._hess]
+    return np.ascontiguousarray(np.concatenate(parts), dtype=np.float64)
+
+
+def cmpc_state_size(params: np.ndarray) -> int:
+    """Length of the state array for ``params``: header, plan and workspace."""
+    N = int(params[0])
+    n2 = 2 * N
+    return S_PLAN + 3 * N + 2 * n2 * n2 + 11 * n2 + 4 * N
+
+
+@njit(cache=True)
+def cmpc_init(p, s):
+    """Reset ``s`` to the start of a run: no previous period, zero plan, estimate and counters."""
+    for i in range(s.shape[0]):
+        s[i] = 0.0
+
+
+@njit(cache=True)
+def _cholesky(nf, H, n, fidx, L):
+    """L L^T = H[F, F] (F = fidx[:nf], H row-major n x n), L row-major nf x nf; False if not SPD."""
+    for a in range(nf):
+        ia = int(fidx[a])
+        for b in range(a + 1):
+            ib = int(fidx[b])
+            acc = H[ia * n + ib]
+            for c in range(b):
+                acc -= L[a * nf + c] * L[b * nf + c]
+            if a == b:
+                if not acc > 0.0:
+                    return False
+                L[a * nf + a] = math.sqrt(acc)
+            else:
+                L[a * nf + b] = acc / L[b * nf + b]
+    return True
+
+
+@njit(cache=True)
+def _cholesky_solve(nf, L, y):
+    """y <- (L L^T)^-1 y, in place."""
+    for a in range(nf):
+        acc = y[a]
+        for c in range(a):
+            acc -= L[a * nf + c] * y[c]
+        y[a] = acc / L[a * nf + a]
+    for a in range(nf - 1, -1, -1):
+        acc = y[a]
+        for c in range(a + 1, nf):
+            acc -= L[c * nf + a] * y[c]
+        y[a] = acc / L[a * nf + a]
+
+
+@njit(cache=True)
+def _box_qp(n, H, g, lo, hi, x, w, max_iter):
+    """Minimise x^T H x / 2 + g^T x over lo <= x <= hi by projected Newton (module docstring).
+
+    ``x`` holds the warm start on entry and the solution on exit; ``w`` is the workspace
+    (``2 n^2 + 7 n`` floats: factor, gradient, step, trial point, clamped flags, free
+    indices, right-hand side). Returns the number of iterations, negated on failure.
+    """
+    L = w[0 : n * n]
+    grad = w[n * n : n * n + n]
+    search = w[n * n + n : n * n + 2 * n]
+    xc = w[n * n + 2 * n : n * n + 3 * n]
+    clamped = w[n * n + 3 * n : n * n + 4 * n]
+    fidx = w[n * n + 4 * n : n * n + 5 * n]
+    rhs = w[n * n + 5 * n : n * n + 6 * n]
+    hd = w[n * n + 6 * n : n * n + 7 * n]
+    for i in range(n):
+        x[i] = min(max(x[i], lo[i]), hi[i])
+    full = False
+    for it in range(max_iter):
+        for i in range(n):
+            acc = g[i]
+            for j in range(n):
+                acc += H[i * n + j] * x[j]
+            grad[i] = acc
+        changed = it == 0
+        nf = 0
+        for i in range(n):
+            c = 1.0 if ((x[i] == lo[i] and grad[i] > 0.0) or (x[i] == hi[i] and grad[i] < 0.0)) else 0.0
+            if c != clamped[i]:
+                changed = True
+            clamped[i] = c
+            if c == 0.0:
+                fidx[nf] = i
+                nf += 1
+        if full and not changed:
+            return it  # KKT: the free variables solve their system, the clamped are held
+        if nf == 0:
+            return it + 1  # every variable held at a bound by its multiplier
+        if changed and not _cholesky(nf, H, n, fidx, L):
+            return -(it + 1)
+        for a in range(nf):
+            i = int(fidx[a])
+            acc = g[i]
+            for j in range(n):
+                if clamped[j] != 0.0:
+                    acc += H[i * n + j] * x[j]
+            rhs[a] = -acc
+        _cholesky_solve(nf, L, rhs)
+        for i in range(n):
+            search[i] = 0.0
+        sdotg = 0.0
+        for a in range(nf):
+            i = int(fidx[a])
+            search[i] = rhs[a] - x[i]
+            sdotg += search[i] * grad[i]
+        if not sdotg < 0.0:
+            return it + 1  # x_F already minimises over the free variables (to rounding)
+        step = 1.0
+        while True:
+            clipped = False
+            for i in range(n):
+                v = x[i] + step * search[i]
+                if v < lo[i]:
+                    v = lo[i]
+                    clipped = True
+                elif v > hi[i]:
+                    v = hi[i]
+                    clipped = True
+                xc[i] = v
+            # decrease f(xc) - f(x) = grad . dx + dx . H dx / 2, dx = xc - x
+            lin = 0.0
+            for i in range(n):
+                hd[i] = xc[i] - x[i]
+                lin += grad[i] * hd[i]
+            quad = 0.0
+            for i in range(n):
+                acc = 0.0
+                for j in range(n):
+                    acc += H[i * n + j] * hd[j]
+                quad += hd[i] * acc
+            if (lin + 0.5 * quad) <= ARMIJO * step * sdotg:
+                break
+            step *= BACKTRACK
+            if step < MIN_STEP:
+                return -(it + 1)
+        full = step == 1.0 and not clipped
+        for i in range(n):
+            x[i] = xc[i]
+    return -max_iter
+
+
+@njit(cache=True)
+def _linear_terms(p, s, N, q, qd, r, rd, d, lin):
+    """The QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it."""
+    kT = p[P_HEADER : P_HEADER + N]
+    sq_rows = p[P_HEADER + N : P_HEADER + 2 * N]
+    sv_rows = p[P_HEADER + 2 * N : P_HEADER + 3 * N]
+    o = P_HEADER + 3 * N
+    Sq = p[o : o + N * N]
+    Sv = p[o + N * N : o + 2 * N * N]
+    for j in range(3):
+        wq, wv, wd = p[3 + j], p[6 + j], p[9 + j]
+        for i in range(N):
+            aq = 0.0
+            av = 0.0
+            for k in range(N):
+                eq = (q[j] + kT[k] * qd[j] + sq_rows[k] * d[j]) - (r[j] + kT[k] * rd[j])
+                ev = (qd[j] + sv_rows[k] * d[j]) - rd[j]
+                aq += Sq[k * N + i] * eq
+                av += Sv[k * N + i] * ev
+            gi = wq * aq + wv * av
+            if i == 0:
+                gi -= wd * s[S_CHI + j]
+            lin[j * N + i] = 2.0 * gi
+
+
+@njit(cache=True)
+def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
+    """Both box QPs of one period, warm-started from the shifted plan; True if both solved."""
+    lim = p[2]
+    max_iter = int(p[13])
+    n2 = 2 * N
+    o = P_HEADER + 3 * N + 2 * N * N
+    H1 = p[o : o + N * N]
+    H2 = p[o + N * N : o + 2 * N * N]
+    H3 = p[o + 2 * N * N : o + 3 * N * N]
+    w0 = S_PLAN + 3 * N
+    Hv = s[w0 : w0 + n2 * n2]
+    gv = s[w0 + n2 * n2 : w0 + n2 * n2 + n2]
+    x = s[w0 + n2 * n2 + n2 : w0 + n2 * n2 + 2 * n2]
+    lo = s[w0 + n2 * n2 + 2 * n2 : w0 + n2 * n2 + 3 * n2]
+    hi = s[w0 + n2 * n2 + 3 * n2 : w0 + n2 * n2 + 4 * n2]
+    lin = s[w0 + n2 * n2 + 4 * n2 : w0 + n2 * n2 + 4 * n2 + 3 * N]
+    x1 = s[w0 + n2 * n2 + 4 * n2 + 3 * N : w0 + n2 * n2 + 4 * n2 + 4 * N]
+    work = s[w0 + n2 * n2 + 4 * n2 + 4 * N :]
+    plan = s[S_PLAN : S_PLAN + 3 * N]
+    # Joint 1, in chi: warm start plan[k + 1] (the last move repeated).
+    for k in range(N):
+        x1[k] = plan[3 * min(k + 1, N - 1)]
+        lo[k] = (-lim - h1) / m11
+        hi[k] = (lim - h1) / m11
+    it1 = _box_qp(N, H1, lin[0:N], lo[0:N], hi[0:N], x1, work, max_iter)
+    if it1 < 0:
+        s[S_ITERS] = -it1
+        return False
+    # Joints 2 and 3, in v = M23 chi: chi2 = b11 v2 + b12 v3, chi3 = b21 v2 + b22 v3.
+    det = m22 * m33 - m23 * m32
+    b11, b12, b21, b22 = m33 / det, -m23 / det, -m32 / det, m22 / det
+    for a in range(N):
+        for b in range(N):
+            A2 = H2[a * N + b]
+            A3 = H3[a * N + b]
+            Hv[a * n2 + b] = b11 * b11 * A2 + b21 * b21 * A3
+            Hv[a * n2 + N + b] = b11 * b12 * A2 + b21 * b22 * A3
+            Hv[(N + a) * n2 + b] = b12 * b11 * A2 + b22 * b21 * A3
+            Hv[(N + a) * n2 + N + b] = b12 * b12 * A2 + b22 * b22 * A3
+    for k in range(N):
+        g2, g3 = lin[N + k], lin[2 * N + k]
+        gv[k] = b11 * g2 + b21 * g3
+        gv[N + k] = b12 * g2 + b22 * g3
+        kk = min(k + 1, N - 1)
+        c2, c3 = plan[3 * kk + 1], plan[3 * kk + 2]
+        x[k] = m22 * c2 + m23 * c3
+        x[N + k] = m32 * c2 + m33 * c3
+        lo[k], hi[k] = -lim - h2, lim - h2
+        lo[N + k], hi[N + k] = -lim - h3, lim - h3
+    it23 = _box_qp(n2, Hv, gv, lo, hi, x, work, max_iter)
+    s[S_ITERS] = it1 + abs(it23)
+    if it23 < 0:
+        return False
+    for k in range(N):  # the plan changes only once both parts are solved
+        v2, v3 = x[k], x[N + k]
+        plan[3 * k] = x1[k]
+        plan[3 * k + 1] = (m33 * v2 - m23 * v3) / det
+        plan[3 * k + 2] = (m22 * v3 - m32 * v2) / det
+    return True
+
+
+@njit(cache=True)
+def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11, m22, m23, m32, m33, h1, h2, h3):
+    """One control period: observer update, QP, plan shift on failure; the commanded torque.
+
+    ``m..`` and ``h.`` are the nominal model's M(q) block entries and h(q, qd) at the
+    measured state. Returns ``(tau1, tau2, tau3)``, clipped to the torque limit; the move
+    applied, the estimate, the counters and the plan are left in ``s``.
+    """
+    N = int(p[0])
+    T, lim, gain = p[1], p[2], p[12]
+    q = (q1, q2, q3)
+    qd = (qd1, qd2, qd3)
+    if s[S_HAS_PREV] != 0.0 and gain > 0.0:
+        for j in range(3):
+            mismatch = (qd[j] - s[S_PREV_QD + j]) / T - s[S_CHI + j]
+            s[S_D + j] = s[S_D + j] + gain * (mismatch - s[S_D + j])
+    d = (s[S_D], s[S_D + 1], s[S_D + 2])
+    w0 = S_PLAN + 3 * N
+    n2 = 2 * N
+    lin = s[w0 + n2 * n2 + 4 * n2 : w0 + n2 * n2 + 4 * n2 + 3 * N]
+    _linear_terms(p, s, N, q, qd, (r1, r2, r3), (rd1, rd2, rd3), d, lin)
+    plan = s[S_PLAN : S_PLAN + 3 * N]
+    s[S_SOLVES] += 1.0
+    if not _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
+        s[S_FAILURES] += 1.0
+        for k in range(N - 1):  # the previous plan shifted, its last move repeated
+            for j in range(3):
+                plan[3 * k + j] = plan[3 * (k + 1) + j]
+    s[S_MAX_ITERS] = max(s[S_MAX_ITERS], s[S_ITERS])
+    c1, c2, c3 = plan[0], plan[1], plan[2]
+    raw1 = m11 * c1 + h1
+    raw2 = m22 * c2 + m23 * c3 + h2
+    raw3 = m32 * c2 + m33 * c3 + h3
+    tau1 = min(max(raw1, -lim), lim)
+    tau2 = min(max(raw2, -lim), lim)
+    tau3 = min(max(raw3, -lim), lim)
+    s[S_MAX_CLIP] = max(s[S_MAX_CLIP], abs(raw1 - tau1), abs(raw2 - tau2), abs(raw3 - tau3))
+    # the move actually applied (after the clip), as the kernels' solve_block solves it
+    det = m22 * m33 - m23 * m32
+    s[S_CHI] = (tau1 - h1) / m11
+    s[S_CHI + 1] = (m33 * (tau2 - h2) - m23 * (tau3 - h3)) / det
+    s[S_CHI + 2] = (m22 * (tau3 - h3) - m32 * (tau2 - h2)) / det
+    for j in range(3):
+        s[S_PREV_QD + j] = qd[j]
+    s[S_HAS_PREV] = 1.0
+    return tau1, tau2, tau3
