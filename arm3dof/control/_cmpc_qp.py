@@ -80,6 +80,8 @@ S_FAILURES, S_MAX_CLIP, S_SOLVES, S_ITERS, S_MAX_ITERS = 10, 11, 12, 13, 14
 S_PLAN = 16
 #: line search: Armijo fraction, backtracking factor, smallest step before it counts as failed
 ARMIJO, BACKTRACK, MIN_STEP = 0.1, 0.6, 1e-12
+#: active-set iterations before the projected-Newton fallback takes over
+ACTIVE_SET_ITERS = 30
 
 
 def cmpc_params(ctrl) -> np.ndarray:
@@ -102,7 +104,7 @@ def cmpc_state_size(params: np.ndarray) -> int:
     """Length of the state array for ``params``: header, plan and workspace."""
     N = int(params[0])
     n2 = 2 * N
-    return S_PLAN + 3 * N + 2 * n2 * n2 + 11 * n2 + 4 * N
+    return S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 5 * N + (n2 * n2 + 7 * n2)
 
 
 @njit(cache=True)
@@ -147,7 +149,7 @@ def _cholesky_solve(nf, L, y):
 
 
 @njit(cache=True)
-def _box_qp(n, H, g, lo, hi, x, w, max_iter):
+def _projected_newton(n, H, g, lo, hi, x, w, max_iter):
     """Minimise x^T H x / 2 + g^T x over lo <= x <= hi by projected Newton (module docstring).
 
     ``x`` holds the warm start on entry and the solution on exit; ``w`` is the workspace
@@ -239,6 +241,83 @@ def _box_qp(n, H, g, lo, hi, x, w, max_iter):
 
 
 @njit(cache=True)
+def _active_set(n, H, g, lo, hi, x, act, w, max_iter):
+    """Primal-dual active-set iterations on the box QP (module docstring, 2); ``act`` in/out.
+
+    ``act[i]`` is -1 (held at lo), +1 (held at hi) or 0 (free). Returns the iterations,
+    negated if the set still changed after ``max_iter`` or a pivot was not positive.
+    """
+    L = w[0 : n * n]
+    grad = w[n * n : n * n + n]
+    fidx = w[n * n + 4 * n : n * n + 5 * n]
+    rhs = w[n * n + 5 * n : n * n + 6 * n]
+    for it in range(max_iter):
+        nf = 0
+        for i in range(n):
+            if act[i] < 0.0:
+                x[i] = lo[i]
+            elif act[i] > 0.0:
+                x[i] = hi[i]
+            else:
+                fidx[nf] = i
+                nf += 1
+        if nf > 0:
+            if not _cholesky(nf, H, n, fidx, L):
+                return -(it + 1)
+            for a in range(nf):
+                i = int(fidx[a])
+                acc = g[i]
+                for j in range(n):
+                    if act[j] != 0.0:
+                        acc += H[i * n + j] * x[j]
+                rhs[a] = -acc
+            _cholesky_solve(nf, L, rhs)
+            for a in range(nf):
+                x[int(fidx[a])] = rhs[a]
+        for i in range(n):
+            acc = g[i]
+            for j in range(n):
+                acc += H[i * n + j] * x[j]
+            grad[i] = acc
+        changed = False
+        for i in range(n):
+            a = act[i]
+            if a == 0.0:
+                na = -1.0 if x[i] < lo[i] else (1.0 if x[i] > hi[i] else 0.0)
+            elif a < 0.0:
+                na = 0.0 if grad[i] < 0.0 else -1.0  # released when its multiplier changes sign
+            else:
+                na = 0.0 if grad[i] > 0.0 else 1.0
+            if na != a:
+                changed = True
+                act[i] = na
+        if not changed:
+            return it + 1  # KKT: free within bounds, every held variable's multiplier of the right sign
+    return -max_iter
+
+
+@njit(cache=True)
+def _box_qp(n, H, g, lo, hi, x, act, w, max_iter):
+    """Minimise x^T H x / 2 + g^T x over lo <= x <= hi: active-set, then projected Newton.
+
+    ``act`` holds the warm-start active set on entry and the solution's on exit; ``w`` is
+    the workspace (``n^2 + 7 n`` floats). Returns the iterations of both methods, negated on
+    failure (``max_iter`` in all, the active-set method taking at most ``ACTIVE_SET_ITERS``).
+    """
+    k = min(ACTIVE_SET_ITERS, max_iter)
+    it = _active_set(n, H, g, lo, hi, x, act, w, k)
+    if it > 0:
+        return it
+    it = -it
+    if max_iter - it <= 0:
+        return -it
+    it2 = _projected_newton(n, H, g, lo, hi, x, w, max_iter - it)
+    for i in range(n):
+        act[i] = -1.0 if x[i] == lo[i] else (1.0 if x[i] == hi[i] else 0.0)
+    return it + it2 if it2 > 0 else -(it - it2)
+
+
+@njit(cache=True)
 def _linear_terms(p, s, N, q, qd, r, rd, d, lin):
     """The QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it."""
     kT = p[P_HEADER : P_HEADER + N]
@@ -265,7 +344,10 @@ def _linear_terms(p, s, N, q, qd, r, rd, d, lin):
 
 @njit(cache=True)
 def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
-    """Both box QPs of one period, warm-started from the shifted plan; True if both solved."""
+    """Both box QPs of one period, warm-started from the shifted active set; True if both solved.
+
+    The plan and its active set (``s``) change only when both parts are solved.
+    """
     lim = p[2]
     max_iter = int(p[13])
     n2 = 2 * N
@@ -273,22 +355,30 @@ def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
     H1 = p[o : o + N * N]
     H2 = p[o + N * N : o + 2 * N * N]
     H3 = p[o + 2 * N * N : o + 3 * N * N]
-    w0 = S_PLAN + 3 * N
-    Hv = s[w0 : w0 + n2 * n2]
-    gv = s[w0 + n2 * n2 : w0 + n2 * n2 + n2]
-    x = s[w0 + n2 * n2 + n2 : w0 + n2 * n2 + 2 * n2]
-    lo = s[w0 + n2 * n2 + 2 * n2 : w0 + n2 * n2 + 3 * n2]
-    hi = s[w0 + n2 * n2 + 3 * n2 : w0 + n2 * n2 + 4 * n2]
-    lin = s[w0 + n2 * n2 + 4 * n2 : w0 + n2 * n2 + 4 * n2 + 3 * N]
-    x1 = s[w0 + n2 * n2 + 4 * n2 + 3 * N : w0 + n2 * n2 + 4 * n2 + 4 * N]
-    work = s[w0 + n2 * n2 + 4 * n2 + 4 * N :]
     plan = s[S_PLAN : S_PLAN + 3 * N]
-    # Joint 1, in chi: warm start plan[k + 1] (the last move repeated).
+    held = s[S_PLAN + 3 * N : S_PLAN + 6 * N]
+    w0 = S_PLAN + 6 * N
+    Hv = s[w0 : w0 + n2 * n2]
+    o = w0 + n2 * n2
+    gv, x, lo, hi, act = (
+        s[o : o + n2],
+        s[o + n2 : o + 2 * n2],
+        s[o + 2 * n2 : o + 3 * n2],
+        s[o + 3 * n2 : o + 4 * n2],
+        s[o + 4 * n2 : o + 5 * n2],
+    )
+    o += 5 * n2
+    x1, act1 = s[o : o + N], s[o + N : o + 2 * N]
+    work = s[o + 5 * N :]
+    lin = s[o + 2 * N : o + 5 * N]
+    # Joint 1, in chi; warm start: the active set of plan[k + 1] (the last repeated).
     for k in range(N):
-        x1[k] = plan[3 * min(k + 1, N - 1)]
+        kk = min(k + 1, N - 1)
+        act1[k] = held[3 * kk]
+        x1[k] = plan[3 * kk]
         lo[k] = (-lim - h1) / m11
         hi[k] = (lim - h1) / m11
-    it1 = _box_qp(N, H1, lin[0:N], lo[0:N], hi[0:N], x1, work, max_iter)
+    it1 = _box_qp(N, H1, lin[0:N], lo[0:N], hi[0:N], x1, act1, work, max_iter)
     if it1 < 0:
         s[S_ITERS] = -it1
         return False
@@ -308,20 +398,22 @@ def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
         gv[k] = b11 * g2 + b21 * g3
         gv[N + k] = b12 * g2 + b22 * g3
         kk = min(k + 1, N - 1)
+        act[k], act[N + k] = held[3 * kk + 1], held[3 * kk + 2]
         c2, c3 = plan[3 * kk + 1], plan[3 * kk + 2]
         x[k] = m22 * c2 + m23 * c3
         x[N + k] = m32 * c2 + m33 * c3
         lo[k], hi[k] = -lim - h2, lim - h2
         lo[N + k], hi[N + k] = -lim - h3, lim - h3
-    it23 = _box_qp(n2, Hv, gv, lo, hi, x, work, max_iter)
+    it23 = _box_qp(n2, Hv, gv, lo, hi, x, act, work, max_iter)
     s[S_ITERS] = it1 + abs(it23)
     if it23 < 0:
         return False
-    for k in range(N):  # the plan changes only once both parts are solved
+    for k in range(N):
         v2, v3 = x[k], x[N + k]
         plan[3 * k] = x1[k]
         plan[3 * k + 1] = (m33 * v2 - m23 * v3) / det
         plan[3 * k + 2] = (m22 * v3 - m32 * v2) / det
+        held[3 * k], held[3 * k + 1], held[3 * k + 2] = act1[k], act[k], act[N + k]
     return True
 
 
@@ -342,17 +434,19 @@ def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11,
             mismatch = (qd[j] - s[S_PREV_QD + j]) / T - s[S_CHI + j]
             s[S_D + j] = s[S_D + j] + gain * (mismatch - s[S_D + j])
     d = (s[S_D], s[S_D + 1], s[S_D + 2])
-    w0 = S_PLAN + 3 * N
     n2 = 2 * N
-    lin = s[w0 + n2 * n2 + 4 * n2 : w0 + n2 * n2 + 4 * n2 + 3 * N]
+    o = S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 2 * N
+    lin = s[o : o + 3 * N]
     _linear_terms(p, s, N, q, qd, (r1, r2, r3), (rd1, rd2, rd3), d, lin)
     plan = s[S_PLAN : S_PLAN + 3 * N]
     s[S_SOLVES] += 1.0
     if not _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
         s[S_FAILURES] += 1.0
+        held = s[S_PLAN + 3 * N : S_PLAN + 6 * N]
         for k in range(N - 1):  # the previous plan shifted, its last move repeated
             for j in range(3):
                 plan[3 * k + j] = plan[3 * (k + 1) + j]
+                held[3 * k + j] = held[3 * (k + 1) + j]
     s[S_MAX_ITERS] = max(s[S_MAX_ITERS], s[S_ITERS])
     c1, c2, c3 = plan[0], plan[1], plan[2]
     raw1 = m11 * c1 + h1

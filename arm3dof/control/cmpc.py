@@ -63,8 +63,17 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
-from arm3dof.control._cmpc_qp import S_CHI, S_D, S_FAILURES, S_MAX_CLIP, S_PLAN
-from arm3dof.control._cmpc_qp import cmpc_init, cmpc_params, cmpc_sample, cmpc_state_size
+from arm3dof.control._cmpc_qp import (
+    S_CHI,
+    S_D,
+    S_FAILURES,
+    S_MAX_CLIP,
+    S_PLAN,
+    cmpc_init,
+    cmpc_params,
+    cmpc_sample,
+    cmpc_state_size,
+)
 from arm3dof.model._kernels import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
 
