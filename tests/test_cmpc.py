@@ -69,7 +69,7 @@ def test_acceptance_offset_free_with_masses_20_percent_off(factor):
 
 
 def test_infeasible_qp_falls_back_to_the_shifted_plan_and_is_counted():
-    ctrl = ConstrainedMPC(q_max=(1.0, 1.0, 1.0))
+    ctrl = ConstrainedMPC(q_max=(1.0, 1.0, 1.0), qp_solver="osqp")  # the compiled solver refuses q_max
     q, qd, r, rd = np.zeros(3), np.zeros(3), np.array([0.5, -0.2, 0.3]), np.zeros(3)
     ctrl(0.0, q, qd, r, rd)
     assert ctrl.qp_failures == 0
@@ -110,6 +110,8 @@ def test_unconverged_qp_is_counted_and_the_torque_stays_within_the_limit():
         ({"q_min": 1.0, "q_max": 0.5}, "q_min.*1.0"),
         ({"max_iter": 0}, "max_iter.*0"),
         ({"model": "nope"}, "nope"),
+        ({"qp_solver": "cvxopt"}, "qp_solver.*cvxopt"),
+        ({"q_max": 1.0}, r"q_max=1.0.*qp_solver='osqp'"),
     ],
 )
 def test_bad_arguments_raise_value_error_naming_the_value(kwargs, match):

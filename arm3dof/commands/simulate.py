@@ -9,6 +9,7 @@ Examples::
     arm3dof simulate --model thesis --plant rigid_body # model mismatch
     arm3dof simulate --controller none --torque 5 5 5  # thesis Fig. 5.2 (open loop)
     arm3dof simulate --controller cmpc --mpc-horizon 25 --control-period 0.01 --json  # constrained MPC
+    arm3dof simulate --controller cmpc --qp-solver osqp  # the same, its QP solved by OSQP
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
@@ -59,7 +60,7 @@ def build_parser() -> ArgumentParser:
         "--controller",
         choices=CONTROLLERS,
         help="control law (default mpc, or the law whose options are given: --gains, --kp, --ki, --kd, "
-        "--integrator-limit imply pid, --torque none, --mpc-horizon, --control-period cmpc)",
+        "--integrator-limit imply pid, --torque none, --mpc-horizon, --control-period, --qp-solver cmpc)",
     )
     c.add_argument("--omega0", type=positive_float, help="MPC natural frequency [rad/s] (default 7.5)")
     c.add_argument("--xi", type=finite_float, help="MPC damping ratio, >= 1/sqrt(2) (default 0.74)")
@@ -78,6 +79,11 @@ def build_parser() -> ArgumentParser:
     )
     c.add_argument("--mpc-horizon", type=positive_int, help="cmpc: horizon [control periods] (default 25)")
     c.add_argument("--control-period", type=positive_float, help="cmpc: control period [s] (default 0.01)")
+    c.add_argument(
+        "--qp-solver",
+        choices=("compiled", "osqp"),
+        help="cmpc: QP solver, the compiled box-QP solver or OSQP, the reference (default compiled)",
+    )
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
@@ -128,7 +134,7 @@ def _controller(args):
     kinds = (
         ("mpc", ("omega0", "xi")),
         ("pid", ("kp", "ki", "kd", "gains", "integrator_limit")),
-        ("cmpc", ("mpc_horizon", "control_period")),
+        ("cmpc", ("mpc_horizon", "control_period", "qp_solver")),
         ("none", ("torque",)),
     )
     if args.controller is None:  # the law whose options are given (--gains FILE alone means pid), else mpc
@@ -154,7 +160,12 @@ def _controller(args):
         period = 0.01 if args.control_period is None else args.control_period
         if abs(round(period / args.dt) * args.dt - period) > 1e-9 * period or round(period / args.dt) < 1:
             raise CommandError(f"--control-period {period:g} must be a whole number of --dt {args.dt:g}")
-        return ConstrainedMPC(25 if args.mpc_horizon is None else args.mpc_horizon, period, model=args.model)
+        return ConstrainedMPC(
+            25 if args.mpc_horizon is None else args.mpc_horizon,
+            period,
+            model=args.model,
+            qp_solver=args.qp_solver or "compiled",
+        )
     if args.controller == "pid":
         gains: dict[str, Any] = {"kp": args.kp, "ki": args.ki, "kd": args.kd}
         if args.gains is not None:
@@ -249,7 +260,10 @@ def _summary(doc: dict[str, Any]) -> str:
     if ctrl["kind"] == "mpc":
         what = f"MPC omega0={ctrl['omega0']:g} xi={ctrl['xi']:g} (p={ctrl['p']:.5g}, w={ctrl['w']:.5g})"
     elif ctrl["kind"] == "cmpc":
-        what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
+        what = (
+            f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s ({ctrl['qp_solver']} QP), "
+            f"{ctrl['qp_failures']} QP failures"
+        )
     elif ctrl["kind"] == "pid":
         what = "PID " + " ".join(f"{g}={[round(v, 4) for v in ctrl[g]]}" for g in ("kp", "ki", "kd"))
     else:
