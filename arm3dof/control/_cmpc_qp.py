@@ -149,6 +149,31 @@ def _cholesky_solve(nf, L, y):
 
 
 @njit(cache=True)
+def _gradient(n, H, g, x, grad):
+    """grad = g + H x, column by column (H symmetric): each entry sums in index order."""
+    for i in range(n):
+        grad[i] = g[i]
+    for j in range(n):
+        xj = x[j]
+        hj = j * n
+        for i in range(n):
+            grad[i] += H[hj + i] * xj
+
+
+@njit(cache=True)
+def _held_terms(n, H, g, x, held, out):
+    """out = g + H[:, A] x[A], A the variables with ``held != 0``, column by column."""
+    for i in range(n):
+        out[i] = g[i]
+    for j in range(n):
+        if held[j] != 0.0:
+            xj = x[j]
+            hj = j * n
+            for i in range(n):
+                out[i] += H[hj + i] * xj
+
+
+@njit(cache=True)
 def _projected_newton(n, H, g, lo, hi, x, w, max_iter):
     """Minimise x^T H x / 2 + g^T x over lo <= x <= hi by projected Newton (module docstring).
 
@@ -168,11 +193,7 @@ def _projected_newton(n, H, g, lo, hi, x, w, max_iter):
         x[i] = min(max(x[i], lo[i]), hi[i])
     full = False
     for it in range(max_iter):
-        for i in range(n):
-            acc = g[i]
-            for j in range(n):
-                acc += H[i * n + j] * x[j]
-            grad[i] = acc
+        _gradient(n, H, g, x, grad)
         changed = it == 0
         nf = 0
         for i in range(n):
@@ -189,13 +210,9 @@ def _projected_newton(n, H, g, lo, hi, x, w, max_iter):
             return it + 1  # every variable held at a bound by its multiplier
         if changed and not _cholesky(nf, H, n, fidx, L):
             return -(it + 1)
+        _held_terms(n, H, g, x, clamped, hd)
         for a in range(nf):
-            i = int(fidx[a])
-            acc = g[i]
-            for j in range(n):
-                if clamped[j] != 0.0:
-                    acc += H[i * n + j] * x[j]
-            rhs[a] = -acc
+            rhs[a] = -hd[int(fidx[a])]
         _cholesky_solve(nf, L, rhs)
         for i in range(n):
             search[i] = 0.0
@@ -251,6 +268,7 @@ def _active_set(n, H, g, lo, hi, x, act, w, max_iter):
     grad = w[n * n : n * n + n]
     fidx = w[n * n + 4 * n : n * n + 5 * n]
     rhs = w[n * n + 5 * n : n * n + 6 * n]
+    tmp = w[n * n + 6 * n : n * n + 7 * n]
     for it in range(max_iter):
         nf = 0
         for i in range(n):
@@ -264,21 +282,13 @@ def _active_set(n, H, g, lo, hi, x, act, w, max_iter):
         if nf > 0:
             if not _cholesky(nf, H, n, fidx, L):
                 return -(it + 1)
+            _held_terms(n, H, g, x, act, tmp)
             for a in range(nf):
-                i = int(fidx[a])
-                acc = g[i]
-                for j in range(n):
-                    if act[j] != 0.0:
-                        acc += H[i * n + j] * x[j]
-                rhs[a] = -acc
+                rhs[a] = -tmp[int(fidx[a])]
             _cholesky_solve(nf, L, rhs)
             for a in range(nf):
                 x[int(fidx[a])] = rhs[a]
-        for i in range(n):
-            acc = g[i]
-            for j in range(n):
-                acc += H[i * n + j] * x[j]
-            grad[i] = acc
+        _gradient(n, H, g, x, grad)
         changed = False
         for i in range(n):
             a = act[i]
@@ -318,8 +328,12 @@ def _box_qp(n, H, g, lo, hi, x, act, w, max_iter):
 
 
 @njit(cache=True)
-def _linear_terms(p, s, N, q, qd, r, rd, d, lin):
-    """The QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it."""
+def _linear_terms(p, s, N, q, qd, r, rd, d, lin, eq, ev):
+    """The QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it.
+
+    ``eq``, ``ev`` (N each) are workspace: the free response's errors. Sq and Sv are lower
+    triangular (the move at i acts on k > i only), so the products skip their zeros.
+    """
     kT = p[P_HEADER : P_HEADER + N]
     sq_rows = p[P_HEADER + N : P_HEADER + 2 * N]
     sv_rows = p[P_HEADER + 2 * N : P_HEADER + 3 * N]
@@ -328,18 +342,29 @@ def _linear_terms(p, s, N, q, qd, r, rd, d, lin):
     Sv = p[o + N * N : o + 2 * N * N]
     for j in range(3):
         wq, wv, wd = p[3 + j], p[6 + j], p[9 + j]
+        for k in range(N):
+            eq[k] = (q[j] + kT[k] * qd[j] + sq_rows[k] * d[j]) - (r[j] + kT[k] * rd[j])
+            ev[k] = (qd[j] + sv_rows[k] * d[j]) - rd[j]
+        gq = lin[j * N : (j + 1) * N]
         for i in range(N):
-            aq = 0.0
-            av = 0.0
-            for k in range(N):
-                eq = (q[j] + kT[k] * qd[j] + sq_rows[k] * d[j]) - (r[j] + kT[k] * rd[j])
-                ev = (qd[j] + sv_rows[k] * d[j]) - rd[j]
-                aq += Sq[k * N + i] * eq
-                av += Sv[k * N + i] * ev
-            gi = wq * aq + wv * av
+            gq[i] = 0.0
+        for k in range(N):  # Sq^T eq, row by row of Sq
+            e = eq[k]
+            sk = k * N
+            for i in range(k + 1):
+                gq[i] += Sq[sk + i] * e
+        for i in range(N):
+            eq[i] = 0.0
+        for k in range(N):  # Sv^T ev, into eq (free now)
+            e = ev[k]
+            sk = k * N
+            for i in range(k + 1):
+                eq[i] += Sv[sk + i] * e
+        for i in range(N):
+            gi = wq * gq[i] + wv * eq[i]
             if i == 0:
                 gi -= wd * s[S_CHI + j]
-            lin[j * N + i] = 2.0 * gi
+            gq[i] = 2.0 * gi
 
 
 @njit(cache=True)
@@ -437,7 +462,8 @@ def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11,
     n2 = 2 * N
     o = S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 2 * N
     lin = s[o : o + 3 * N]
-    _linear_terms(p, s, N, q, qd, (r1, r2, r3), (rd1, rd2, rd3), d, lin)
+    eq, ev = s[o + 3 * N : o + 4 * N], s[o + 4 * N : o + 5 * N]  # the box QP's workspace, free here
+    _linear_terms(p, s, N, q, qd, (r1, r2, r3), (rd1, rd2, rd3), d, lin, eq, ev)
     plan = s[S_PLAN : S_PLAN + 3 * N]
     s[S_SOLVES] += 1.0
     if not _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
