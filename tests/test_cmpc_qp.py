@@ -198,7 +198,7 @@ def test_params_layout_names_the_horizon_and_the_limits():
     p = qp.cmpc_params(ctrl)
     assert (p[0], p[1], p[2], p[12], p[13]) == (12, 0.02, 30.0, 0.25, 50)
     assert p.dtype == np.float64 and p.flags.c_contiguous
-    assert p.size == qp.P_HEADER + 3 * 12 + 5 * 12 * 12
+    assert p.size == qp.P_HEADER + 3 * 12 + 8 * 12 * 12
     s = np.zeros(qp.cmpc_state_size(p))
     tau = qp.cmpc_sample(
         p, s, *_law_args(ctrl.model, np.zeros(3), np.zeros(3), np.array([2.0, -1.0, 1.0]), np.zeros(3))
@@ -215,3 +215,38 @@ def test_simulate_command_takes_the_qp_solver(capsys):
     rc = simulate_cmd.main(["--controller", "mpc", "--qp-solver", "osqp"])
     err = capsys.readouterr().err
     assert rc == 2 and "--qp-solver applies to --controller cmpc only" in err
+
+
+def _solve_both_ways(ctrl, row, s0):
+    """The recorded period's QP by the fast path and by the torque-space fallback, from one state."""
+    q, qd, r, rd = row
+    args = _law_args(ctrl.model, q, qd, r, rd)
+    plans, helds = [], []
+    for path in ("range_space", "split"):
+        s = s0.copy()
+        qp.cmpc_sample(ctrl._params, s, *args)  # the observer and the linear cost of this period
+        s[qp.S_PLAN : qp.S_PLAN + 6 * ctrl.horizon] = s0[qp.S_PLAN : qp.S_PLAN + 6 * ctrl.horizon]
+        m = args[12:17]
+        h = args[17:20]
+        if path == "range_space":
+            it = qp._range_space(ctrl._params, s, ctrl.horizon, *m, *h, 4000)
+        else:
+            it = 1 if qp._solve(ctrl._params, s, ctrl.horizon, *m, *h, 4000) else -1
+        assert it > 0, path
+        plans.append(s[qp.S_PLAN : qp.S_PLAN + 3 * ctrl.horizon].copy())
+        helds.append(s[qp.S_PLAN + 3 * ctrl.horizon : qp.S_PLAN + 6 * ctrl.horizon].copy())
+    return plans, helds
+
+
+def test_fallback_solver_gives_the_fast_paths_plan(recorded):
+    """The torque-space solver (used when the active-set method of the fast path does not settle)
+    finds the same exact solution: the same active set, the plan to 1e-9 of its size."""
+    rec = recorded["disturbed"]
+    ctrl = rec.inner
+    checked = 0
+    for q, qd, r, rd, s0 in rec.rows[:40]:
+        (fast, split), (held_fast, held_split) = _solve_both_ways(ctrl, (q, qd, r, rd), s0)
+        np.testing.assert_array_equal(held_fast, held_split)
+        np.testing.assert_array_less(np.abs(fast - split), 1e-9 * np.max(np.abs(fast)))
+        checked += bool(np.any(held_fast != 0.0))
+    assert checked >= 5, checked

@@ -4,48 +4,57 @@
 docstring: prediction, cost, observer, torque constraint). This module solves that QP
 without a general sparse solver, by its structure:
 
-1. **Torques as variables.** The constraint ``tau_min <= M chi[k] + h <= tau_max`` uses the
-   same M and h (nominal model, measured state) for every k, and M is block diagonal
-   (``M[0, 1] = M[0, 2] = 0``, both models). With ``v[k] = M chi[k]`` the constraint is a
-   box on v, and the problem splits in two independent box-constrained QPs: joint 1 alone
-   (solved in chi itself, whose box is ``[(tau_min - h1) / m11, (tau_max - h1) / m11]``:
-   its Hessian, the fixed ``H_1``, needs no change of variables) and joints 2 and 3
-   together (2 N torques v2, v3; ``chi = B v`` with ``B`` the inverse of M's lower 2 x 2
-   block, so the Hessian ``[B^T diag(H_2, H_3) B]`` is dense, 2 N x 2 N, rebuilt each
-   period from the two fixed N x N blocks). Every point of a box is feasible, so the QP is
-   never infeasible: an unsolved QP can only be an iteration limit reached.
-2. **Projected Newton** (Bertsekas 1982, as in Tassa, Mansard and Todorov 2014's box QP
-   for control-limited DDP). At x: the gradient; the *clamped* set, variables at a bound
-   whose gradient pushes outwards; a Cholesky factor of the Hessian restricted to the free
-   variables (refactored only when the clamped set changes); the Newton step on the free
-   variables with the clamped ones held; a backtracking line search (factor 0.6, Armijo
-   0.1) along the projection of that step onto the box. The decrease of the objective is
-   computed from the step (``grad . dx + dx . H dx / 2``), not as a difference of two
-   objective values, so rounding cannot break the line search near the optimum.
-3. **Exact stopping rule, no tolerance.** The iteration stops when a full, unclipped
-   Newton step has been taken and the clamped set at the new point is the one the step was
-   computed for: then the free variables minimise the objective with the clamped ones
-   held (to rounding), are within their bounds, and each clamped variable's multiplier
-   (its gradient) has the sign that holds it at its bound; these are the KKT conditions of
-   the box QP, so the result is its exact solution, not one within a tolerance (OSQP's
-   ADMM stops at ``eps``). It also stops when every variable is clamped, or when the Newton
-   step is no descent (the free variables already solve their system to rounding).
-   Reaching ``max_iter`` iterations, a line-search step below 1e-12 or a non-positive
-   Cholesky pivot is a failure: the caller applies the previous plan shifted and counts it.
-4. **Warm start.** The previous plan shifted by one period (as OSQP's warm start), mapped
-   to the new torque variables and projected onto the new box; when the active set carries
-   over, one factorization and one Newton step solve the QP.
+1. **Structure.** The cost is separable by joint, ``c_j^T H_j c_j / 2 + g_j^T c_j`` with
+   the N x N Hessians H_j fixed for the run (only g changes with the state), and the
+   torque constraint ``tau_min <= M chi[k] + h <= tau_max`` uses the same M and h (nominal
+   model, measured state) for every k, with M block diagonal (``M[0, 1] = M[0, 2] = 0``,
+   both models). So the 3 N constraint rows are "torque j at step k" rows, each touching
+   at most two variables of step k; in the torques ``v[k] = M chi[k]`` they are a box.
+   Every point of the box is feasible: the QP is never infeasible, an unsolved QP can
+   only be an iteration limit reached.
+2. **Fast path: primal-dual active set on the torque rows, in chi** (the range-space form
+   of an active-set method; Hintermueller, Ito and Kunisch 2002 for the update rule). The
+   inverses H_j^-1 are computed once (:func:`cmpc_params`). For a guessed active set A
+   (rows held at a bound b), the equality-constrained minimiser is
+   ``c = c0 + H^-1 A^T lam`` with ``c0 = -H^-1 g`` and ``(A H^-1 A^T) lam = b - A c0``, a
+   system of the size of A only: with no row active (most periods once the arm is near
+   its target) the QP costs one product by H^-1. Then every free row that violates its
+   bound enters A, every held row whose multiplier has the wrong sign leaves it, all at
+   once; when nothing changes, the KKT conditions hold (feasible, the free rows within
+   their bounds, ``H c + g = A^T lam`` with the right signs), so the result is the QP's
+   exact solution to rounding, with no tolerance (OSQP's ADMM stops at ``eps``). The
+   active set starts from the previous plan's, shifted by one period: when it carries
+   over, one iteration solves the QP (nearly every period). A cold start (t = 0, a
+   bang-bang plan whose switch moves about one period per iteration) takes up to about N
+   iterations, hence ``ACTIVE_SET_ITERS = 30`` at the default N = 25.
+3. **Fallback: the torque-space box QPs.** The active-set rule can cycle on a general
+   Hessian; after ``ACTIVE_SET_ITERS`` iterations the QP is solved again in the torques,
+   where it splits into two independent box-constrained QPs: joint 1 alone (in chi, its box
+   ``[(tau_min - h1) / m11, (tau_max - h1) / m11]``) and joints 2 and 3 together (2 N
+   torques; ``chi = B v`` with B the inverse of M's lower 2 x 2 block, so the Hessian
+   ``B^T diag(H_2, H_3) B`` is dense, rebuilt from the two fixed blocks), each by the same
+   active-set rule on the variables and then, if that does not settle either, **projected
+   Newton** (Bertsekas 1982; the box QP of Tassa, Mansard and Todorov 2014's control-limited
+   DDP), which converges from any point: the clamped set (at a bound, gradient pushing
+   out), a Cholesky factor on the free variables, the Newton step with the clamped held, a
+   backtracking search (factor 0.6, Armijo 0.1) along its projection onto the box, the
+   decrease computed from the step (``grad . dx + dx . H dx / 2``) so that rounding cannot
+   stall it near the optimum. It stops, again exactly, when a full unclipped Newton step
+   leaves the clamped set unchanged.
+4. **Failure.** ``max_iter`` iterations in all, or a non-positive Cholesky pivot, or a
+   line-search step below 1e-12: the caller applies the previous plan shifted (its active
+   set too) and counts the failure.
 
 Why not accelerated projected gradient: the Hessian's condition number is about 1e6 (the
 move weight 1e-7 against positions over 25 periods), so a first-order method needs
-thousands of iterations for a solution comparable with OSQP's; a Newton method on the
-identified free set is exact after one step. Why not OSQP's ADMM in compiled code: it
-stops at a tolerance and its rho adaptation is a heuristic; the box structure allows the
-exact answer at less cost. No move blocking: the full horizon's QP is solved.
+thousands of iterations for a solution comparable with OSQP's, where an active-set step
+is exact. Why not OSQP's ADMM in compiled code: it stops at a tolerance and adapts rho by a
+heuristic; the structure gives the exact answer for less. No move blocking: the full
+horizon's QP is solved.
 
-Everything is plain float64 loops (sums in index order, ``math.sqrt``), no BLAS, no numpy
-maths: the same bits on every CPU. Nothing is allocated per period: the workspace lives in
-the state array.
+Everything is plain float64 loops (sums in a fixed index order, ``math.sqrt``), no BLAS,
+no numpy maths, no fused multiply-add: the same bits on every CPU. Nothing is allocated
+per period: the workspace lives in the state array.
 
 Parameter array ``p`` (:func:`cmpc_params`), N the horizon::
 
@@ -53,16 +62,20 @@ Parameter array ``p`` (:func:`cmpc_params`), N the horizon::
     p[3:6] w_q        p[6:9] w_v        p[9:12] w_dchi     p[12] observer gain L
     p[13] max_iter    p[14:16] unused
     then kT (N), Sq row sums (N), Sv row sums (N), Sq (N x N), Sv (N x N), H_1, H_2, H_3
-    (N x N each, the chi-space Hessians of ConstrainedMPC), all row-major
+    (N x N each, the chi-space Hessians of ConstrainedMPC), H_1^-1, H_2^-1, H_3^-1 (N x N
+    each, symmetric), all row-major
 
 State array ``s`` (:func:`cmpc_state_size`, :func:`cmpc_init`)::
 
     s[0] 1 once a period has run      s[1:4] previous qd      s[4:7] chi applied
     s[7:10] disturbance estimate d    s[10] QP failures       s[11] max clip [N m]
-    s[12] QPs solved or failed        s[13] iterations of the last QP (both parts)
+    s[12] QPs solved or failed        s[13] iterations of the last QP
     s[14] most iterations in one QP   s[15] unused
-    s[16:16+3N] the plan chi[k, j] at 16 + 3 k + j, then the workspace (Hessian and vectors
-    of the joint-2-3 QP, the linear cost, joint 1's solution, the box QP's own)
+    s[16:16+3N] the plan chi[k, j] at 16 + 3 k + j
+    s[16+3N:16+6N] its active set at the same places: -1 torque at tau_min, +1 at tau_max, 0
+    then the workspace: the torque-space QPs' (Hessian, vectors, the linear cost, joint 1's
+    solution, the box QP's own), then the fast path's (c0, c, active set, rows, multipliers,
+    the factor of A H^-1 A^T)
 """
 
 from __future__ import annotations
@@ -97,6 +110,11 @@ def cmpc_params(ctrl) -> np.ndarray:
     head[12], head[13] = ctrl.observer_gain, ctrl.max_iter
     parts = [head, ctrl._kT, ctrl._Sq_rows, ctrl._Sv_rows, ctrl._Sq.ravel(), ctrl._Sv.ravel()]
     parts += [H.ravel() for H in ctrl._hess]
+    for H in ctrl._hess:
+        inv = np.zeros(N * N)
+        if not _spd_inverse(N, np.ascontiguousarray(H.ravel()), inv, np.zeros(N * N + N)):
+            raise ValueError(f"the QP's Hessian is not positive definite in float64 (horizon {N})")
+        parts.append(inv)
     return np.ascontiguousarray(np.concatenate(parts), dtype=np.float64)
 
 
@@ -104,7 +122,8 @@ def cmpc_state_size(params: np.ndarray) -> int:
     """Length of the state array for ``params``: header, plan and workspace."""
     N = int(params[0])
     n2 = 2 * N
-    return S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 5 * N + (n2 * n2 + 7 * n2)
+    n3 = 3 * N
+    return S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 5 * N + (n2 * n2 + 7 * n2) + 7 * n3 + n3 * n3
 
 
 @njit(cache=True)
@@ -120,8 +139,16 @@ def _cholesky(nf, H, n, fidx, L):
     for a in range(nf):
         ia = int(fidx[a])
         for b in range(a + 1):
-            ib = int(fidx[b])
-            acc = H[ia * n + ib]
+            L[a * nf + b] = H[ia * n + int(fidx[b])]
+    return _factor(nf, L)
+
+
+@njit(cache=True)
+def _factor(nf, L):
+    """Cholesky factor in place: the lower triangle of row-major ``L`` (nf x nf) becomes L."""
+    for a in range(nf):
+        for b in range(a + 1):
+            acc = L[a * nf + b]
             for c in range(b):
                 acc -= L[a * nf + c] * L[b * nf + c]
             if a == b:
@@ -146,6 +173,29 @@ def _cholesky_solve(nf, L, y):
         for c in range(a + 1, nf):
             acc -= L[c * nf + a] * y[c]
         y[a] = acc / L[a * nf + a]
+
+
+@njit(cache=True)
+def _spd_inverse(n, H, out, w):
+    """out = H^-1 (row-major n x n), by Cholesky, symmetrised exactly; False if H is not SPD."""
+    L = w[0 : n * n]
+    y = w[n * n : n * n + n]
+    for i in range(n * n):
+        L[i] = H[i]
+    if not _factor(n, L):
+        return False
+    for i in range(n):
+        for k in range(n):
+            y[k] = 1.0 if k == i else 0.0
+        _cholesky_solve(n, L, y)
+        for k in range(n):
+            out[i * n + k] = y[k]
+    for i in range(n):
+        for k in range(i):
+            v = 0.5 * (out[i * n + k] + out[k * n + i])
+            out[i * n + k] = v
+            out[k * n + i] = v
+    return True
 
 
 @njit(cache=True)
@@ -368,13 +418,120 @@ def _linear_terms(p, s, N, q, qd, r, rd, d, lin, eq, ev):
 
 
 @njit(cache=True)
-def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
+def _range_space(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter):
+    """The whole QP in chi by primal-dual active set on the torque rows (module docstring, 2).
+
+    With the fixed inverse Hessians H_j^-1 (in ``p``), the unconstrained plan is
+    ``c0 = -H^-1 g``; with the active rows A (torque j at step k held at a bound b), the
+    multipliers solve ``(A H^-1 A^T) lam = b - A c0`` and ``c = c0 + H^-1 A^T lam``
+    (so ``H c + g = A^T lam``: lam >= 0 at a lower bound, <= 0 at an upper one). The
+    active set is warm-started from the shifted plan's. Writes the plan and its active
+    set on success; returns the iterations, negated on failure (then nothing is written).
+    """
+    lim = p[2]
+    n3 = 3 * N
+    oi = P_HEADER + 3 * N + 5 * N * N
+    Hinv = p[oi : oi + 3 * N * N]
+    plan = s[S_PLAN : S_PLAN + n3]
+    held = s[S_PLAN + n3 : S_PLAN + 2 * n3]
+    n2 = 2 * N
+    o = S_PLAN + 6 * N + n2 * n2 + 5 * n2 + 2 * N
+    lin = s[o : o + n3]
+    o = o + 3 * N + (n2 * n2 + 7 * n2)
+    c0, c, act = s[o : o + n3], s[o + n3 : o + 2 * n3], s[o + 2 * n3 : o + 3 * n3]
+    rows, pos, lam = s[o + 3 * n3 : o + 4 * n3], s[o + 4 * n3 : o + 5 * n3], s[o + 5 * n3 : o + 6 * n3]
+    C = s[o + 7 * n3 : o + 7 * n3 + n3 * n3]
+    Mrow = ((m11, 0.0, 0.0), (0.0, m22, m23), (0.0, m32, m33))
+    lo = (-lim - h1, -lim - h2, -lim - h3)
+    hi = (lim - h1, lim - h2, lim - h3)
+    NN = N * N
+    for j in range(3):  # c0 = -H_j^-1 g_j, column by column (H_j^-1 symmetric)
+        cj = c0[j * N : (j + 1) * N]
+        for k in range(N):
+            cj[k] = 0.0
+        for i in range(N):
+            gi = lin[j * N + i]
+            col = j * NN + i * N
+            for k in range(N):
+                cj[k] -= Hinv[col + k] * gi
+    for k in range(N):
+        kk = 3 * min(k + 1, N - 1)
+        for j in range(3):
+            act[3 * k + j] = held[kk + j]
+    for it in range(max_iter):
+        m = 0
+        for r in range(n3):
+            if act[r] != 0.0:
+                rows[m] = r
+                pos[r] = m
+                m += 1
+        for r in range(n3):
+            c[r] = c0[r]
+        if m > 0:
+            for a in range(m):
+                ra = int(rows[a])
+                ka, ja = ra // 3, ra % 3
+                Ma = Mrow[ja]
+                bound = lo[ja] if act[ra] < 0.0 else hi[ja]
+                lam[a] = bound - (Ma[0] * c0[ka] + Ma[1] * c0[N + ka] + Ma[2] * c0[2 * N + ka])
+                for b in range(a + 1):
+                    rb = int(rows[b])
+                    kb, jb = rb // 3, rb % 3
+                    Mb = Mrow[jb]
+                    acc = 0.0
+                    for j in range(3):
+                        mm = Ma[j] * Mb[j]
+                        if mm != 0.0:
+                            acc += mm * Hinv[j * NN + ka * N + kb]
+                    C[a * m + b] = acc
+            if not _factor(m, C):
+                return -(it + 1)
+            _cholesky_solve(m, C, lam)
+            for a in range(m):
+                ra = int(rows[a])
+                ka, ja = ra // 3, ra % 3
+                for j in range(3):
+                    coef = Mrow[ja][j] * lam[a]
+                    if coef != 0.0:
+                        col = j * NN + ka * N
+                        cj = c[j * N : (j + 1) * N]
+                        for k in range(N):
+                            cj[k] += Hinv[col + k] * coef
+        changed = False
+        for k in range(N):
+            c1, c2, c3 = c[k], c[N + k], c[2 * N + k]
+            v = (m11 * c1, m22 * c2 + m23 * c3, m32 * c2 + m33 * c3)
+            for j in range(3):
+                r = 3 * k + j
+                a_r = act[r]
+                if a_r == 0.0:
+                    if v[j] < lo[j]:
+                        act[r] = -1.0
+                        changed = True
+                    elif v[j] > hi[j]:
+                        act[r] = 1.0
+                        changed = True
+                else:
+                    la = lam[int(pos[r])]
+                    if (a_r < 0.0 and la < 0.0) or (a_r > 0.0 and la > 0.0):
+                        act[r] = 0.0  # released: its multiplier has the wrong sign
+                        changed = True
+        if not changed:
+            for k in range(N):
+                for j in range(3):
+                    plan[3 * k + j] = c[j * N + k]
+                    held[3 * k + j] = act[3 * k + j]
+            return it + 1
+    return -max_iter
+
+
+@njit(cache=True)
+def _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter):
     """Both box QPs of one period, warm-started from the shifted active set; True if both solved.
 
     The plan and its active set (``s``) change only when both parts are solved.
     """
     lim = p[2]
-    max_iter = int(p[13])
     n2 = 2 * N
     o = P_HEADER + 3 * N + 2 * N * N
     H1 = p[o : o + N * N]
@@ -466,7 +623,15 @@ def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11,
     _linear_terms(p, s, N, q, qd, (r1, r2, r3), (rd1, rd2, rd3), d, lin, eq, ev)
     plan = s[S_PLAN : S_PLAN + 3 * N]
     s[S_SOLVES] += 1.0
-    if not _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3):
+    max_iter = int(p[13])
+    k = min(ACTIVE_SET_ITERS, max_iter)
+    it = _range_space(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, k)
+    s[S_ITERS] = abs(it)
+    solved = it > 0
+    if not solved and max_iter > -it:  # the split torque-space solver, projected Newton behind it
+        solved = _solve(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter + it)
+        s[S_ITERS] += -it
+    if not solved:
         s[S_FAILURES] += 1.0
         held = s[S_PLAN + 3 * N : S_PLAN + 6 * N]
         for k in range(N - 1):  # the previous plan shifted, its last move repeated
