@@ -83,9 +83,17 @@ def probe() -> dict[str, np.ndarray]:
     ga = tune_pid(TunePIDConfig(population=8, generations=3, seed=4))
     out["ga_gains"] = np.array([ga.gains["kp"], ga.gains["ki"], ga.gains["kd"]])
     out["ga_history"] = np.array(ga.history_best + ga.history_mean)
-    cmpc = run_experiment(ConstrainedMPC(horizon=10), "step", plant=mismatched, disturbance="both", seconds=0.6, seed=1)
-    out["cmpc_q"] = cmpc.q
-    out["cmpc_tau"] = cmpc.tau
+    for solver in ("compiled", "osqp"):  # the compiled box-QP solver and OSQP (the reference)
+        cmpc = run_experiment(
+            ConstrainedMPC(horizon=10, qp_solver=solver),
+            "step",
+            plant=mismatched,
+            disturbance="both",
+            seconds=0.6,
+            seed=1,
+        )
+        out[f"cmpc_{solver}_q"] = cmpc.q
+        out[f"cmpc_{solver}_tau"] = cmpc.tau
     sine = arm3dof.simulate_batch([MPCController(7.5, 0.74)], reference="sine", seconds=2.0, record=True)
     out["sine_q"] = sine.recordings[0].q
     return out
