@@ -61,7 +61,8 @@ def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
     robust = _robust_design_path(ctx)
     if robust.exists():
         ctrls[INTEGRAL_LABEL] = pid_from_design(load_pid_design(robust))
-    ctrls[CMPC_LABEL] = ConstrainedMPC()
+    # OSQP, as the label says, until these sections are regenerated with the compiled solver
+    ctrls[CMPC_LABEL] = ConstrainedMPC(qp_solver="osqp")
     for name in SAMPLED_LAWS:
         ctrls[name + SAMPLED_SUFFIX] = SampledLaw(ctrls[name], SAMPLED_PERIOD)
     if with_rl:

@@ -94,7 +94,7 @@ def online_constraint_paragraph(doc: dict[str, Any]) -> list[str]:
         f"The search above chooses omega0 offline so that the law's torques never pass {c['torque_limit']:g} N m. "
         "The analytic law's torque is largest at t = 0, where the step's error is, and decays at once: the limit is "
         "touched on joint 1 for an instant and the rest of the budget is never used. `ConstrainedMPC` (a QP per "
-        "10 ms over a 0.25 s horizon of the feedback-linearized double integrators, solved by OSQP) holds the same "
+        "10 ms over a 0.25 s horizon of the feedback-linearized double integrators, solved exactly in compiled code) holds the same "
         "limit inside the optimisation at every period, so it drives every joint at the limit while the error is "
         "large and brakes in time:",
         "",
