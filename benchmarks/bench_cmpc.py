@@ -224,6 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"5 s closed loop, analytic MPC in kernel:       {wall_kernel:7.3f} s  ratio cmpc compiled/this {w / wall_kernel:6.0f}"
+        f" (one compiled loop: {wall_loop / wall_kernel:5.1f})"
     )
     return 0
 
