@@ -85,7 +85,9 @@ import math
 import numpy as np
 from numba import njit
 
-__all__ = ["cmpc_init", "cmpc_params", "cmpc_sample", "cmpc_state_size"]
+from arm3dof.model._kernels import model_terms, sgn
+
+__all__ = ["cmpc_init", "cmpc_params", "cmpc_sample", "cmpc_sample_model", "cmpc_state_size"]
 
 P_HEADER = 16
 S_HAS_PREV, S_PREV_QD, S_CHI, S_D = 0, 1, 4, 7
@@ -656,3 +658,11 @@ def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11,
         s[S_PREV_QD + j] = qd[j]
     s[S_HAS_PREV] = 1.0
     return tau1, tau2, tau3
+
+
+@njit(cache=True)
+def cmpc_sample_model(p, s, nom, NP, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3):
+    """:func:`cmpc_sample` with M and h of the nominal model (kernel id ``nom``, parameters ``NP``)
+    formed here, the Coulomb sign of qd: one compiled call per period from Python."""
+    m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(nom, q2, q3, qd1, qd2, qd3, sgn(qd1), sgn(qd2), sgn(qd3), NP)
+    return cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11, m22, m23, m32, m33, h1, h2, h3)

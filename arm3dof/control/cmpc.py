@@ -71,7 +71,7 @@ from arm3dof.control._cmpc_qp import (
     S_PLAN,
     cmpc_init,
     cmpc_params,
-    cmpc_sample,
+    cmpc_sample_model,
     cmpc_state_size,
 )
 from arm3dof.model._kernels import solve_block
@@ -432,13 +432,12 @@ class ConstrainedMPC:
         return tau
 
     def _compiled_call(self, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-        M = self.model.inertia(q)
-        h = self.model.bias(q, qd)
+        # M and h of the nominal model in the same compiled call (the bits of inertia() and bias())
         s = self._state
         start = time.perf_counter()
-        tau = cmpc_sample(
-            self._params, s, *q.tolist(), *qd.tolist(), *r.tolist(), *rd.tolist(),
-            M[0, 0], M[1, 1], M[1, 2], M[2, 1], M[2, 2], *h.tolist(),
+        tau = cmpc_sample_model(
+            self._params, s, int(self.model.kernel_id), self.model._P, *q.tolist(), *qd.tolist(), *r.tolist(),
+            *rd.tolist(),
         )  # fmt: skip
         self.solve_times.append(time.perf_counter() - start)
         self._plan = s[S_PLAN : S_PLAN + 3 * self.horizon].reshape(self.horizon, 3)
