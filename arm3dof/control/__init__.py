@@ -2,7 +2,7 @@
 
 :mod:`arm3dof.control.laws` holds the laws, :mod:`arm3dof.control.base` the interface that
 they share with sampled controllers (RL policies) and a factory by name;
-:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC (OSQP), a sampled controller.
+:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC (its QP compiled, or OSQP), a sampled controller.
 """
 
 from arm3dof.control.base import (
