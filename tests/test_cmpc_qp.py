@@ -11,6 +11,7 @@ from numba import njit
 from arm3dof.commands import simulate as simulate_cmd
 from arm3dof.control import ConstrainedMPC
 from arm3dof.control import _cmpc_qp as qp
+from arm3dof.control._boxqp import ACTIVE_SET_ITERS
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model.dynamics import make_model
@@ -250,3 +251,18 @@ def test_fallback_solver_gives_the_fast_paths_plan(recorded):
         np.testing.assert_array_less(np.abs(fast - split), 1e-9 * np.max(np.abs(fast)))
         checked += bool(np.any(held_fast != 0.0))
     assert checked >= 5, checked
+
+
+def test_fallback_in_a_closed_loop_where_the_active_set_method_cycles():
+    """At 15 N m the active-set rule cycles at t = 0 (a cold start): the torque-space solver
+    takes over, nothing fails, and the run matches OSQP's to 1e-6."""
+    runs = {}
+    for solver, kw in (("compiled", {}), ("osqp", {"eps": 1e-9, "max_iter": 100_000})):
+        ctrl = ConstrainedMPC(torque_limit=15.0, qp_solver=solver, **kw)
+        res = run_experiment(ctrl, "step", plant="thesis", disturbance="both", seed=4, seconds=3.0)
+        runs[solver] = (ctrl, compute_metrics(res), res)
+    ctrl, m, res = runs["compiled"]
+    assert ctrl._state[qp.S_MAX_ITERS] > ACTIVE_SET_ITERS  # the fallback ran
+    assert ctrl.qp_failures == 0 and runs["osqp"][0].qp_failures == 0
+    assert np.max(np.abs(res.tau_command)) <= 15.0
+    np.testing.assert_allclose(m["iae"], runs["osqp"][1]["iae"], rtol=1e-6)
