@@ -63,6 +63,7 @@ import numpy as np
 import scipy.sparse as sp
 from numba import njit
 
+from arm3dof._jit import notify_if_compiling
 from arm3dof.control._cmpc_qp import (
     S_CHI,
     S_D,
@@ -270,6 +271,9 @@ class ConstrainedMPC:
                 "solver takes the torque constraint only (a box in the torques)"
             )
         self._build_matrices()
+        if qp_solver == "compiled":  # a line on stderr before numba compiles the solver (once, cached)
+            probe = (np.zeros(1), np.zeros(1), 0, np.zeros(1), *([0.0] * 12))
+            notify_if_compiling(cmpc_sample_model, probe, "constrained MPC's QP solver")
         self._params = cmpc_params(self)
         self.reset()
 
