@@ -29,16 +29,17 @@ constraint:
    the applied torque larger; replanning every period corrects it.
 5. **Optional joint position limits** ``q_min <= q[k] <= q_max`` (hard; they can make the
    QP infeasible, e.g. when started outside them).
-6. **Solver.** By default (``qp_solver="compiled"``) the compiled projected-Newton solver
-   of :mod:`arm3dof.control._cmpc_qp`, which changes variables to the torques so that the
-   constraint is a box and solves the QP exactly (its docstring says how and why); it does
-   the whole period (observer, QP, fallback) in compiled code, and refuses the position
-   limits of 5. ``qp_solver="osqp"`` keeps OSQP as the reference: the sparsity pattern is built once (:meth:`reset`); every period
-   only the linear cost, the bounds and the values of the M-dependent rows are updated,
-   and the solver warm-starts from the previous solution. An infeasible or unconverged QP
-   (any status but solved) falls back to the previous plan shifted by one period, its
-   first move's torque clipped to the limit; such events are counted in
-   :attr:`ConstrainedMPC.qp_failures`, never silent. Every solve is timed
+6. **Solver.** By default (``qp_solver="compiled"``) :mod:`arm3dof.control._cmpc_qp`
+   does the whole period (observer, QP, fallback, clip) in compiled code: an active-set
+   method on the torque rows with the cost's fixed inverse Hessians, the torque-space box
+   QPs behind it, exact solutions with no tolerance (its docstring says how and why). It
+   refuses the position limits of 5. ``qp_solver="osqp"`` keeps OSQP as the reference:
+   the sparsity pattern is built once (:meth:`reset`); every period only the linear cost,
+   the bounds and the values of the M-dependent rows are updated, and the solver
+   warm-starts from the previous solution. With either solver, an unsolved QP (OSQP: any
+   status but solved; compiled: the iteration limit reached) falls back to the previous
+   plan shifted by one period, its first move's torque clipped to the limit; such events
+   are counted in :attr:`ConstrainedMPC.qp_failures`, never silent. Every solve is timed
    (:attr:`ConstrainedMPC.solve_times`).
 
 Default horizon: N = 25 periods of 10 ms, 0.25 s, about the time the thesis step takes at
@@ -190,8 +191,8 @@ class ConstrainedMPC:
     q_min, q_max
         [rad] optional joint position limits (one value or three; default none).
     max_iter
-        Iteration limit per solve (default 4000): OSQP's, or the compiled solver's Newton
-        iterations per part (it needs a handful).
+        Iteration limit per solve (default 4000): OSQP's, or the compiled solver's
+        iterations in all (one in most periods).
     eps
         OSQP absolute and relative tolerance (default 1e-6); the compiled solver is exact.
     qp_solver
@@ -271,10 +272,11 @@ class ConstrainedMPC:
                 "solver takes the torque constraint only (a box in the torques)"
             )
         self._build_matrices()
+        self._params: np.ndarray | None = None
         if qp_solver == "compiled":  # a line on stderr before numba compiles the solver (once, cached)
             probe = (np.zeros(1), np.zeros(1), 0, np.zeros(1), *([0.0] * 12))
             notify_if_compiling(cmpc_sample_model, probe, "constrained MPC's QP solver")
-        self._params = cmpc_params(self)
+            self._params = cmpc_params(self)
         self.reset()
 
     # -- QP structure (fixed) -------------------------------------------------------------
@@ -369,8 +371,9 @@ class ConstrainedMPC:
     def reset(self) -> None:
         """Forget the previous run: a fresh solver (no warm start), zero estimate and counters."""
         self._solver = self._new_solver() if self.qp_solver == "osqp" else None
-        self._state = np.zeros(cmpc_state_size(self._params))
-        cmpc_init(self._params, self._state)
+        if self._params is not None:
+            self._state = np.zeros(cmpc_state_size(self._params))
+            cmpc_init(self._params, self._state)
         self._plan = np.zeros((self.horizon, 3))
         self._prev_qd: np.ndarray | None = None
         self.chi = np.zeros(3)
