@@ -9,6 +9,7 @@ Examples::
     arm3dof simulate --model thesis --plant rigid_body # model mismatch
     arm3dof simulate --controller none --torque 5 5 5  # thesis Fig. 5.2 (open loop)
     arm3dof simulate --controller cmpc --mpc-horizon 25 --control-period 0.01 --json  # constrained MPC
+    arm3dof simulate --controller cmpc --qp-solver osqp  # the same, its QP solved by OSQP
 
 ``--json`` prints one JSON document (:func:`arm3dof.metrics.compute_metrics` plus a
 ``run`` object with the settings); ``--out DIR`` (a bare ``--out``: ``arm3dof-out/simulate``
@@ -75,6 +76,11 @@ def build_parser() -> ArgumentParser:
     c.add_argument("--mpc-horizon", type=positive_int, help="cmpc: horizon [control periods] (default 25)")
     c.add_argument("--control-period", type=positive_float, help="cmpc: control period [s] (default 0.01)")
     c.add_argument("--policy", metavar="DIR", help="rl: a policy folder (what train-rl wrote; policy.npz)")
+    c.add_argument(
+        "--qp-solver",
+        choices=("compiled", "osqp"),
+        help="cmpc: QP solver, the compiled box-QP solver or OSQP, the reference (default compiled)",
+    )
     c.add_argument("--model", choices=MODELS, default="thesis", help="controller's model (default thesis)")
     e = p.add_argument_group("experiment")
     e.add_argument("--plant", choices=MODELS, help="simulated plant, if not the controller's model")
@@ -205,7 +211,10 @@ def _summary(doc: dict[str, Any]) -> str:
     if ctrl["kind"] == "mpc":
         what = f"MPC omega0={ctrl['omega0']:g} xi={ctrl['xi']:g} (p={ctrl['p']:.5g}, w={ctrl['w']:.5g})"
     elif ctrl["kind"] == "cmpc":
-        what = f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s, {ctrl['qp_failures']} QP failures"
+        what = (
+            f"constrained MPC N={ctrl['horizon']} T={ctrl['control_period']:g} s ({ctrl['qp_solver']} QP), "
+            f"{ctrl['qp_failures']} QP failures"
+        )
     elif ctrl["kind"] == "pid":
         what = "PID " + " ".join(f"{g}={[round(v, 4) for v in ctrl[g]]}" for g in ("kp", "ki", "kd"))
     elif ctrl["kind"] == "none":

@@ -4,7 +4,7 @@
 (:class:`~arm3dof.model.loop.CompiledLaw`), :mod:`arm3dof.control.base` the interface that
 they share with sampled controllers (RL policies), :mod:`arm3dof.control.registry` every
 controller by name (:func:`make_controller`, :func:`register_controller`);
-:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC, a sampled controller.
+:mod:`arm3dof.control.cmpc` a constrained receding-horizon MPC (its QP compiled, or OSQP), a sampled controller.
 """
 
 from arm3dof.control.base import (
