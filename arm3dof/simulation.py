@@ -318,7 +318,7 @@ def simulate_batch(
         NP[i] = nominal._P
         n_sub = _periods(c, dt) if law.sampled else 1
         bindings.append((law, np.asarray(params, dtype=np.float64), shared))
-        key = (id(law), n_sub, tuple(id(a) for a in shared))
+        key = (id(law), n_sub, tuple(id(a) for a in shared), bindings[-1][1].shape)
         groups.setdefault(key, []).append(i)
 
     times = np.arange(n + 1) * dt
@@ -354,7 +354,7 @@ def simulate_batch(
     met = np.empty((N, L.MET_SIZE))
     info: list[dict[str, Any]] = [{} for _ in range(N)]
     q0a, qd0a = np.broadcast_to(q0a, (N, 3)), np.broadcast_to(qd0a, (N, 3))
-    for (_, n_sub, _), rows in groups.items():
+    for (_, n_sub, _, _), rows in groups.items():
         law, _, shared = bindings[rows[0]]
         whole = len(rows) == N
         sel = slice(None) if whole else np.asarray(rows)

@@ -12,8 +12,8 @@ Runs the thesis step (5 s, RK4 1 ms, control period 10 ms) and prints
   dispatcher, whose cost for these 22 arguments is printed too); the ratios OSQP/compiled;
 * the wall time of the 5 s closed loop with :class:`~arm3dof.control.ConstrainedMPC` for
   both solvers (the Python loop of :func:`arm3dof.simulate`, which also evaluates M and h in
-  numpy), and with the compiled law in one compiled loop (the plant's RK4 steps of
-  :mod:`arm3dof.model._kernels`, checked to give simulate()'s bits), and, as baselines, the analytic law ``MPCController(omega0=10.036)`` run (a)
+  numpy), and in the compiled closed-loop driver (cmpc as a sampled law, checked to give the
+  Python calls' bits), and, as baselines, the analytic law ``MPCController(omega0=10.036)`` run (a)
   sampled at the same 10 ms through the same Python loop
   (:class:`~arm3dof.control.SampledLaw`) and (b) inside the compiled kernel (continuous
   time), with the ratios cmpc / baseline.
@@ -36,8 +36,6 @@ from numba import njit
 from arm3dof import simulate
 from arm3dof.control import ConstrainedMPC, MPCController, SampledLaw
 from arm3dof.control._cmpc_qp import cmpc_init, cmpc_sample, cmpc_state_size
-from arm3dof.experiments import make_experiment_reference
-from arm3dof.model import _kernels as K
 
 _LIBC = ctypes.CDLL(None)
 _clock_gettime = _LIBC.clock_gettime
@@ -67,30 +65,6 @@ def _replay_timed(p, s, rows, times):
         times[i] = _now_ns(buf) - t0
         acc += t1 + t2 + t3
     return acc
-
-
-@njit
-def _closed_loop(p, s, model, P, nom, NP, r, n, n_sub, dt, q_out):
-    """The 5 s step with cmpc_sample as a sampled law in one compiled loop, as simulate() runs it
-    (nominal M, h at the measured state with the Coulomb sign of qd; RK4 steps with the torque
-    held; no disturbance), for the lead's closed-loop driver to match."""
-    x = np.zeros(6)
-    tau = np.zeros(3)
-    dist = np.zeros((1, 3))
-    cmpc_init(p, s)
-    for j in range(3):
-        q_out[0, j] = x[j]
-    for k0 in range(0, n + 1, n_sub):
-        sg1, sg2, sg3 = K.sgn(x[3]), K.sgn(x[4]), K.sgn(x[5])
-        m11, m22, m23, m32, m33, h1, h2, h3 = K.model_terms(nom, x[1], x[2], x[3], x[4], x[5], sg1, sg2, sg3, NP)
-        tau[0], tau[1], tau[2] = cmpc_sample(
-            p, s, x[0], x[1], x[2], x[3], x[4], x[5], r[0], r[1], r[2], 0.0, 0.0, 0.0,
-            m11, m22, m23, m32, m33, h1, h2, h3,
-        )  # fmt: skip
-        for k in range(k0, min(k0 + n_sub, n)):
-            K.step_held(model, P, x, tau, dist, dt, 1)
-            for j in range(3):
-                q_out[k + 1, j] = x[j]
 
 
 @njit
@@ -179,20 +153,14 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         _empty(p, s_probe, *x)
         dispatch.append(time.perf_counter() - t0)
-    # The same run as one compiled loop (5000 RK4 steps of 1 ms, 501 periods).
-    ctrl = ConstrainedMPC(args.horizon)
-    plant = ctrl.model  # the thesis plant, as simulate()'s default
-    target = make_experiment_reference("step").table(1e-3, 1)[0, :3].copy()
-    q_loop = np.zeros((5001, 3))
-    s_loop = np.zeros(cmpc_state_size(ctrl._params))
-    args_loop = (ctrl._params, s_loop, plant.kernel_id, plant._P, ctrl.model.kernel_id, ctrl.model._P, target)
-    _closed_loop(*args_loop, 5000, 10, 1e-3, q_loop)
-    wall_loop = np.inf
-    for _ in range(args.repeats):
-        t0 = time.perf_counter()
-        _closed_loop(*args_loop, 5000, 10, 1e-3, q_loop)
-        wall_loop = min(wall_loop, time.perf_counter() - t0)
-    same = bool(np.array_equal(q_loop, simulate(ConstrainedMPC(args.horizon), seconds=5.0).q))
+    # The same run in the compiled closed-loop driver (cmpc as a sampled CompiledLaw), against its Python calls.
+    wall_loop, _ = _best_wall(lambda: ConstrainedMPC(args.horizon), args.repeats)
+    same = bool(
+        np.array_equal(
+            simulate(ConstrainedMPC(args.horizon), seconds=5.0).q,
+            simulate(ConstrainedMPC(args.horizon), seconds=5.0, compiled=False).q,
+        )
+    )
     wall_sampled, _ = _best_wall(lambda: SampledLaw(edge, 0.01), args.repeats)
     wall_kernel, _ = _best_wall(lambda: edge, args.repeats)
 
@@ -216,15 +184,15 @@ def main(argv: list[str] | None = None) -> int:
     for solver in ("compiled", "osqp"):
         print(f"5 s closed loop, cmpc {solver:8s} (Python loop): {wall[solver]:7.3f} s")
     print(
-        f"5 s closed loop, cmpc compiled, one compiled loop: {wall_loop:7.4f} s  (target <= 0.01 s; q the same bits as simulate(): {same})"
+        f"5 s closed loop, cmpc in the compiled driver: {wall_loop:7.4f} s  (target <= 0.01 s; q the same bits as its Python calls: {same})"
     )
     w = wall["compiled"]
     print(
-        f"5 s closed loop, analytic MPC sampled 10 ms:   {wall_sampled:7.3f} s  ratio cmpc compiled/this {w / wall_sampled:6.1f}"
+        f"5 s closed loop, analytic MPC sampled 10 ms (driver): {wall_sampled:7.3f} s  ratio cmpc Python loop/this {w / wall_sampled:6.1f}"
     )
     print(
         f"5 s closed loop, analytic MPC in kernel:       {wall_kernel:7.3f} s  ratio cmpc compiled/this {w / wall_kernel:6.0f}"
-        f" (one compiled loop: {wall_loop / wall_kernel:5.1f})"
+        f" (cmpc in the driver: {wall_loop / wall_kernel:5.1f})"
     )
     return 0
 

@@ -88,11 +88,15 @@ def test_infeasible_qp_falls_back_to_the_shifted_plan_and_is_counted():
 
 
 def test_unconverged_qp_is_counted_and_the_torque_stays_within_the_limit():
+    # in the compiled closed loop (the driver) and through the controller's Python call, which keeps its count
     ctrl = ConstrainedMPC(max_iter=1)
     res = arm3dof.simulate(ctrl, seconds=0.1)
-    assert ctrl.qp_failures > 0
-    assert compute_metrics(res)["qp_failures"] == ctrl.qp_failures == res.info["qp_failures"]
+    assert res.info["qp_failures"] > 0
+    assert compute_metrics(res)["qp_failures"] == res.info["qp_failures"]
     assert np.max(np.abs(res.tau_command)) <= LIMIT
+    again = arm3dof.simulate(ctrl, seconds=0.1, compiled=False)
+    assert ctrl.qp_failures == again.info["qp_failures"] == res.info["qp_failures"]
+    assert np.array_equal(again.tau_command, res.tau_command)
 
 
 @pytest.mark.parametrize(

@@ -15,6 +15,7 @@ from arm3dof.control._boxqp import ACTIVE_SET_ITERS
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model.dynamics import make_model
+from arm3dof.simulation import simulate
 
 LIMIT = 40.0
 
@@ -259,10 +260,34 @@ def test_fallback_in_a_closed_loop_where_the_active_set_method_cycles():
     runs = {}
     for solver, kw in (("compiled", {}), ("osqp", {"eps": 1e-9, "max_iter": 100_000})):
         ctrl = ConstrainedMPC(torque_limit=15.0, qp_solver=solver, **kw)
-        res = run_experiment(ctrl, "step", plant="thesis", disturbance="both", seed=4, seconds=3.0)
+        # the controller's own Python call (compiled=False), so that its state can be read afterwards
+        res = simulate(ctrl, plant="thesis", disturbance="both", seed=4, seconds=3.0, compiled=False)
         runs[solver] = (ctrl, compute_metrics(res), res)
     ctrl, m, res = runs["compiled"]
     assert ctrl._state[qp.S_MAX_ITERS] > ACTIVE_SET_ITERS  # the fallback ran
     assert ctrl.qp_failures == 0 and runs["osqp"][0].qp_failures == 0
     assert np.max(np.abs(res.tau_command)) <= 15.0
     np.testing.assert_allclose(m["iae"], runs["osqp"][1]["iae"], rtol=1e-6)
+
+
+def test_in_the_compiled_driver_it_is_its_python_call_bit_for_bit():
+    # ConstrainedMPC's compiled law (a sampled CompiledLaw) in the closed-loop driver against the same solver
+    # called from Python once per period (simulate(compiled=False)): the same float64 operations
+    from arm3dof import RigidBodyModel, simulate_batch
+    from arm3dof.robust import draw_plants, evaluate_over_plants
+    from arm3dof.robust.evaluate import _tabulated
+
+    for kw in ({"disturbance": "both", "seed": 3, "seconds": 4.0}, {"plant": RigidBodyModel(), "seconds": 2.0}):
+        a = simulate(ConstrainedMPC(), **kw)
+        b = simulate(ConstrainedMPC(), compiled=False, **kw)
+        for g in ("q", "qd", "chi", "tau_command", "tau"):
+            assert np.array_equal(getattr(a, g), getattr(b, g)), g
+        assert a.info == b.info == {"qp_failures": 0}
+    # over drawn plants (the Monte Carlo's batch): each plant as simulated alone
+    sample = draw_plants(5, 9)
+    ev = evaluate_over_plants(ConstrainedMPC(), 5, 9, sample=sample)
+    for i in (0, 3):
+        r = simulate(ConstrainedMPC(), plant=sample.plants[i], disturbance=_tabulated(sample.tables[i]), seconds=10.0)
+        one = simulate_batch([ConstrainedMPC()], plant=[sample.plants[i]], seconds=10.0,
+                             disturbance_tables=sample.tables[i])  # fmt: skip
+        assert np.array_equal(one.iae[0], ev.iae[i]) and np.max(np.abs(r.tau)) <= 40.0

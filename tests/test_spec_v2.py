@@ -180,9 +180,10 @@ def test_robustness_command_spec_v2(tmp_path, capsys):
     for key in ("pass_rate", "tracking_pass_rate", "rejection_pass_rate"):  # each rate with its exact interval
         assert doc[f"{key}_ci"] == list(pass_rate_interval(round(doc[key] * 3), 3))
     assert len((out / "plants.csv").read_text().splitlines()) == 4
-    # bad combinations exit 2 before any work, writing nothing
-    assert main(["--controller", "cmpc", "--spec", "v2", "--out", str(tmp_path / "no")]) == 2
-    assert "cmpc" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    # the constrained MPC (its QP compiled) runs spec v2 at chi too
+    assert main(["--controller", "cmpc", "--spec", "v2", "--disturbance-at", "chi", "--plants", "3", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["n_plants"] == 3
+    # bad input exits 2 before any work
     assert main(["--controller", "mpc", "--disturbance-at", "joints"]) == 2
 
 

@@ -28,7 +28,8 @@ disturbance_at}``, each metric as {p5, median, p95, max}); every pass rate ``KEY
 (:mod:`arm3dof.robust.stats`), and the text line prints it too; ``--out DIR`` writes it as ``robustness.json``, the
 per-plant values as ``plants.csv`` and their empirical CDFs as ``cdf.png``, as one set
 swapped in at once. Bad input (N <= 0, a spread outside [0, 1), an unreachable Ray
-address, cmpc with spec v2 or at chi, ...) exits 2 with one line before any work.
+address, ...) exits 2 with one line before any work. Every controller with a compiled law (the constrained
+MPC's QP included) runs both specs at both injection points, locally or on Ray.
 """
 
 from __future__ import annotations
@@ -118,8 +119,6 @@ def _run(argv: list[str] | None) -> int:
         raise CommandError(f"--plants must be at most {MAX_PLANTS}, got {args.plants}")
     if args.ray_address is not None and args.backend != "ray":
         raise CommandError("--ray-address needs --backend ray")
-    if args.controller == "cmpc" and (args.spec == "v2" or args.disturbance_at != "torque"):
-        raise CommandError("--controller cmpc runs spec v1 at --disturbance-at torque only (its QP runs in Python)")
     controller = _controller(args)
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="robustness") if args.out is not None else None
     from arm3dof._io import write_result_set

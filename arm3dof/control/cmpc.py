@@ -73,12 +73,14 @@ from arm3dof.control._cmpc_qp import (
     S_PLAN,
     cmpc_init,
     cmpc_params,
+    cmpc_sample,
     cmpc_sample_model,
     cmpc_state_size,
 )
 from arm3dof.limits import MAX_CONTROL_PERIOD, MAX_MPC_HORIZON
 from arm3dof.model._kernels import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
+from arm3dof.model.loop import R_CHI, R_NOM, R_REF, R_U, R_X, CompiledLaw
 
 __all__ = ["ConstrainedMPC"]
 
@@ -156,6 +158,41 @@ def _limits(name: str, value: Any, default: float) -> np.ndarray:
     if np.any(np.isnan(arr)):
         raise ValueError(f"{name} must not be NaN, got {value!r}")
     return arr
+
+
+@njit(cache=True)
+def _law_init(S, CP, MEM, W, i0, m):
+    for lane in range(m):
+        cmpc_init(CP[i0 + lane], MEM[i0 + lane])
+
+
+@njit(cache=True)
+def _law_sample(S, CP, MEM, W, i0, m, k, t):
+    """One control period of every run of the chunk: :func:`~arm3dof.control._cmpc_qp.cmpc_sample` with the
+    measured state, the reference and the nominal model's M and h at that state (the driver's ``R_NOM``)."""
+    for lane in range(m):
+        i = i0 + lane
+        p, s = CP[i], MEM[i]
+        tau = cmpc_sample(
+            p, s, W[R_X, lane], W[R_X + 1, lane], W[R_X + 2, lane], W[R_X + 3, lane], W[R_X + 4, lane],
+            W[R_X + 5, lane], W[R_REF, lane], W[R_REF + 1, lane], W[R_REF + 2, lane], W[R_REF + 3, lane],
+            W[R_REF + 4, lane], W[R_REF + 5, lane], W[R_NOM, lane], W[R_NOM + 1, lane], W[R_NOM + 2, lane],
+            W[R_NOM + 3, lane], W[R_NOM + 4, lane], W[R_NOM + 5, lane], W[R_NOM + 6, lane], W[R_NOM + 7, lane],
+        )  # fmt: skip
+        for j in range(3):
+            W[R_U + j, lane] = tau[j]
+            W[R_CHI + j, lane] = s[S_CHI + j]
+
+
+def _law_info(memory: np.ndarray) -> dict[str, Any]:
+    return {"qp_failures": int(memory[S_FAILURES])}
+
+
+#: the constrained MPC with its QP in compiled code, a sampled law: parameters and memory of
+#: :mod:`arm3dof.control._cmpc_qp` (their sizes depend on the horizon)
+CMPC_LAW = CompiledLaw(
+    "cmpc", None, "torque", init=_law_init, sample=_law_sample, memory_size=cmpc_state_size, info=_law_info
+)
 
 
 class ConstrainedMPC:
@@ -458,6 +495,16 @@ class ConstrainedMPC:
         self.qp_failures = int(s[S_FAILURES])
         self.max_clip = float(s[S_MAX_CLIP])
         return np.array(tau)
+
+    @property
+    def kernel_law(self):
+        """``kernel_law()``: the compiled law (:data:`CMPC_LAW`), this controller's parameter row and no shared
+        data, so that the closed-loop driver runs it (``qp_solver="compiled"`` only; with OSQP the controller is
+        a Python one, run plant by plant, and has no ``kernel_law``)."""
+        if self._params is None:
+            raise AttributeError("kernel_law: qp_solver='osqp' runs in Python, not in the compiled closed loop")
+        params = self._params
+        return lambda: (CMPC_LAW, params, ())
 
     @property
     def plan(self) -> np.ndarray:

@@ -161,7 +161,8 @@ class CompiledLaw:
     name
         What the law is called in messages and in the kernel cache.
     n_params
-        Length of the law's parameter vector (one row per run).
+        Length of the law's parameter vector (one row per run); None: any length, the same for the runs
+        of one call (the constrained MPC's depends on its horizon).
     output
         ``"chi"`` (synthetic control, feedback-linearized by the driver) or ``"torque"`` [N m].
     rate, zdot
@@ -170,6 +171,9 @@ class CompiledLaw:
         A sampled law's chunk functions.
     n_memory
         A sampled law's memory per run (floats).
+    memory_size
+        Optional function of a parameter row giving the memory per run, where it depends on the
+        parameters (the constrained MPC's plan and workspace); it replaces ``n_memory``.
     lanes
         Runs per chunk (a sampled law that vectorizes across runs itself may want more).
     info
@@ -178,7 +182,7 @@ class CompiledLaw:
     """
 
     name: str
-    n_params: int
+    n_params: int | None
     output: str = "chi"
     rate: Callable | None = None
     zdot: Callable | None = None
@@ -187,6 +191,7 @@ class CompiledLaw:
     n_memory: int = 0
     lanes: int = LANES
     info: Callable | None = None
+    memory_size: Callable | None = None
     _kernels: dict = field(default_factory=dict, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -196,7 +201,11 @@ class CompiledLaw:
         sampled = self.init is not None and self.sample is not None
         if continuous == sampled:
             raise ValueError(f"law {self.name!r} needs either rate and zdot (continuous) or init and sample (sampled)")
+        if continuous and self.n_params is None:
+            raise ValueError(f"law {self.name!r}: a continuous law needs a fixed n_params (its rows of W)")
         for name, value in (("n_params", self.n_params), ("n_memory", self.n_memory), ("lanes", self.lanes)):
+            if name == "n_params" and value is None:
+                continue
             if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "lanes" else 0):
                 raise ValueError(f"law {self.name!r}: {name} must be a non-negative integer, got {value!r}")
 
@@ -780,7 +789,7 @@ def run_closed_loop(
     for name, a, width in (
         ("PP", PP, KERNEL_PARAM_SIZE),
         ("NP", NP, KERNEL_PARAM_SIZE),
-        ("params", params, law.n_params),
+        ("params", params, np.shape(params)[-1] if law.n_params is None else law.n_params),
     ):
         if np.ndim(a) != 2 or np.shape(a) != (N, width):
             raise ValueError(f"{name} must have shape ({N}, {width}), got {np.shape(a)}")
@@ -792,7 +801,8 @@ def run_closed_loop(
         rec = np.empty((N, 7, n + 1 if record else 0, 3))
     if rec.dtype != np.float64 or not rec.flags.c_contiguous or rec.shape != (N, 7, n + 1 if record else 0, 3):
         raise ValueError("rec must be a C-contiguous float64 array of shape (N, 7, n + 1, 3) (it is written in place)")
-    mem = np.zeros((N, max(law.n_memory, 1)))
+    n_memory = law.n_memory if law.memory_size is None else max(int(law.memory_size(row)) for row in params)
+    mem = np.zeros((N, max(n_memory, 1)))
     met = np.empty((N, MET_SIZE))
     ref = as_kernel_array(ref)
     dist = as_kernel_array(dist)

@@ -338,6 +338,7 @@ def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_
             "observer_gain": d["observer_gain"],
             "q_min": d["q_min"],
             "q_max": d["q_max"],
+            "qp_solver": d.get("qp_solver", "osqp"),
         }
         return run_sampled_chunk, [{"cmpc": kw, "plant": b} for b in blocks]
     raise TypeError(f"cannot evaluate {controller!r} over plants: a kernel controller, an RL policy or cmpc")
