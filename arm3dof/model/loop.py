@@ -209,10 +209,21 @@ class CompiledLaw:
             if isinstance(value, bool) or not isinstance(value, int) or value < (1 if name == "lanes" else 0):
                 raise ValueError(f"law {self.name!r}: {name} must be a non-negative integer, got {value!r}")
 
+    def __reduce__(self):
+        # what a Ray task receives: the law's functions (numba pickles module-level ones by reference),
+        # never the drivers compiled in this process (_kernels), which the worker compiles or loads itself
+        fields = ("name", "n_params", "output", "rate", "zdot", "init", "sample", "n_memory", "lanes", "info",
+                  "memory_size")  # fmt: skip
+        return _rebuild_law, (tuple(getattr(self, f) for f in fields),)
+
     @property
     def sampled(self) -> bool:
         """True for a law evaluated once per control period (``init`` and ``sample``)."""
         return self.sample is not None
+
+
+def _rebuild_law(values: tuple) -> CompiledLaw:
+    return CompiledLaw(*values)
 
 
 # ---------------------------------------------------------------------------------------------

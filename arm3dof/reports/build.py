@@ -166,8 +166,7 @@ def _policy_metrics(root: Path, ctx: dict) -> None:
 def section_robustness(out: Path, ctx: dict) -> dict:
     from arm3dof.reports.robustness import build_robustness
 
-    # cmpc solves one QP per 10 ms in Python (about 1 s per 10 s run) and the sampled laws step
-    # their law in Python every 10 ms: they join the model-mismatch table but not the Monte Carlo.
+    # every controller has a compiled law (cmpc's QP, the sampled laws, the policies): all are in the Monte Carlo
     ctrls = _controllers(ctx)
     return build_robustness(
         out, ctrls, n_plants=ctx.get("n_plants", 1000), mc_exclude=_not_kernel(ctrls), note=robust_design_note(ctx)
@@ -180,9 +179,9 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
     shipped = ctx["committed"] / "robust-tuning"
     if not (shipped / "result.json").exists():  # a custom --out: use the repository's shipped run
         shipped = DEFAULT_OUT / "robust-tuning"
-    # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, RL), but cmpc (a
-    # Python loop: about 20 minutes for 1000 plants), the sampled laws (the robustness section has
-    # them) and the robust GA design, which this section evaluates already under its own name.
+    # Every controller of the comparison (MPC at 7.5 and at the torque edge, PID, cmpc, RL), but the sampled
+    # laws (the robustness section has them) and the robust GA design, which this section evaluates already
+    # under its own name.
     ctrls = _controllers(ctx)
     skip = set(_not_kernel(ctrls)) | {k for k in ctrls if k.endswith(SAMPLED_SUFFIX)} | {INTEGRAL_LABEL}
     ctrls = {k: v for k, v in ctrls.items() if k not in skip}

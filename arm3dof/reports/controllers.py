@@ -13,8 +13,8 @@ from typing import Any
 
 from arm3dof.reports.inputs import DEFAULT_OUT, _ga_result, _mpc_result
 
-#: the constrained MPC's label (online torque constraint, OSQP; arm3dof.control.ConstrainedMPC)
-CMPC_LABEL = "cmpc (OSQP, 40 N m online)"
+#: the constrained MPC's label (online torque constraint, its QP compiled; arm3dof.control.ConstrainedMPC)
+CMPC_LABEL = "cmpc (40 N m online)"
 #: [s] the RL policies' control period: the classical laws sampled at it (torque held) compare like for like
 SAMPLED_PERIOD = 0.01
 #: the continuous classical laws that also run sampled (label suffix SAMPLED_SUFFIX)
@@ -33,9 +33,9 @@ def _robust_design_path(ctx: dict) -> Path:
 
 
 def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
-    """Labels run in Python loops (cmpc's QP): too slow for 1000-plant Monte Carlos. The sampled
-    laws run compiled (:func:`arm3dof.model.loop.run_closed_loop`) and are in them."""
-    return tuple(k for k in ctrls if k == CMPC_LABEL)
+    """Labels of controllers with no compiled law (a Python loop per plant): too slow for 1000-plant Monte
+    Carlos. Every controller of the reports has one (the constrained MPC's QP included), so none today."""
+    return tuple(k for k, c in ctrls.items() if not hasattr(c, "kernel_law"))
 
 
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
@@ -64,8 +64,7 @@ def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
     robust = _robust_design_path(ctx)
     if robust.exists():
         ctrls[INTEGRAL_LABEL] = pid_from_design(load_pid_design(robust))
-    # OSQP, as the label says, until these sections are regenerated with the compiled solver
-    ctrls[CMPC_LABEL] = ConstrainedMPC(qp_solver="osqp")
+    ctrls[CMPC_LABEL] = ConstrainedMPC()  # its QP compiled: a sampled law of the closed-loop driver
     for name in SAMPLED_LAWS:
         ctrls[name + SAMPLED_SUFFIX] = SampledLaw(ctrls[name], SAMPLED_PERIOD)
     if with_rl:

@@ -284,10 +284,8 @@ def build_robustness(
         )
         + f"\n## (b) Monte Carlo: {n_plants} plants per controller, seed {seed}\n\n"
         + (
-            f"Not in the Monte Carlo: {', '.join(mc_exclude)}. It runs in a Python loop: cmpc solves one QP per "
-            "10 ms (about 1 s per 10 s run, 20 minutes for the plants; `arm3dof robustness --controller cmpc` runs "
-            "it). The laws sampled at 10 ms run compiled (`arm3dof.model.loop.run_closed_loop`, the same "
-            "law as `arm3dof.control.SampledLaw`, torque held per period).\n\n"
+            f"Not in the Monte Carlo: {', '.join(mc_exclude)}, which has no compiled law (a Python loop per plant; "
+            "`arm3dof robustness --controller` runs it).\n\n"
             if mc_exclude
             else ""
         )
