@@ -34,7 +34,7 @@ def test_check_count_refuses_non_integers(value):
 def test_tune_pid_refuses_too_many_steps_before_the_ga(flags, capsys, monkeypatch, tmp_path):
     from arm3dof.commands import tune_pid
 
-    monkeypatch.setattr(tune_pid, "tune_pid_outputs", lambda *a, **k: pytest.fail("the GA ran"))
+    monkeypatch.setattr(tune_pid, "tune", lambda *a, **k: pytest.fail("the GA ran"))
     t0 = time.perf_counter()
     assert tune_pid.main([*flags, "--out", str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err
@@ -65,7 +65,7 @@ def test_robustness_refuses_too_many_plants(capsys):
     "kwargs, match",
     [
         ({"episode_seconds": 1e5}, "at most"),
-        ({"dt": 1e-300}, "at most"),
+        ({"integration_dt": 1e-300}, "at most"),
         ({"episode_seconds": 1e308}, "at most"),
         ({"control_period": 2.0, "episode_seconds": 10.0}, "control_period must be at most"),
         ({"reward_weights": {"tracking": 1e308}}, "must be at most"),

@@ -34,7 +34,7 @@ def test_tune_pid_refuses_a_simulate_result_before_the_ga(tmp_path, capsys, monk
     out = tmp_path / "X"
     assert simulate.main(["--seconds", "0.05", "--out", str(out)]) == 0
     before = sorted(p.name for p in out.iterdir())
-    monkeypatch.setattr(tune_pid, "tune_pid_outputs", lambda *a, **k: pytest.fail("the GA ran"))
+    monkeypatch.setattr(tune_pid, "tune", lambda *a, **k: pytest.fail("the GA ran"))
     assert tune_pid.main(["--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "a simulate result" in err, err

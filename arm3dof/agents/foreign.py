@@ -222,7 +222,7 @@ def _write_converted(target: Path, model: Path, normalizer: Path | None, config:
     import shutil
     import tempfile
 
-    from arm3dof._io import dumps_json, write_result_set
+    from arm3dof._io import atomic_write_bytes, dumps_json
     from arm3dof.agents.network import network_from_sb3
     from arm3dof.agents.policy import _load_sb3
 
@@ -232,6 +232,7 @@ def _write_converted(target: Path, model: Path, normalizer: Path | None, config:
         if normalizer is not None:
             shutil.copyfile(normalizer, staged / NORMALIZE_FILE)
         network = network_from_sb3(*_load_sb3(config["algo"], staged, normalizer is not None))
-    # one result set: the folder holds both new files or neither (other files in it are kept)
-    files = {CONFIG_FILE: dumps_json(config).encode(), POLICY_FILE: network.to_bytes()}
-    write_result_set(target, files, set(files), command="the policy conversion", option="--policy")
+    # beside the run's own files (an rl-zoo3 folder holds folders too, so not a result set of its own): each
+    # file written whole and renamed into place, the policy last, so that a policy.npz always has its config
+    atomic_write_bytes(target / CONFIG_FILE, dumps_json(config).encode())
+    atomic_write_bytes(target / POLICY_FILE, network.to_bytes())
