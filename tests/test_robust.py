@@ -145,6 +145,20 @@ def test_robust_objective_uses_common_random_numbers_and_penalises_failures():
     assert np.array_equal(np.floor(p), (~o["meets_spec"]).sum(axis=1))
 
 
+def test_the_robust_objective_scores_constrained_mpc_candidates_in_one_batch():
+    # the same machinery as PID's (common plants and noise, the same costs) takes cmpc designs: a batch of
+    # candidates of one compiled law, each scored as it scores alone
+    from arm3dof.control import ConstrainedMPC
+    from arm3dof.tuning.pid import RobustPIDObjective
+
+    obj = RobustPIDObjective(_config(), chunk_size=3)
+    designs = [ConstrainedMPC(), ConstrainedMPC(position_weight=0.2, observer_gain=0.0)]
+    both = obj.plant_costs(obj.outcomes_of(designs))
+    for i, d in enumerate(designs):
+        assert np.array_equal(both[i], obj.plant_costs(obj.outcomes_of([d]))[0])
+    assert not np.array_equal(both[0], both[1])
+
+
 @pytest.mark.parametrize(
     ("kw", "match"),
     [

@@ -257,12 +257,14 @@ class RobustPIDObjective:
         return self.outcomes_of([candidate_controller(self.config, g, nominal=self.model) for g in genes])
 
     def outcomes_of(self, ctrls: list) -> dict[str, np.ndarray]:
-        """:meth:`plant_outcomes` of controllers of one compiled law given as such (e.g. the Table 5.1 gains)."""
-        law = ctrls[0].kernel_law()[0]
+        """:meth:`plant_outcomes` of controllers of one compiled law given as such (the Table 5.1 gains; a batch
+        of constrained-MPC designs of one horizon and control period)."""
+        law, _, shared = ctrls[0].kernel_law()
         param_rows = np.stack([c.kernel_law()[1] for c in ctrls])
         nominal_rows = np.stack([c.model.params.to_array() for c in ctrls])
         n = self.config.plants
-        chunks = kernel_chunks(law, param_rows, nominal_rows, n, self.chunk_size)
+        period = getattr(ctrls[0], "control_period", None) if law.sampled else None  # one period for the batch
+        chunks = kernel_chunks(law, param_rows, nominal_rows, n, self.chunk_size, shared=tuple(shared), period=period)
         raw = gather(self.executor.map(run_kernel_chunk, self.shared, chunks))
         self.simulations += len(ctrls) * n
         return {k: v.reshape(len(ctrls), n, *v.shape[1:]) for k, v in outcomes(raw).items()}
