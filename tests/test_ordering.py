@@ -1,4 +1,4 @@
-"""``report --check`` (tests/test_report_check.py, minutes) is the first file a worker starts.
+"""``report --check`` (tests/test_report_check.py, minutes) is among the first tests the workers start.
 
 pytest-xdist's file scheduling reorders files by their number of tests unless told
 ``--no-loadscope-reorder``, which put the one-test ``report --check`` file last, after every
@@ -44,4 +44,6 @@ def test_report_check_starts_first_under_xdist(tmp_path):
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     order = [line.split()[1] for line in sorted(log.read_text().splitlines(), key=lambda s: float(s.split()[0]))]
     assert len(order) == 21
-    assert order[0] == "report_check", order
+    # one of the two workers starts it at once, beside the other's first test (which of the two writes its
+    # start first is a race); reordered by test count, it started last (index 20)
+    assert order.index("report_check") < 2, order

@@ -84,11 +84,12 @@ def check_controller(controller: object) -> Controller:
 
 
 def _three(name: str, value) -> tuple[float, float, float]:
+    """Three floats, one per joint, from three values or one value for all (a number or a 1-list)."""
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):
         raise ValueError(f"{name} must be numbers, got {value!r}") from None
-    if arr.ndim == 0:
+    if arr.ndim == 0 or arr.shape == (1,):
         arr = np.repeat(arr, 3)
     if arr.shape != (3,):
         raise ValueError(f"{name} takes three values (one per joint), got {np.asarray(value).tolist()!r}")

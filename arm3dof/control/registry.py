@@ -21,8 +21,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-import numpy as np
-
+from arm3dof.control.base import _three
 from arm3dof.control.laws import THESIS_PID_GAINS, MPCController, OpenLoop, PIDController
 from arm3dof.model.dynamics import make_model
 
@@ -100,20 +99,6 @@ def make_controller(kind: str = "mpc", **options: Any) -> Any:
     if unknown:
         raise ValueError(f"controller {kind!r} takes no option {', '.join(unknown)} (it takes {list(spec.options)})")
     return spec.build(**options)
-
-
-def _three(name: str, value) -> tuple[float, float, float]:
-    try:
-        arr = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be numbers, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.repeat(arr, 3)
-    if arr.shape == (1,):
-        arr = np.repeat(arr, 3)
-    if arr.shape != (3,):
-        raise ValueError(f"{name} takes three values (one per joint), got {np.asarray(value).tolist()!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
 
 
 def _nominal(model):
