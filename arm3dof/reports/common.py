@@ -16,6 +16,20 @@ from arm3dof._io import atomic_write_bytes
 __all__ = ["fmt", "git_commit", "md_table", "plt_agg", "rel_diff", "save_figure", "summary_stats", "versions"]
 
 
+#: the columns of the thesis's headline comparison (MPC against PIDGA under the thesis's own disturbance), in the
+#: thesis reproduction and in the comparison section alike
+HEADLINE_COLUMNS = [
+    "disturbance at",
+    "MPC IAE",
+    "PIDGA IAE",
+    "lower IAE",
+    "MPC joint-1 overshoot [%]",
+    "PIDGA joint-1 overshoot [%]",
+    "MPC settling 1 / 2 / 3 [s]",
+    "PIDGA settling 1 / 2 / 3 [s]",
+]
+
+
 def rel_diff(ours: float, thesis: float) -> float:
     """(ours - thesis) / |thesis| in %, or NaN where the thesis value is 0."""
     if thesis == 0 or not math.isfinite(ours):

@@ -13,6 +13,7 @@ from typing import Any
 
 from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
+from arm3dof.reports.common import HEADLINE_COLUMNS
 from arm3dof.reports.controllers import (
     CMPC_LABEL,
     SAMPLED_LAWS,
@@ -180,16 +181,7 @@ def _headline_under_disturbance(results: dict) -> str:
         "controllers (thesis gains, omega0 = 7.5), the same pulse and noise (seed 100), nominal plant, at each "
         "injection point (the chi row is the run that reproduces section 6.1):\n\n"
         + md_table(
-            [
-                "disturbance at",
-                "MPC IAE",
-                "PIDGA IAE",
-                "lower IAE",
-                "MPC joint-1 overshoot [%]",
-                "PIDGA joint-1 overshoot [%]",
-                "MPC settling 1 / 2 / 3 [s]",
-                "PIDGA settling 1 / 2 / 3 [s]",
-            ],
+            HEADLINE_COLUMNS,
             rows,
         )
         + "\n"

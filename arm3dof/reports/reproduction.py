@@ -21,7 +21,7 @@ from arm3dof.control import MPCController, PIDController, mpc_parameters
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ArmParams, fk
-from arm3dof.reports.common import rel_diff
+from arm3dof.reports.common import HEADLINE_COLUMNS, rel_diff
 from arm3dof.reports.thesis_figures import overlay_figures
 from arm3dof.reports.unreported import unreported_section
 
@@ -145,16 +145,7 @@ def _headline_under_disturbance(m: dict[str, Any]) -> str:
         f"Table 5.1 gains on the same pulse and noise (seed {NOISE_SEED}, nominal plant), the lower IAE is "
         f"{chi_winner}'s at chi, the injection that reproduces section 6.1:\n\n"
         + md_table(
-            [
-                "disturbance at",
-                "MPC IAE",
-                "PIDGA IAE",
-                "lower IAE",
-                "MPC joint-1 overshoot [%]",
-                "PIDGA joint-1 overshoot [%]",
-                "MPC settling 1 / 2 / 3 [s]",
-                "PIDGA settling 1 / 2 / 3 [s]",
-            ],
+            HEADLINE_COLUMNS,
             rows,
         )
     )
