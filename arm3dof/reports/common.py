@@ -30,6 +30,20 @@ HEADLINE_COLUMNS = [
 ]
 
 
+def headline_row(at: str, mpc: dict, pid: dict) -> list[str]:
+    """One row of :data:`HEADLINE_COLUMNS` from the two runs' metrics documents (:func:`arm3dof.metrics.compute_metrics`)."""
+    return [
+        at,
+        fmt(mpc["iae"]),
+        fmt(pid["iae"]),
+        "MPC" if mpc["iae"] < pid["iae"] else "PIDGA",
+        fmt(mpc["joints"][0]["overshoot"]),
+        fmt(pid["joints"][0]["overshoot"]),
+        " / ".join(fmt(j["settling_time"]) for j in mpc["joints"]),
+        " / ".join(fmt(j["settling_time"]) for j in pid["joints"]),
+    ]
+
+
 def rel_diff(ours: float, thesis: float) -> float:
     """(ours - thesis) / |thesis| in %, or NaN where the thesis value is 0."""
     if thesis == 0 or not math.isfinite(ours):

@@ -13,7 +13,7 @@ from typing import Any
 
 from arm3dof._format import fmt, md_table
 from arm3dof._io import atomic_write_text, write_json
-from arm3dof.reports.common import HEADLINE_COLUMNS
+from arm3dof.reports.common import HEADLINE_COLUMNS, headline_row
 from arm3dof.reports.controllers import (
     CMPC_LABEL,
     SAMPLED_LAWS,
@@ -163,18 +163,7 @@ def _headline_under_disturbance(results: dict) -> str:
         if not exp_name.startswith("disturbance"):
             continue
         a, b = (results[exp_name][n]["metrics"] for n in (mpc, pid))
-        rows.append(
-            [
-                at,
-                fmt(a["iae"]),
-                fmt(b["iae"]),
-                "MPC" if a["iae"] < b["iae"] else "PIDGA",
-                fmt(a["joints"][0]["overshoot"]),
-                fmt(b["joints"][0]["overshoot"]),
-                " / ".join(fmt(j["settling_time"]) for j in a["joints"]),
-                " / ".join(fmt(j["settling_time"]) for j in b["joints"]),
-            ]
-        )
+        rows.append(headline_row(at, a, b))
     return (
         "## The thesis's headline comparison under its own disturbance\n\n"
         "The thesis concludes that MPC outperforms PIDGA; it runs the disturbance case with MPC only. Both "

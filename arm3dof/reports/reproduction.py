@@ -21,7 +21,7 @@ from arm3dof.control import MPCController, PIDController, mpc_parameters
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ArmParams, fk
-from arm3dof.reports.common import HEADLINE_COLUMNS, rel_diff
+from arm3dof.reports.common import HEADLINE_COLUMNS, headline_row, rel_diff
 from arm3dof.reports.thesis_figures import overlay_figures
 from arm3dof.reports.unreported import unreported_section
 
@@ -126,18 +126,7 @@ def _headline_under_disturbance(m: dict[str, Any]) -> str:
     rows = []
     for at, mk, pk in (("chi", "mpc_dist_chi", "pid_dist_chi"), ("torque", "mpc_dist", "pid_dist")):
         a, b = m[mk], m[pk]
-        rows.append(
-            [
-                at,
-                fmt(a["iae"]),
-                fmt(b["iae"]),
-                "MPC" if a["iae"] < b["iae"] else "PIDGA",
-                fmt(a["joints"][0]["overshoot"]),
-                fmt(b["joints"][0]["overshoot"]),
-                " / ".join(fmt(j["settling_time"]) for j in a["joints"]),
-                " / ".join(fmt(j["settling_time"]) for j in b["joints"]),
-            ]
-        )
+        rows.append(headline_row(at, a, b))
     chi_winner = "MPC" if m["mpc_dist_chi"]["iae"] < m["pid_dist_chi"]["iae"] else "PIDGA"
     return (
         "\n### The thesis's headline comparison under this disturbance\n\n"
