@@ -15,7 +15,7 @@ __all__ = ["fmt", "fmt_g", "md_cell", "md_table"]
 
 
 def fmt(x: Any, digits: int = 4) -> str:
-    """A number for a Markdown table: 4 significant decimals, '-' for missing/NaN."""
+    """Format a number for a Markdown table: 4 significant decimals, '-' for missing/NaN."""
     if x is None:
         return "-"
     if isinstance(x, str):
@@ -31,17 +31,17 @@ def fmt(x: Any, digits: int = 4) -> str:
 
 
 def md_cell(text: str) -> str:
-    """``text`` made safe for one GitHub-flavoured Markdown table cell.
+    r"""Make ``text`` safe for one GitHub-flavoured Markdown table cell.
 
     GFM splits a table row at every unescaped ``|``, even inside a code span, so ``|tau|``
-    or ``mpc|pid`` would add cells; each ``|`` becomes ``\\|``, which renders as ``|``.
+    or ``mpc|pid`` would add cells; each ``|`` becomes ``\|``, which renders as ``|``.
     Newlines would end the row, so they become spaces.
     """
     return text.replace("\\|", "|").replace("|", "\\|").replace("\n", " ")
 
 
 def md_table(header: list[str], rows: list[list[Any]]) -> str:
-    """A Markdown table; numbers (not strings) in ``rows`` go through :func:`fmt`, every cell through :func:`md_cell`."""
+    """Format a Markdown table; numbers in ``rows`` go through :func:`fmt`, every cell through :func:`md_cell`."""
     lines = ["| " + " | ".join(md_cell(h) for h in header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     for row in rows:
         if len(row) != len(header):
@@ -51,5 +51,5 @@ def md_table(header: list[str], rows: list[list[Any]]) -> str:
 
 
 def fmt_g(x: float | None, digits: int = 4) -> str:
-    """A number for a terminal summary: ``digits`` significant digits (``%g``), '-' for missing/NaN/inf."""
+    """Format a number for a terminal summary: ``digits`` significant digits (``%g``), '-' for missing/NaN/inf."""
     return "-" if x is None or not math.isfinite(x) else f"{x:.{digits}g}"

@@ -376,12 +376,12 @@ _SWAPPED: list[Path] = []
 
 
 def swapped() -> tuple[Path, ...]:
-    """The result sets this process has swapped in so far, oldest first."""
+    """Return the result sets this process has swapped in so far, oldest first."""
     return tuple(_SWAPPED)
 
 
 def new_stage(dest: Path) -> Path:
-    """A fresh, empty staging folder beside ``dest`` (parents created)."""
+    """Create a fresh, empty staging folder beside ``dest`` (parents created) and return it."""
     dest.parent.mkdir(parents=True, exist_ok=True)
     stage = Path(tempfile.mkdtemp(prefix=f".{dest.name}.stage-{os.getpid()}-", dir=dest.parent))
     _ACTIVE.add(str(stage))

@@ -26,6 +26,7 @@ def _usage() -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """Run ``arm3dof COMMAND [options]`` through the command's own ``main``; return its exit code (2: unknown)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())

@@ -53,11 +53,17 @@ class Executor(Protocol):
 
     backend: str
 
-    def put(self, shared: Any) -> Any: ...
+    def put(self, shared: Any) -> Any:
+        """Make ``shared`` available to every task once; return the handle to pass to :meth:`map`."""
+        ...
 
-    def map(self, fn: TaskFunction, shared: Any, chunks: Sequence[Any]) -> list[Any]: ...
+    def map(self, fn: TaskFunction, shared: Any, chunks: Sequence[Any]) -> list[Any]:
+        """Run ``fn(shared, chunk)`` for every chunk; return the results in submission order."""
+        ...
 
-    def close(self) -> None: ...
+    def close(self) -> None:
+        """Release what the executor holds (a Ray connection it started)."""
+        ...
 
 
 class LocalExecutor:
@@ -66,15 +72,19 @@ class LocalExecutor:
     backend = "local"
 
     def put(self, shared: Any) -> Any:
+        """Return ``shared`` itself: the tasks run in this process."""
         return shared
 
     def map(self, fn: TaskFunction, shared: Any, chunks: Sequence[Any]) -> list[Any]:
+        """Run ``fn(shared, chunk)`` for each chunk in order, in this process."""
         return [fn(shared, chunk) for chunk in chunks]
 
     def close(self) -> None:
+        """Do nothing: a local executor holds nothing."""
         return None
 
     def describe(self) -> dict[str, Any]:
+        """Describe the executor for a result document (``{"backend": "local"}``)."""
         return {"backend": "local"}
 
     def __enter__(self) -> LocalExecutor:
@@ -135,7 +145,7 @@ def check_ray_address(address: str, timeout: float = 3.0) -> tuple[str, int]:
 
 
 def _connect(ray: Any, address: str | None, **kw: Any) -> None:
-    """``ray.init``, its failures as one ValueError line (a missing auth token was a 42-line traceback)."""
+    """Call ``ray.init``, its failures turned into one ValueError line instead of Ray's long tracebacks."""
     try:
         if address is not None:
             ray.init(address=address, **kw)
@@ -200,7 +210,7 @@ def _sigint_held() -> Iterator[None]:
 
 
 def _run_task(fn: TaskFunction, shared: Any, chunk: Any, threads: int) -> Any:
-    """What a Ray worker runs: the task function with numba limited to the task's CPUs."""
+    """Run the task function on a Ray worker with numba limited to the task's CPUs."""
     try:
         import numba
 
@@ -259,9 +269,11 @@ class RayExecutor:
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_task)
 
     def put(self, shared: Any) -> Any:
+        """Store ``shared`` in Ray's object store once; return its reference."""
         return self._ray.put(shared)
 
     def map(self, fn: TaskFunction, shared: Any, chunks: Sequence[Any]) -> list[Any]:
+        """Run ``fn(shared, chunk)`` as one Ray task per chunk; return the results in submission order."""
         # Ctrl-C is held while the tasks are submitted (Ray's Python submission code, which a
         # KeyboardInterrupt could leave half done) and acted on after; while waiting, it stops
         # the wait, and the tasks still queued or running are cancelled so that the cluster's
@@ -285,6 +297,7 @@ class RayExecutor:
         return sorted({n["NodeManagerAddress"] for n in self._ray.nodes() if n.get("Alive")})
 
     def describe(self) -> dict[str, Any]:
+        """Describe the cluster for a result document: address, CPUs, live nodes, task retries."""
         resources = self._ray.cluster_resources()
         return {
             "backend": "ray",
@@ -295,6 +308,7 @@ class RayExecutor:
         }
 
     def close(self) -> None:
+        """Shut Ray down if this executor started it (a cluster it joined is left running)."""
         if self._owns and self._ray.is_initialized():
             self._ray.shutdown()
 

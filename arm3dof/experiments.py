@@ -136,7 +136,7 @@ def _target(target) -> tuple[float, float, float]:
 
 
 def make_experiment_reference(experiment: str | Reference = "step", target=None) -> Reference:
-    """The reference of ``experiment``; ``target`` is required by ``"custom"``.
+    """Return the reference of ``experiment``; ``target`` is required by ``"custom"``.
 
     ``"step"`` steps to ``target`` when one is given (then it is the same as ``"custom"``);
     ``"ramp"`` and ``"sine"`` take no target. A :class:`Reference` passes through.
@@ -182,7 +182,7 @@ def experiment_kwargs(
     seconds: float | None = None,
     target=None,
 ) -> dict[str, Any]:
-    """``reference``, ``disturbance`` and ``seconds`` for :func:`arm3dof.simulate_batch`.
+    """Return ``reference``, ``disturbance`` and ``seconds`` of an experiment for :func:`arm3dof.simulate_batch`.
 
     >>> kw = experiment_kwargs("step", disturbance="payload")
     >>> kw["seconds"], kw["disturbance"].name

@@ -64,7 +64,7 @@ MJCF_AXIAL_INERTIA = 1e-12
 
 
 def _f(x: float) -> str:
-    """A float written so that it reads back as the same double."""
+    """Format a float so that it reads back as the same double."""
     return repr(float(x))
 
 
@@ -93,7 +93,7 @@ def _parameter_comment(p: ArmParams) -> str:
 
 
 def urdf(params: ArmParams | None = None) -> str:
-    """The arm as a URDF document (see the module docstring for what URDF cannot say).
+    """Return the arm as a URDF document (see the module docstring for what URDF cannot say).
 
     Parameters
     ----------
@@ -204,7 +204,7 @@ def urdf(params: ArmParams | None = None) -> str:
 
 
 def mjcf(params: ArmParams | None = None, *, dt: float = 1e-3) -> str:
-    """The arm as an MJCF (MuJoCo) document (see the module docstring for what MJCF cannot say).
+    """Return the arm as an MJCF (MuJoCo) document (see the module docstring for what MJCF cannot say).
 
     Parameters
     ----------

@@ -49,7 +49,7 @@ MAX_POPULATION = 20_000
 MAX_GENERATIONS = 100_000
 #: environments of one vector env or one training run (one copy of the episode tables each)
 MAX_ENVS = 1024
-#: control periods predicted by ConstrainedMPC: building its QP grows as the cube (400: 3 s)
+#: control periods predicted by ConstrainedMPC: building its QP grows as the cube of the horizon
 MAX_MPC_HORIZON = 500
 #: [s] longest control period of the env or ConstrainedMPC (the arm's fastest mode is ~0.1 s)
 MAX_CONTROL_PERIOD = 1.0

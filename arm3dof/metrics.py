@@ -160,7 +160,7 @@ def step_metrics(
 
 
 def is_step(reference: np.ndarray) -> bool:
-    """True when every joint's reference is constant over the run (a step at t = 0)."""
+    """Tell whether every joint's reference is constant over the run (a step at t = 0)."""
     reference = np.asarray(reference)
     return bool(np.all(reference == reference[0]))
 
@@ -187,7 +187,7 @@ def torque_metrics(tau: np.ndarray) -> dict[str, list[float]]:
 
 
 def compute_metrics(result: SimulationResult) -> dict[str, Any]:
-    """The metrics of one run, as ``arm3dof simulate --json`` prints them (see module doc).
+    """Compute the metrics of one run, as ``arm3dof simulate --json`` prints them (see module doc).
 
     Parameters
     ----------

@@ -46,12 +46,17 @@ class SampledController(Protocol):
 
     control_period: float
 
-    def reset(self) -> None: ...
+    def reset(self) -> None:
+        """Forget the previous run's memory; called before each run."""
+        ...
 
-    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray: ...
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        """Return the commanded joint torque (3,) [N m] at one sample."""
+        ...
 
 
 def check_dt(dt: float, name: str = "dt") -> float:
+    """Return ``dt`` as a positive finite float of seconds; ValueError naming ``name`` otherwise."""
     try:
         dt = float(dt)
     except (TypeError, ValueError):
@@ -63,7 +68,7 @@ def check_dt(dt: float, name: str = "dt") -> float:
 
 @contextmanager
 def _kernel_errors():
-    """A compiled kernel's exception (numba re-raises ZeroDivisionError as SystemError) as ValueError."""
+    """Turn a compiled kernel's exception (numba re-raises ZeroDivisionError as SystemError) into ValueError."""
     try:
         yield
     except (SystemError, ZeroDivisionError, FloatingPointError, OverflowError) as exc:
@@ -105,7 +110,7 @@ def _vec3(name: str, value) -> np.ndarray:
 
 
 def _vec3_or_rows(name: str, value, n: int) -> np.ndarray:
-    """A (3,) vector shared by every run, or one row of 3 per run ((n, 3))."""
+    """Check a (3,) vector shared by every run, or one row of 3 per run ((n, 3))."""
     a = np.asarray(value, dtype=np.float64)
     if a.ndim == 2:
         if a.shape != (n, 3) or not np.all(np.isfinite(a)):
@@ -156,9 +161,11 @@ class SimulationResult:
 
     @property
     def dt(self) -> float:
+        """Recording step [s]."""
         return float(self.t[1] - self.t[0])
 
     def columns(self) -> dict[str, np.ndarray]:
+        """Return the recording as named columns: ``t`` and ``NAME_j`` for every recorded quantity and joint."""
         cols = {"t": self.t}
         for name in _RECORDED:
             arr = getattr(self, name)
@@ -167,6 +174,7 @@ class SimulationResult:
         return cols
 
     def to_npz(self, path: str | Path) -> None:
+        """Write :meth:`columns` to ``path`` as a ``.npz`` file, atomically."""
         import io
 
         from arm3dof._io import atomic_write_bytes
@@ -176,12 +184,13 @@ class SimulationResult:
         atomic_write_bytes(path, buf.getvalue())
 
     def to_csv(self, path: str | Path) -> None:
+        """Write :meth:`csv_text` to ``path``, atomically."""
         from arm3dof._io import atomic_write_text
 
         atomic_write_text(path, self.csv_text())
 
     def csv_text(self) -> str:
-        """The trajectory as CSV text (what :meth:`to_csv` writes)."""
+        """Return the trajectory as CSV text (what :meth:`to_csv` writes), every float exact (``repr``)."""
         cols = self.columns()
         names = list(cols)
         data = np.column_stack([cols[n] for n in names])
@@ -190,6 +199,7 @@ class SimulationResult:
         return "\n".join(lines) + "\n"
 
     def to_pandas(self):
+        """Return :meth:`columns` as a pandas DataFrame indexed by ``t`` (needs pandas)."""
         try:
             import pandas as pd
         except ImportError as exc:  # pragma: no cover - optional dependency
@@ -226,7 +236,7 @@ class BatchResult:
 
     @property
     def tau_peak_abs(self) -> np.ndarray:
-        """max |tau| per joint over the run, (N, 3)."""
+        """Largest |tau| per joint over the run, (N, 3)."""
         return np.maximum(np.abs(self.tau_min), np.abs(self.tau_max))
 
 
@@ -404,7 +414,7 @@ def simulate_batch(
 
 
 def _periods(controller: Any, dt: float) -> int:
-    """A sampled controller's ``control_period`` as a whole number of steps of ``dt``."""
+    """Return a sampled controller's ``control_period`` as a whole number of steps of ``dt``."""
     period = check_dt(getattr(controller, "control_period", None), "control_period")
     n_sub = int(round(period / dt))
     if n_sub < 1 or abs(n_sub * dt - period) > 1e-9 * period:

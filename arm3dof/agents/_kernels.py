@@ -123,9 +123,12 @@ def _policy_init(S, CP, MEM, W, i0, m):
 
 @njit(cache=True)
 def _policy_sample(S, CP, MEM, W, i0, m, k, t):
-    """The policy at one sample for the chunk's runs: observation, network (vectorised across the runs,
-    :func:`~arm3dof.agents.network.forward_columns`) and the torque of the clipped action, with the
-    nominal model's terms at the measured state that the driver put in ``W[R_NOM]``."""
+    """Evaluate the policy at one sample for the chunk's runs.
+
+    Observation, network (vectorised across the runs, :func:`~arm3dof.agents.network.forward_columns`)
+    and the torque of the clipped action, with the nominal model's terms at the measured state that
+    the driver put in ``W[R_NOM]``.
+    """
     cfg, layout, params, mean, var = S
     width = 12
     for layer in range(layout.shape[0]):

@@ -67,12 +67,12 @@ _NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma"
 
 
 def default_hyperparams_path(algo: str) -> Path:
-    """The shipped file for ``algo`` (``hyperparams/<algo>.yml``)."""
+    """Return the shipped hyperparameter file of ``algo`` (``hyperparams/<algo>.yml``)."""
     return HYPERPARAMS_DIR / f"{algo}.yml"
 
 
 def algorithm_class(algo: str):
-    """The stable-baselines3 class of ``algo`` ("sac", "ppo", "td3")."""
+    """Return the stable-baselines3 class of ``algo`` ("sac", "ppo", "td3")."""
     if algo not in ALGOS:
         raise ValueError(f"unknown algorithm {algo!r}; expected one of {', '.join(ALGOS)}")
     import stable_baselines3 as sb3
@@ -119,7 +119,7 @@ MAX_CONFIG_DEPTH = 16
 
 
 def _read_config(path: Path) -> str:
-    """The file's text, at most :data:`~arm3dof.limits.MAX_CONFIG_BYTES` of a regular file (a 300 MB file took 137 s)."""
+    """Read a regular file's text, at most :data:`~arm3dof.limits.MAX_CONFIG_BYTES` (YAML parsing grows with size)."""
     import os
     import stat
 
@@ -214,7 +214,7 @@ def parse_normalize(value: Any) -> dict[str, Any] | None:
 
 
 def parse_schedule(value: Any, name: str = "learning_rate") -> float | Callable[[float], float]:
-    """A positive number, or ``lin_<x>``: x * progress_remaining (1 at the start, 0 at the end)."""
+    """Parse a positive number, or ``lin_<x>``: x * progress_remaining (1 at the start, 0 at the end)."""
     if isinstance(value, str) and value.startswith("lin_"):
         initial = _positive_number(value[4:], name)
 

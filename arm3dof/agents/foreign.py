@@ -56,7 +56,7 @@ def _sha256(path: Path) -> str:
 
 
 def _zip_data(path: Path) -> dict[str, Any]:
-    """The JSON ``data`` member of an SB3 zip (no pickle is read); ValueError if it is not one."""
+    """Read the JSON ``data`` member of an SB3 zip (no pickle is read); ValueError if it is not one."""
     try:
         with zipfile.ZipFile(path) as archive:
             info = archive.getinfo("data")
@@ -109,7 +109,7 @@ def _zoo_yaml(path: Path) -> dict[str, Any]:
 
 
 def _env_bounds(env_kwargs: dict[str, Any]) -> list[float]:
-    """The observation bounds (angle, rate) of ``Arm3DOF-v0`` with these arguments, as train-rl records them."""
+    """Return the observation bounds (angle, rate) of ``Arm3DOF-v0`` with these arguments, as train-rl records them."""
     import gymnasium as gym
 
     from arm3dof.envs.arm import Arm3DOFEnv
@@ -158,7 +158,7 @@ def _converted(directory: Path, digest: str) -> bool:
 
 
 def resolve_policy(path: str | Path, *, trust_pickle: bool = False) -> tuple[Path, str | None]:
-    """A policy directory for ``path``, converting an rl-zoo3 folder or an SB3 zip once (see the module doc).
+    """Return a policy directory for ``path``, converting an rl-zoo3 folder or an SB3 zip once (see the module doc).
 
     Returns
     -------

@@ -209,14 +209,17 @@ class PolicyNetwork:
 
     @property
     def n_inputs(self) -> int:
+        """Width of the network's input (the observation's length)."""
         return int(self.layout[0, 0])
 
     @property
     def n_outputs(self) -> int:
+        """Width of the network's output (the action's length)."""
         return int(self.layout[-1, 1])
 
     @property
     def normalize(self) -> bool:
+        """Whether observations go through ``VecNormalize`` statistics before the network."""
         return self.obs_mean is not None
 
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
@@ -238,12 +241,13 @@ class PolicyNetwork:
         return out[0] if single else out
 
     def predict(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action in [-1, 1] for raw (unnormalised) observations, as SB3's ``predict``."""
+        """Return the deterministic action in [-1, 1] for raw (unnormalised) observations, as SB3's ``predict``."""
         return np.clip(self(self.normalize_obs(obs)), -1.0, 1.0)
 
     # ----------------------------------------------------------------- file format
 
     def to_bytes(self) -> bytes:
+        """Serialise the network as ``policy.npz`` bytes (plain arrays: loading it runs no code)."""
         arrays: dict[str, Any] = {
             "format": np.array(FORMAT),
             "algo": np.array(self.algo),
@@ -381,7 +385,7 @@ def _pack(modules, source: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def network_from_sb3(model: Any, normalizer: Any = None) -> PolicyNetwork:
-    """The deterministic actor of an SB3 model (and its ``VecNormalize``) as a :class:`PolicyNetwork`."""
+    """Convert the deterministic actor of an SB3 model (and its ``VecNormalize``) to a :class:`PolicyNetwork`."""
     import torch.nn as nn
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.common.torch_layers import FlattenExtractor

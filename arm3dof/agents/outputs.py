@@ -69,7 +69,7 @@ def _versions() -> dict[str, str]:
 
 
 def full_config(config: TrainConfig, record: dict[str, Any], command: str, name: str) -> dict[str, Any]:
-    """The ``config.json`` document (what the policy adapter and a re-run need)."""
+    """Build the ``config.json`` document (what the policy adapter and a re-run need)."""
     doc = asdict(config)
     doc.update(
         name=name,
@@ -108,7 +108,7 @@ def _evaluation_rows(evaluations: list[dict[str, Any]]) -> tuple[list[str], list
 
 
 def _rolling_mean_per_timestep(steps: np.ndarray, values: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
-    """The mean of the last ``k`` episodes finished by each timestep at which one finished.
+    """Average the last ``k`` episodes finished by each timestep at which one finished.
 
     ``steps`` ascending. Episodes of the ``n_envs`` environments finish together (at the
     500-step truncation, every env in the same vector step), so a mean per episode would
@@ -142,7 +142,7 @@ def plot_training(record: dict[str, Any], title: str = "") -> bytes:
 
 
 def training_figure(record: dict[str, Any], title: str = ""):
-    """The matplotlib figure of ``training_curve.png``.
+    """Draw the matplotlib figure of ``training_curve.png``.
 
     Three panels over timesteps: every episode's return (faint) with the mean of the last
     episodes; the deterministic evaluations' IAE [rad s]; their final errors [rad] against

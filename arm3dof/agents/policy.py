@@ -113,7 +113,7 @@ _ENV_NUMBERS = {
 
 
 def _check_env_kwargs(path: Path, env_kwargs: dict[str, Any]) -> None:
-    """The schema of ``config.json``'s ``env_kwargs``, with the environment's types and ranges.
+    """Check ``config.json``'s ``env_kwargs`` against the environment's types and ranges.
 
     Numbers must be JSON numbers (not ``true``, not text), finite and positive within the
     ranges of :data:`_ENV_NUMBERS` (a negative ``torque_limit`` would invert the policy's
@@ -249,7 +249,7 @@ class PolicyController:
         self.last_action = np.zeros(3)
 
     def observe(self, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
-        """The agent's normalised input (float64) at a sample or a batch of samples, as :func:`policy_torque` forms it."""
+        """Form the agent's normalised input (float64) at a sample or a batch, as :func:`policy_torque` forms it."""
         qa, va = self.angle_bound, self.velocity_bound
         raw = np.concatenate(
             [
@@ -264,7 +264,7 @@ class PolicyController:
         return self.network.normalize_obs(obs)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The policy's action in [-1, 1]^3 for normalised observations, (n_in,) or (n, n_in)."""
+        """Return the policy's action in [-1, 1]^3 for normalised observations, (n_in,) or (n, n_in)."""
         return np.clip(self.network(obs), -1.0, 1.0)
 
     def torque(self, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
@@ -280,6 +280,7 @@ class PolicyController:
         return np.array(tau, dtype=np.float64)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        """Return the torque [N m] the policy commands at one sample (the compiled law's code, from Python)."""
         from arm3dof.agents._kernels import policy_torque
 
         f64 = np.float64
@@ -354,7 +355,7 @@ def export_policy(directory: str | Path) -> Path:
 
 
 def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyController:
-    """A :class:`PolicyController` from a policy directory (``train-rl --out DIR``).
+    """Load a :class:`PolicyController` from a policy directory (``train-rl --out DIR``).
 
     Reads ``policy.npz`` (no code can run). With ``trust_pickle=True`` a directory without
     it is read from SB3's pickles instead: only for files you trust.
@@ -379,8 +380,11 @@ def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyC
 
 
 def policy_from_options(policy: str | Path | None = None, trust_pickle: bool = False) -> PolicyController:
-    """The ``rl`` entry of the controller registry (:mod:`arm3dof.control.registry`): the policy folder
-    ``policy`` (what ``arm3dof train-rl`` wrote; ``trust_pickle``: an old folder's SB3 pickles)."""
+    """Build the ``rl`` entry of the controller registry (:mod:`arm3dof.control.registry`).
+
+    ``policy`` is the folder ``arm3dof train-rl`` wrote; ``trust_pickle`` reads a folder without
+    ``policy.npz`` from its SB3 pickles.
+    """
     if policy is None:
         raise ValueError("--controller rl needs --policy DIR")
     return load_policy(policy, trust_pickle=trust_pickle)

@@ -81,6 +81,7 @@ class Arm3DOFSB3VecEnv(VecEnv):
         return tracking_features(obs) if self.observation == "tracking" else obs
 
     def reset(self) -> VecEnvObs:
+        """Reset every sub-environment with the seeds and options SB3 set (one options dict for all)."""
         seeds = [s if s is None else int(s) for s in self._seeds]
         options = dict(self._options[0]) if self._options else {}
         if any(o != options for o in self._options):
@@ -94,9 +95,16 @@ class Arm3DOFSB3VecEnv(VecEnv):
         return self._features(obs)
 
     def step_async(self, actions: np.ndarray) -> None:
+        """Store the actions that :meth:`step_wait` applies."""
         self._actions = np.asarray(actions)
 
     def step_wait(self) -> VecEnvStepReturn:
+        """Step every sub-environment in one call; finished ones reset at once, as SB3's ``DummyVecEnv`` does.
+
+        The infos carry ``terminal_observation``, ``TimeLimit.truncated`` and the Monitor-like
+        ``episode`` record, so that SB3's callbacks and loggers see what they see with
+        ``DummyVecEnv`` and ``Monitor``.
+        """
         if self._actions is None:
             raise RuntimeError("step_wait called before step_async")
         obs, reward, terminated, truncated, info = self.venv.step(self._actions.reshape(self.num_envs, -1))
@@ -135,9 +143,11 @@ class Arm3DOFSB3VecEnv(VecEnv):
         return features, rewards, dones, infos
 
     def close(self) -> None:
+        """Close the native vector environment and its renderers."""
         self.venv.close()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """Return each sub-environment's rendered frame (None for all without a render mode)."""
         frames = self.venv.render()
         return [None] * self.num_envs if frames is None else list(frames)
 
@@ -145,16 +155,20 @@ class Arm3DOFSB3VecEnv(VecEnv):
         return [self.venv.envs[i] for i in self._get_indices(indices)]
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """Return attribute ``attr_name`` of the sub-environments ``indices``."""
         return [getattr(env, attr_name) for env in self._envs(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set attribute ``attr_name`` of the sub-environments ``indices`` to ``value``."""
         for env in self._envs(indices):
             setattr(env, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices: VecEnvIndices = None, **method_kwargs) -> list[Any]:
+        """Call method ``method_name`` of the sub-environments ``indices`` and return the results."""
         return [getattr(env, method_name)(*method_args, **method_kwargs) for env in self._envs(indices)]
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """Return False for every sub-environment: they are bare, the wrappers' work is done here."""
         # The sub-environments are bare Arm3DOFEnv; the tracking features are applied here,
         # and the Monitor-like "episode" info is written here too.
         return [False for _ in self._get_indices(indices)]

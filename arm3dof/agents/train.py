@@ -71,10 +71,12 @@ class TrainConfig:
 
     @property
     def normalize(self) -> dict[str, Any] | None:
+        """``VecNormalize`` keyword arguments from the hyperparameters' ``normalize``; None: no normalisation."""
         return parse_normalize(self.hyperparams.get("normalize", False))
 
     @property
     def eval_every(self) -> int:
+        """Timesteps between evaluations: ``eval_freq``, or a tenth of the run when it is 0."""
         return self.eval_freq if self.eval_freq > 0 else max(1, self.timesteps // 10)
 
 
@@ -100,7 +102,7 @@ def _normalizer_sha256(normalizer) -> str | None:
 
 
 def _evaluation_targets(n: int, seed: int = EVAL_RANDOM_SEED) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Fixed (start, target) pairs drawn like ``reference="random"`` (uniform in the joint box)."""
+    """Draw fixed (start, target) pairs like ``reference="random"`` (uniform in the joint box)."""
     from arm3dof.envs.arm import RANDOM_HIGH, RANDOM_LOW
 
     rng = np.random.default_rng(seed)

@@ -57,4 +57,5 @@ class TrackingObservation(gym.ObservationWrapper, gym.utils.RecordConstructorArg
         self.observation_space = spaces.Box(-hi, hi, dtype=np.float32)
 
     def observation(self, observation: np.ndarray) -> np.ndarray:
+        """Return the tracking features (r - q, rd - qd, q) of a raw observation."""
         return tracking_features(observation)

@@ -113,7 +113,7 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
 
 
 def _signal_cause(exc: BaseException) -> BaseException | None:
-    """The KeyboardInterrupt or Terminated that ``exc`` was raised from, if any."""
+    """Return the KeyboardInterrupt or Terminated that ``exc`` was raised from, if any."""
     seen = 0
     cause = exc.__cause__ or exc.__context__
     while cause is not None and seen < 20:
@@ -179,7 +179,7 @@ def non_negative_int(text: str) -> int:
 
 
 def spread(text: str) -> float:
-    """A relative plant spread s in [0, 1) (parameters drawn as x U(1 - s, 1 + s)), for ``--*-spread``."""
+    """Parse a relative plant spread s in [0, 1) (parameters drawn as x U(1 - s, 1 + s)), for ``--*-spread``."""
     value = finite_float(text)
     if not 0.0 <= value < 1.0:
         raise argparse.ArgumentTypeError(f"must be in [0, 1), got {text!r}")
@@ -304,7 +304,7 @@ class DefaultPath(str):
 
 
 def numbered_default(path: str | os.PathLike) -> Path:
-    """A default output folder that no earlier run fills: ``PATH`` if new or empty, else ``PATH-2``, ``PATH-3``, ...
+    """Pick a default output folder no other run fills: ``PATH`` if new or empty, else ``PATH-2``, ``PATH-3``, ...
 
     A run without ``--out`` never replaces the result of another run (as rl-zoo3 numbers its
     log folders); a given ``--out`` is replaced as a set.
@@ -320,7 +320,9 @@ def numbered_default(path: str | os.PathLike) -> Path:
 
 
 def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None, command: str = "") -> Path:
-    """The one check of every command's output folder, before any work; creates nothing. The folder to write.
+    """Check a command's output folder before any work and return the folder to write; create nothing.
+
+    This is the one check of every command's output folder.
 
     :func:`check_path` (empty, too long, under ``/proc``, ``/sys`` or ``/dev``, a dangling
     link, not a folder, a mount point, parent not writable) and, given ``own`` (the
@@ -354,8 +356,10 @@ def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None,
 
 
 def add_controller_argument(group, default: str | None, what: str = "control law") -> None:
-    """``--controller NAME``: the names of the controller registry (:mod:`arm3dof.control.registry`), each
-    with its description in ``--help``."""
+    """Add ``--controller NAME``, whose choices are the controller registry's names.
+
+    Each name is listed with its description in ``--help`` (:mod:`arm3dof.control.registry`).
+    """
     from arm3dof.control import controller_names, controller_spec
 
     names = controller_names()
@@ -370,7 +374,7 @@ def add_controller_argument(group, default: str | None, what: str = "control law
 
 
 def controller_from_args(args: argparse.Namespace, default: str = "mpc") -> object:
-    """The controller of ``--controller`` built by its registered factory from the flags named by its options.
+    """Build the controller of ``--controller`` by its registered factory from the flags named by its options.
 
     Without ``--controller`` (None), the one controller whose own options are given is meant, else ``default``.
     A flag of another controller's options is an error naming it; ``--model`` (the nominal model) is general.

@@ -58,6 +58,7 @@ DEFAULT_OUT = "arm3dof-out/evaluate"  # of a bare --out; never reports/: only `a
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``arm3dof evaluate``."""
     p = ArgumentParser(prog=PROG, description="Evaluate a trained policy on the thesis's experiments.")
     p.add_argument(
         "--policy",
@@ -184,8 +185,11 @@ def resolve_policy_argument(policy: str, trust_pickle: bool) -> Path:
 
 
 def _own(name: str) -> bool:
-    """The names ``evaluate`` writes (``metrics.json``, ``EXPERIMENT_{joints,errors,torques}.png``; the
-    ``EXPERIMENT_torque.png`` of earlier versions counts as its own too, so it is replaced, not kept)."""
+    """Tell whether ``name`` is a file ``evaluate`` writes.
+
+    Those are ``metrics.json`` and ``EXPERIMENT_{joints,errors,torques}.png``; the
+    ``EXPERIMENT_torque.png`` of earlier versions counts as its own too, so it is replaced, not kept.
+    """
     plots = ("joints", "errors", "torques", "torque")
     return name == "metrics.json" or any(name == f"{e}_{k}.png" for e in EVALUATIONS for k in plots)
 

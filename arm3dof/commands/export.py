@@ -24,6 +24,7 @@ __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``arm3dof export``."""
     from arm3dof.export import FORMATS
 
     p = ArgumentParser(prog=PROG, description="Write the arm (rigid-body model, thesis parameters) as URDF or MJCF.")

@@ -65,7 +65,7 @@ def _out(given: str | None) -> Path:
 
 
 def _retrain_argvs(out: Path) -> list[list[str]]:
-    """The ``train-rl`` arguments retraining every shipped policy into ``out/rl/<dir>``, validated.
+    """Return the validated ``train-rl`` arguments that retrain every shipped policy into ``out/rl/<dir>``.
 
     The stored ``command`` string is never run: :func:`~arm3dof.commands.train_rl.argv_from_config`
     rebuilds the arguments from checked fields, with ``--out`` inside ``out``.

@@ -60,6 +60,7 @@ OUTPUT_FILES = ("robustness.json", "plants.csv", "cdf.png")
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``arm3dof robustness``."""
     p = ArgumentParser(prog=PROG, description="Evaluate a controller over sampled plants (spec v1 or v2).")
     c = p.add_argument_group("controller")
     add_controller_argument(c, "mpc", "which controller")
@@ -190,7 +191,7 @@ def _run(argv: list[str] | None) -> int:
 
 
 def _rate(doc: dict[str, Any], key: str) -> str:
-    """A pass rate with its exact 95 % interval, in percent: ``99.8 % (95 % CI 99.3-100.0 %)``."""
+    """Format a pass rate with its exact 95 % interval, in percent: ``99.8 % (95 % CI 99.3-100.0 %)``."""
     low, high = doc[f"{key}_ci"]
     return f"{100 * doc[key]:.1f} % (95 % CI {100 * low:.1f}-{100 * high:.1f} %)"
 

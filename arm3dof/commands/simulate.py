@@ -55,6 +55,7 @@ __all__ = ["build_parser", "main", "plot_result", "write_outputs"]
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``arm3dof simulate``."""
     p = ArgumentParser(prog=PROG, description="Run one experiment of the thesis and report its metrics.")
     c = p.add_argument_group("controller")
     add_controller_argument(c, None)

@@ -18,8 +18,8 @@ records their SHA-256). ``--vec-env native`` steps the ``--n-envs`` environments
 compiled call (:class:`arm3dof.agents.Arm3DOFSB3VecEnv`) instead of SB3's ``DummyVecEnv``
 (the default, which trained the shipped policies): the trajectories, and so the trained
 parameters, are the same bit for bit (``tests/test_agents.py``); the gain in env steps/s is
-measured by ``benchmarks/bench_vec_sb3.py`` (about 1.7x for bare stepping of 8 envs, 1.1x
-for PPO and 1.04x for SAC, where the networks take most of the time).
+measured by ``benchmarks/bench_vec_sb3.py`` (largest for bare stepping, small for PPO and
+SAC, where the networks take most of the time).
 
 ``--out DIR`` (default ``arm3dof-out/train-rl/ALGO-seedN`` under the current folder)
 receives, as one result set swapped in whole once training has finished (:mod:`arm3dof._io`;
@@ -101,6 +101,7 @@ def _reward_item(text: str) -> tuple[str, float]:
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``arm3dof train-rl``."""
     p = ArgumentParser(prog=PROG, description="Train a stable-baselines3 agent on Arm3DOF-v0.")
     a = p.add_argument_group("agent")
     a.add_argument("--algo", choices=ALGOS, default=DEFAULT_ALGO, help=f"algorithm (default {DEFAULT_ALGO})")
@@ -214,7 +215,7 @@ def _config_from_args(args: argparse.Namespace) -> TrainConfig:
         if value > highest:
             raise CommandError(f"{option} must be at most {highest}, got {value}")
     env_kwargs = make_env_kwargs(args)
-    # the env's integration steps (1 ms unless given): --episode-seconds 1e308 was an OverflowError below
+    # the env's integration steps (1 ms unless given), checked before any work: --episode-seconds 1e308 is refused
     check_steps(env_kwargs["episode_seconds"], env_kwargs.get("dt", 1e-3), "--episode-seconds", "dt")
     steps = env_kwargs["episode_seconds"] / env_kwargs["control_period"]
     if abs(steps - round(steps)) > 1e-9 * steps or round(steps) < 1:
@@ -312,7 +313,7 @@ if __name__ == "__main__":  # pragma: no cover
 
 
 def argv_from_config(config: dict[str, Any], out: Path) -> list[str]:
-    """The ``train-rl`` arguments that retrain a policy from its ``config.json``, writing to ``out``.
+    """Return the ``train-rl`` arguments that retrain a policy from its ``config.json``, writing to ``out``.
 
     The command is rebuilt from validated fields (never from the stored ``command`` string,
     which is informative only), and only the package's own hyperparameter files are used:

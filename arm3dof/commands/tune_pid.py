@@ -94,6 +94,7 @@ def _seed(text: str) -> int:
 
 
 def build_parser() -> ArgumentParser:
+    """Build the parser of ``tune-pid`` (also ``arm3dof tune-pid``)."""
     p = ArgumentParser(
         prog=PROG,
         description="Tune the nine PID gains of feedback linearization + PID with a genetic algorithm "
@@ -167,7 +168,7 @@ def build_parser() -> ArgumentParser:
 
 
 def config_from_args(args: argparse.Namespace) -> TunePIDConfig:
-    """A validated :class:`TunePIDConfig` from parsed options (raises CommandError / ValueError)."""
+    """Build a validated :class:`TunePIDConfig` from parsed options (raises CommandError / ValueError)."""
     bounds = dict(THESIS_BOUNDS)
     per_gain = [g for g in ("kp", "ki", "kd") if getattr(args, f"{g}_bounds") is not None]
     if args.bounds is not None:
@@ -254,7 +255,7 @@ class _Progress:
 
 
 def _terminal() -> bool:
-    """stderr is a terminal with a known size (a 0 x 0 pseudo-terminal hides tqdm's bar)."""
+    """Tell whether stderr is a terminal with a known size (a 0 x 0 pseudo-terminal hides tqdm's bar)."""
     try:
         size = os.get_terminal_size(sys.stderr.fileno())
     except (OSError, ValueError, AttributeError):

@@ -68,7 +68,7 @@ __all__ = [
 
 
 def __getattr__(name: str):
-    # ConstrainedMPC on first use: its module imports scipy.sparse and osqp (0.2 s), which
+    # ConstrainedMPC on first use: its module imports scipy.sparse and osqp (slow to import), which
     # nothing else that imports arm3dof (the environment, tune-pid's GA) needs.
     if name == "ConstrainedMPC":
         from arm3dof.control.cmpc import ConstrainedMPC

@@ -70,7 +70,7 @@ def factor(nf, L):
 
 @njit(cache=True)
 def cholesky_solve(nf, L, y):
-    """y <- (L L^T)^-1 y, in place."""
+    """Overwrite y with (L L^T)^-1 y by forward and back substitution."""
     for a in range(nf):
         acc = y[a]
         for c in range(a):
@@ -85,7 +85,7 @@ def cholesky_solve(nf, L, y):
 
 @njit(cache=True)
 def spd_inverse(n, H, out, w):
-    """out = H^-1 (row-major n x n), by Cholesky, symmetrised exactly; False if H is not SPD."""
+    """Write out = H^-1 (row-major n x n) by Cholesky, symmetrised exactly; return False if H is not SPD."""
     L = w[0 : n * n]
     y = w[n * n : n * n + n]
     for i in range(n * n):
@@ -108,7 +108,7 @@ def spd_inverse(n, H, out, w):
 
 @njit(cache=True)
 def _gradient(n, H, g, x, grad):
-    """grad = g + H x, column by column (H symmetric): each entry sums in index order."""
+    """Compute grad = g + H x column by column (H symmetric), so that each entry sums in index order."""
     for i in range(n):
         grad[i] = g[i]
     for j in range(n):
@@ -120,7 +120,7 @@ def _gradient(n, H, g, x, grad):
 
 @njit(cache=True)
 def _held_terms(n, H, g, x, held, out):
-    """out = g + H[:, A] x[A], A the variables with ``held != 0``, column by column."""
+    """Compute out = g + H[:, A] x[A] column by column, A the variables with ``held != 0``."""
     for i in range(n):
         out[i] = g[i]
     for j in range(n):

@@ -89,7 +89,7 @@ S_PLAN = 16
 
 
 def cmpc_params(ctrl) -> np.ndarray:
-    """The flat parameter array of ``ctrl`` (a :class:`~arm3dof.control.ConstrainedMPC`).
+    """Build the flat parameter array of ``ctrl`` (a :class:`~arm3dof.control.ConstrainedMPC`).
 
     Its prediction matrices and Hessians are copied as ConstrainedMPC built them (sums in
     index order), so both solvers pose the same QP. The layout is in the module docstring.
@@ -126,7 +126,7 @@ def cmpc_init(p, s):
 
 @njit(cache=True)
 def _linear_terms(p, s, N, q, qd, r, rd, d, lin, eq, ev):
-    """The QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it.
+    """Form the QP's linear cost per joint (chi-space), lin[j N + i], as ConstrainedMPC forms it.
 
     ``eq``, ``ev`` (N each) are workspace: the free response's errors. Sq and Sv are lower
     triangular (the move at i acts on k > i only), so the products skip their zeros.
@@ -166,7 +166,7 @@ def _linear_terms(p, s, N, q, qd, r, rd, d, lin, eq, ev):
 
 @njit(cache=True)
 def _range_space(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter):
-    """The whole QP in chi by primal-dual active set on the torque rows (module docstring, 2).
+    """Solve the whole QP in chi by primal-dual active set on the torque rows (module docstring, 2).
 
     With the fixed inverse Hessians H_j^-1 (in ``p``), the unconstrained plan is
     ``c0 = -H^-1 g``; with the active rows A (torque j at step k held at a bound b), the
@@ -407,7 +407,10 @@ def cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11,
 
 @njit(cache=True)
 def cmpc_sample_model(p, s, nom, NP, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3):
-    """:func:`cmpc_sample` with M and h of the nominal model (kernel id ``nom``, parameters ``NP``)
-    formed here, the Coulomb sign of qd: one compiled call per period from Python."""
+    """Run :func:`cmpc_sample` with the nominal model's M and h formed here: one compiled call per period.
+
+    The nominal model is kernel id ``nom`` with parameters ``NP``, its Coulomb sign that of qd;
+    this is the call a Python loop makes each period.
+    """
     m11, m22, m23, m32, m33, h1, h2, h3 = model_terms(nom, q2, q3, qd1, qd2, qd3, sgn(qd1), sgn(qd2), sgn(qd3), NP)
     return cmpc_sample(p, s, q1, q2, q3, qd1, qd2, qd3, r1, r2, r3, rd1, rd2, rd3, m11, m22, m23, m32, m33, h1, h2, h3)

@@ -66,7 +66,9 @@ class KernelController(Protocol):
 
     model: ArmModel | None
 
-    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]: ...
+    def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        """Return ``(law, params, shared)``: the compiled law, its parameter vector and its shared arrays."""
+        ...
 
 
 #: Anything :func:`arm3dof.simulate` runs.
@@ -173,7 +175,7 @@ def load_pid_design(path: str | Path) -> dict[str, Any]:
 
 
 def pid_from_design(design: dict[str, Any], model: str | ArmModel | None = None) -> PIDController:
-    """The :class:`PIDController` of a design (:func:`load_pid_design`).
+    """Build the :class:`PIDController` of a design (:func:`load_pid_design`).
 
     ``model`` is the nominal model before the friction fraction (None: the thesis's default
     when the fraction is not 1, else the plant's own); its viscous coefficient is scaled by
@@ -194,7 +196,7 @@ def pid_from_design(design: dict[str, Any], model: str | ArmModel | None = None)
 
 
 def describe_controller(controller: object) -> dict[str, Any]:
-    """A JSON-ready description of a controller (its kind and parameters)."""
+    """Describe a controller as JSON-ready data (its kind and parameters)."""
     model = getattr(controller, "model", None)
     nominal = None if model is None else getattr(model, "name", type(model).__name__)
     if isinstance(controller, MPCController):
@@ -275,18 +277,28 @@ class SampledLaw:
         self.reset()
 
     def kernel_law(self) -> tuple:
-        """The compiled law: :data:`~arm3dof.control.laws.SAMPLED_LINEAR_LAW` with this period (an open
-        loop's constant torque is the same held or not: :data:`~arm3dof.control.laws.OPEN_LOOP_LAW`)."""
+        """Return the compiled law: :data:`~arm3dof.control.laws.SAMPLED_LINEAR_LAW` with this period.
+
+        An open loop's constant torque is the same held or not, so it is
+        :data:`~arm3dof.control.laws.OPEN_LOOP_LAW`.
+        """
         if self._open_loop:
             return OPEN_LOOP_LAW, self._u0.copy(), ()
         return SAMPLED_LINEAR_LAW, self._vector.copy(), ()
 
     def reset(self) -> None:
+        """Start a run: zero integral, no previous error, zero synthetic control."""
         self._z = np.zeros(3)
         self._last_e: np.ndarray | None = None
         self.chi = np.zeros(3)  #: the latest synthetic control [rad/s^2]
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        """Return the torque [N m] of one sample, as the compiled sampled law computes it.
+
+        The integral advances by the rectangle rule from the previous sample's error and is
+        clamped as the continuous law clamps it; chi is turned into torque by the feedback
+        linearization with the nominal model (eq. 4.2).
+        """
         if self._open_loop:
             return self._u0.copy()
         e = np.asarray(r, dtype=np.float64) - np.asarray(q, dtype=np.float64)

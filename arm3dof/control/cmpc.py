@@ -47,7 +47,7 @@ the torque limit (settled within 2 % after 0.21 s), so the prediction sees the a
 rest and brakes in time without a terminal cost. The response hardly depends on it: on the
 thesis step every N from 15 to 40 gives the same rise times (0.112, 0.082, 0.083 s), and on
 a larger step to (3, -1.5, 2.3) rad N = 10 to 40 agree within 0.01 s; the solve time grows
-about as N (median about 0.05 ms at N = 15, 0.1 ms at 25, 0.2 ms at 40 on one core).
+about as N (``benchmarks/bench_cmpc.py`` measures it).
 
 The commanded torque is finally clipped to +-torque_limit; this only removes the solver's
 tolerance-level excess (``max_clip`` records the largest amount removed).
@@ -168,8 +168,11 @@ def _law_init(S, CP, MEM, W, i0, m):
 
 @njit(cache=True)
 def _law_sample(S, CP, MEM, W, i0, m, k, t):
-    """One control period of every run of the chunk: :func:`~arm3dof.control._cmpc_qp.cmpc_sample` with the
-    measured state, the reference and the nominal model's M and h at that state (the driver's ``R_NOM``)."""
+    """Run one control period of every run of the chunk.
+
+    Calls :func:`~arm3dof.control._cmpc_qp.cmpc_sample` with the measured state, the reference and
+    the nominal model's M and h at that state (the driver's ``R_NOM``).
+    """
     for lane in range(m):
         i = i0 + lane
         p, s = CP[i], MEM[i]
@@ -425,6 +428,7 @@ class ConstrainedMPC:
         self.max_clip = 0.0
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        """Solve one period's QP (compiled or OSQP) and return the first move's torque [N m], clipped."""
         q = np.asarray(q, dtype=np.float64)
         qd = np.asarray(qd, dtype=np.float64)
         r = np.asarray(r, dtype=np.float64)
@@ -498,9 +502,11 @@ class ConstrainedMPC:
 
     @property
     def kernel_law(self):
-        """``kernel_law()``: the compiled law (:data:`CMPC_LAW`), this controller's parameter row and no shared
-        data, so that the closed-loop driver runs it (``qp_solver="compiled"`` only; with OSQP the controller is
-        a Python one, run plant by plant, and has no ``kernel_law``)."""
+        """Give ``kernel_law()``: the compiled law (:data:`CMPC_LAW`), this controller's row, no shared data.
+
+        With it the closed-loop driver runs the controller (``qp_solver="compiled"`` only; with
+        OSQP the controller is a Python one, run plant by plant, and has no ``kernel_law``).
+        """
         if self._params is None:
             raise AttributeError("kernel_law: qp_solver='osqp' runs in Python, not in the compiled closed loop")
         params = self._params
@@ -535,7 +541,7 @@ class ConstrainedMPC:
         }
 
     def run_info(self) -> dict[str, Any]:
-        """What the last run leaves in ``SimulationResult.info``: the QP failure count."""
+        """Return what the last run leaves in ``SimulationResult.info``: the QP failure count."""
         return {"qp_failures": self.qp_failures}
 
     def __repr__(self) -> str:

@@ -127,8 +127,11 @@ LIN_SIZE = 11
 
 @njit(cache=True, inline="always")
 def _linear_rate(W, rp, lane, x, r):
-    """chi_i = kp_i e_i + ki_i z_i + kd_i (derr rd_i - qd_i), e = r - q, z = int e (eq. 4.32 for
-    derr = 1; the MPC law of eq. 4.22 for kp = alpha, ki = 0, kd = beta, derr = 0)."""
+    """Evaluate the linear law chi_i = kp_i e_i + ki_i z_i + kd_i (derr rd_i - qd_i).
+
+    Here e = r - q and z = int e: eq. 4.32 for derr = 1; the MPC law of eq. 4.22 for
+    kp = alpha, ki = 0, kd = beta, derr = 0.
+    """
     derr = W[rp + LIN_DERR, lane]
     chi1 = W[rp, lane] * (r[0] - x[0]) + W[rp + 3, lane] * x[6] + W[rp + 6, lane] * (derr * r[3] - x[3])
     chi2 = W[rp + 1, lane] * (r[1] - x[1]) + W[rp + 4, lane] * x[7] + W[rp + 7, lane] * (derr * r[4] - x[4])
@@ -138,7 +141,7 @@ def _linear_rate(W, rp, lane, x, r):
 
 @njit(cache=True, inline="always")
 def _clamped(z, e, zmax):
-    """The integrator's rate with clamping (conditional integration): no outward integration at +-zmax."""
+    """Return the integrator's rate with clamping (conditional integration): no outward integration at +-zmax."""
     blocked = (z >= zmax and e > 0.0) or (z <= -zmax and e < 0.0)
     return 0.0 if blocked else e
 
@@ -180,8 +183,11 @@ def _sampled_linear_init(S, CP, MEM, W, i0, m):
 
 @njit(cache=True)
 def _sampled_linear_sample(S, CP, MEM, W, i0, m, k, t):
-    """chi = kp e + ki z + kd (derr rd - qd) at the sample, the integral z of e = r - q advanced by the
-    rectangle rule from the previous sample's error and clamped at zmax as the continuous law clamps it."""
+    """Evaluate chi = kp e + ki z + kd (derr rd - qd) at the sample.
+
+    The integral z of e = r - q advances by the rectangle rule from the previous sample's
+    error and is clamped at zmax as the continuous law clamps it.
+    """
     for lane in range(m):
         i = i0 + lane
         zmax = CP[i, LIN_ZMAX]
@@ -211,7 +217,7 @@ SAMPLED_LINEAR_LAW = CompiledLaw(
 
 
 def linear_law_vector(kp, ki, kd, derr: float, zmax: float) -> np.ndarray:
-    """The parameter vector of :data:`LINEAR_LAW`."""
+    """Build the parameter vector of :data:`LINEAR_LAW`."""
     v = np.empty(LIN_SIZE)
     v[LIN_KP : LIN_KP + 3] = kp
     v[LIN_KI : LIN_KI + 3] = ki
@@ -253,6 +259,10 @@ class MPCController(_FLController):
 
     @classmethod
     def from_horizon(cls, p: float, w: float, model: ArmModel | None = None) -> MPCController:
+        """Build the law from the thesis's horizon ``p`` [s] and terminal weight ``w`` (eqs. 4.11, 4.21).
+
+        Raises ValueError when (p, w) give xi < 1/sqrt(2) beyond round-off.
+        """
         par = mpc_parameters_from_horizon(p, w)
         # Every w >= 0 gives xi >= 1/sqrt(2) (xi = (2 + u) / (2 sqrt(2 (1 + u))), u = 4w/p^3),
         # with equality at w = 0, so only round-off can push xi below the limit here.
@@ -262,13 +272,16 @@ class MPCController(_FLController):
 
     @property
     def alpha(self) -> float:
+        """Position gain alpha = omega0^2 [1/s^2] (eqs. 4.22, 4.24)."""
         return self.parameters.alpha
 
     @property
     def beta(self) -> float:
+        """Velocity gain beta = 2 xi omega0 [1/s] (eqs. 4.22, 4.24)."""
         return self.parameters.beta
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        """Return :data:`LINEAR_LAW` with kp = alpha, ki = 0, kd = beta on the measured rate (eq. 4.22)."""
         # derivative on the measurement: chi = alpha e - beta qd
         return LINEAR_LAW, linear_law_vector(self.alpha, 0.0, self.beta, 0.0, np.inf), ()
 
@@ -321,6 +334,7 @@ class PIDController(_FLController):
         object.__setattr__(self, "integrator_limit", lim)
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        """Return :data:`LINEAR_LAW` with these gains, the derivative on the error (eq. 4.32)."""
         return LINEAR_LAW, linear_law_vector(self.kp, self.ki, self.kd, 1.0, self.integrator_limit), ()
 
 
@@ -338,4 +352,5 @@ class OpenLoop(_FLController):
         object.__setattr__(self, "torque", tuple(float(v) for v in arr))
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
+        """Return :data:`OPEN_LOOP_LAW` with the constant torque as its parameters."""
         return OPEN_LOOP_LAW, np.array(self.torque, dtype=np.float64), ()

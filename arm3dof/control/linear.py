@@ -34,7 +34,7 @@ __all__ = ["linear_loop"]
 
 
 def linear_loop(controller, joint: int, *, reference_rate: bool = False):
-    """The closed loop r_joint -> q_joint of a feedback-linearized controller.
+    """Return the closed loop r_joint -> q_joint of a feedback-linearized controller.
 
     Parameters
     ----------

@@ -48,7 +48,7 @@ class ControllerSpec:
     options: tuple[str, ...] = ()
 
     def build(self, **options: Any) -> Any:
-        """The controller of ``options`` (None values left out: the factory's defaults)."""
+        """Build the controller of ``options`` (None values left out: the factory's defaults)."""
         factory = self.factory
         if isinstance(factory, str):
             import importlib
@@ -73,12 +73,12 @@ def register_controller(
 
 
 def controller_names() -> tuple[str, ...]:
-    """The registered names, in registration order."""
+    """Return the registered names, in registration order."""
     return tuple(_REGISTRY)
 
 
 def controller_spec(name: str) -> ControllerSpec:
-    """The registered controller ``name``; ValueError naming the known ones otherwise."""
+    """Return the registered controller ``name``; ValueError naming the known ones otherwise."""
     try:
         return _REGISTRY[name]
     except KeyError:
@@ -86,7 +86,7 @@ def controller_spec(name: str) -> ControllerSpec:
 
 
 def make_controller(kind: str = "mpc", **options: Any) -> Any:
-    """A controller by its registered name, built by its factory from ``options``.
+    """Build a controller by its registered name, with its factory, from ``options``.
 
     Built in: ``"mpc"`` (feedback linearization + the MPC law at ``omega0``, ``xi``), ``"pid"``
     (feedback linearization + PID, gains ``kp``, ``ki``, ``kd`` defaulting to thesis Table 5.1,

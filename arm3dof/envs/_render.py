@@ -39,7 +39,7 @@ def _import_matplotlib():
 
 
 def arm_points(q: np.ndarray, params: ArmParams) -> np.ndarray:
-    """Base, shoulder, elbow and end-effector positions (eqs. 3.29-3.31), shape (4, 3)."""
+    """Return the base, shoulder, elbow and end-effector positions (eqs. 3.29-3.31), shape (4, 3)."""
     c1, s1 = np.cos(q[0]), np.sin(q[0])
     c2, s2 = np.cos(q[1]), np.sin(q[1])
     c23, s23 = np.cos(q[1] + q[2]), np.sin(q[1] + q[2])
@@ -64,8 +64,8 @@ class ArmRenderer:
     it (matplotlib's blitting recipe). The background is taken again after every full draw
     (the ``draw_event``), so a resized window in ``human`` mode stays right.
 
-    ``blit=False`` draws the whole figure for every frame instead (about 30x slower): the
-    reference that the tests and ``benchmarks/bench_render.py`` compare the blitted frames with.
+    ``blit=False`` draws the whole figure for every frame instead (much slower): the reference
+    that the tests compare the blitted frames with, and ``benchmarks/bench_render.py`` times.
     """
 
     def __init__(self, mode: str, params: ArmParams, fps: float, *, blit: bool = True) -> None:

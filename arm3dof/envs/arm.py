@@ -109,7 +109,7 @@ def _multiple(name: str, value: float, unit_name: str, unit: float) -> int:
 
 
 def _f32_ceil(value: float) -> float:
-    """The smallest float32 >= ``value``, as a float (bounds that survive the float32 cast)."""
+    """Return the smallest float32 >= ``value``, as a float (bounds that survive the float32 cast)."""
     v = np.float32(value)
     if float(v) < value:
         v = np.nextafter(v, np.float32(np.inf))
@@ -125,7 +125,8 @@ def _real_array(value: Any, name: str) -> np.ndarray:
 
 
 class Arm3DOFEnv(gym.Env):
-    """
+    """The thesis's 3-DOF arm as a Gymnasium environment: make the joint angles follow a reference.
+
     ## Description
 
     The 3-DOF articulated arm of *Model Predictive Control of 3-DOF Articulated Robotic
@@ -426,6 +427,11 @@ class Arm3DOFEnv(gym.Env):
     # -- Gymnasium API -------------------------------------------------------------------
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Apply ``action`` for one control period; return observation, reward, terminated, truncated, info.
+
+        See the class documentation for the action, the reward and its terms (``info``), and
+        when an episode ends.
+        """
         a = action if type(action) is np.ndarray else _real_array(action, "action")
         if a.shape != _SHAPE3:
             raise ValueError(f"action must have shape (3,), got shape {a.shape}: {action!r}")
@@ -464,6 +470,7 @@ class Arm3DOFEnv(gym.Env):
         return obs, reward, _TERMINATED[code], _TRUNCATED[code], info
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None) -> tuple[np.ndarray, dict]:
+        """Start an episode (``seed`` seeds ``np_random``; ``options``: see Starting State); return (obs, info)."""
         super().reset(seed=seed)
         self._start_episode(self.np_random, options)
         if self.render_mode == "human":
@@ -471,6 +478,7 @@ class Arm3DOFEnv(gym.Env):
         return self._observe(), self._reset_info()
 
     def render(self) -> np.ndarray | None:
+        """Draw the arm and the target: an RGB frame (``"rgb_array"``), a window (``"human"``) or None."""
         if self.render_mode is None:
             gym.logger.warn(
                 "You are calling render method without specifying any render mode. "
@@ -485,6 +493,7 @@ class Arm3DOFEnv(gym.Env):
         return self._renderer.render(self._st[:3].copy(), self._ref[k, :3].copy(), float(self._times[k]))
 
     def close(self) -> None:
+        """Close the renderer's figure, if one was opened."""
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
@@ -507,7 +516,7 @@ class Arm3DOFEnv(gym.Env):
         return float(self._times[min(int(self._st[E.S_K]), self.max_episode_steps)])
 
     def observation(self, q: Any, qd: Any, r: Any, rd: Any) -> np.ndarray:
-        """The observation ``step`` returns at joint state (q, qd) with reference (r, rd).
+        """Return the observation ``step`` gives at joint state (q, qd) with reference (r, rd).
 
         For running a policy outside the environment (e.g. through :func:`arm3dof.simulate`
         with :class:`arm3dof.envs.SampledPolicy`): float32, clipped to the bounds.
@@ -518,7 +527,7 @@ class Arm3DOFEnv(gym.Env):
         return np.clip(x, -high, high).astype(np.float32)
 
     def command_torque(self, action: Any, q: Any, qd: Any) -> np.ndarray:
-        """The torque [N m] that ``action`` commands at joint state (q, qd), before saturation.
+        """Return the torque [N m] that ``action`` commands at joint state (q, qd), before saturation.
 
         The same compiled code as ``step`` (torque mode: ``torque_limit * clip(a, -1, 1)``;
         chi mode: feedback linearization with the nominal model).

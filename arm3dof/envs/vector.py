@@ -146,6 +146,10 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the sub-environments: an ``int`` seed gives sub-environment i seed ``seed + i``, a list one each.
+
+        ``options`` are a single environment's, plus ``reset_mask`` (reset only those marked).
+        """
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
@@ -186,6 +190,7 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         return obs, infos
 
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every sub-environment with its row of ``actions`` (num_envs, 3) in one compiled call."""
         n = self.num_envs
         a = actions if type(actions) is np.ndarray else np.asarray(actions)
         if a.shape != (n, 3):
@@ -226,11 +231,13 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         return obs, out[:, E.O_REWARD].copy(), terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray | None, ...] | None:
+        """Return each sub-environment's frame (None without a render mode)."""
         if self.render_mode is None:
             gym.logger.warn("You are calling render method without specifying any render mode.")
             return None
         return tuple(env.render() for env in self.envs)
 
     def close_extras(self, **kwargs: Any) -> None:
+        """Close every sub-environment."""
         for env in self.envs:
             env.close()

@@ -72,10 +72,11 @@ class FeedbackLinearizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs)
         self._cfg = base._make_cfg("chi", self.nominal_model, self.chi_limit)
 
     def command_torque(self, action: Any, q: Any, qd: Any) -> np.ndarray:
-        """The torque [N m] that the chi ``action`` commands at (q, qd), before saturation."""
+        """Return the torque [N m] that the chi ``action`` commands at (q, qd), before saturation."""
         return self.env.unwrapped._command_torque(self._cfg, action, q, qd)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step the environment with ``action`` read as chi (the episode's plant, this wrapper's nominal model)."""
         base = self.env.unwrapped
         saved = base._cfg
         self._cfg[E.C_P : E.C_NP] = saved[E.C_P : E.C_NP]  # the episode's plant (a new one per reset under plants)
@@ -127,5 +128,6 @@ class SampledPolicy:
         """Nothing to reset: the policy is a function of the observation."""
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        """Return the torque [N m] the policy commands at one sample, from the environment's observation."""
         action = self.policy(self.env.observation(q, qd, r, rd))
         return self._command(action, q, qd)

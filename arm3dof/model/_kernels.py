@@ -50,7 +50,7 @@ _KA0, _KA1, _KA2, _KA3, _KB0, _KB1, _KE0, _KF0, _KG1, _KG2, _KH1, _KJ1 = range(1
 
 @njit(cache=True)
 def kernel_params(P):
-    """The kernel parameter vector: ``P`` (11 entries) followed by derived coefficients."""
+    """Build the kernel parameter vector: ``P`` (11 entries) followed by derived coefficients."""
     a2 = P[_A2]
     a3 = P[_A3]
     m1 = P[_M1]
@@ -59,7 +59,7 @@ def kernel_params(P):
     r1 = P[_R1]
     g = P[_G]
     out = np.empty(KERNEL_PARAM_SIZE)
-    for j in range(11):  # a loop, not a slice assignment: that compiles numba's shape-error path (3 s)
+    for j in range(11):  # a loop, not a slice assignment, which would also compile numba's shape-error path
         out[j] = P[j]
     out[_KA0] = m1 * r1**2
     out[_KA1] = m2 * a2**2 / 4.0 + m3 * a2**2
@@ -151,7 +151,7 @@ def model_terms_trig(model, c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
 
 @njit(cache=True, inline="always")
 def rb_full_terms(c2, s2, c3, s3, qd1, qd2, qd3, sg1, sg2, sg3, P):
-    """The rigid-body model's terms with friction, as :func:`model_terms_trig` gives them, inlined.
+    """Evaluate the rigid-body model's terms with friction, as :func:`model_terms_trig` gives them, inlined.
 
     The closed-loop driver takes it (or :func:`thesis_terms`) as a compile-time constant, so a
     kernel for the thesis model never compiles these terms and one for the rigid-body model has
@@ -214,8 +214,11 @@ def _kcos(x, y):
 
 @njit(cache=True, inline="always")
 def rem_pio2(x, fn):
-    """``(y0, y1)`` with x = fn pi/2 + (y0 + y1): Cody-Waite reduction, pi/2 in three parts
-    (fn * _PIO2_1 is exact), for the whole number ``fn`` nearest to x / (pi/2)."""
+    """Reduce x by Cody-Waite: return ``(y0, y1)`` with x = fn pi/2 + (y0 + y1).
+
+    pi/2 is split in three parts (fn * _PIO2_1 is exact); ``fn`` is the whole number
+    nearest to x / (pi/2).
+    """
     t = x - fn * _PIO2_1
     w = fn * _PIO2_2
     r = t - w
@@ -298,7 +301,7 @@ def batch_terms(model, Q, QD, SG, P, M_out, h_out):
     One compiled function per model, whose id is a closure constant as in
     :func:`closed_loop_kernel`: it reuses the simulation kernels' compiled
     :func:`model_terms_trig` (same literal model id, ``P`` as a tuple) instead of
-    compiling a generic one (2 s more on tune-pid's first run).
+    compiling a generic one (extra compile time on a first run).
     """
     if np.shape(P) != (KERNEL_PARAM_SIZE,):
         raise ValueError(f"P must have shape ({KERNEL_PARAM_SIZE},), got {np.shape(P)}")
@@ -314,7 +317,7 @@ def inertia_times(model, P, c2, s2, c3, s3, a1, a2, a3):
 
 
 def as_kernel_array(a, dtype=np.float64) -> np.ndarray:
-    """``a`` as a writable C-contiguous array of ``dtype``, copied only when it is not one.
+    """Return ``a`` as a writable C-contiguous array of ``dtype``, copied only when it is not one.
 
     numba compiles one specialisation per array type (dtype, layout, read-only flag), so
     every kernel argument goes through here: a batch of 1 and a batch of 40 then share

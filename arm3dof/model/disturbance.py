@@ -52,6 +52,7 @@ class PayloadPulse:
             raise ValueError(f"stop ({self.stop}) must not be before start ({self.start})")
 
     def __call__(self, t) -> np.ndarray:
+        """Return the pulse torque [N m] at times ``t``: ``amplitude`` on start <= t < stop, else 0; (..., 3)."""
         t = np.asarray(t, dtype=np.float64)
         on = (t >= self.start) & (t < self.stop)
         return on[..., None] * np.asarray(self.amplitude)
@@ -96,7 +97,7 @@ class Disturbance:
     name: str = field(default="custom", compare=False)
 
     def table(self, times: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
-        """The disturbance torque at ``times`` (held over each integration step), (len, 3)."""
+        """Tabulate the disturbance torque at ``times`` (held over each integration step), (len, 3)."""
         times = np.asarray(times, dtype=np.float64)
         out = np.zeros((times.shape[0], 3))
         if self.payload is not None:
@@ -110,6 +111,7 @@ class Disturbance:
 
     @property
     def is_random(self) -> bool:
+        """Whether the disturbance has noise, so that its table needs a seeded generator."""
         return self.noise is not None and self.noise.power > 0
 
 

@@ -1,13 +1,13 @@
-"""The two dynamics models of the arm, with one interface.
+r"""The two dynamics models of the arm, with one interface.
 
 Both write the equations of motion as (thesis eq. 3.73)
 
 .. math::
 
-    \\tau = M(q)\\,\\ddot q + h(q, \\dot q), \\qquad
-    h = B(q)[\\dot q \\dot q] + C(q)[\\dot q^2] + G(q) + F(\\dot q),
+    \tau = M(q)\,\ddot q + h(q, \dot q), \qquad
+    h = B(q)[\dot q \dot q] + C(q)[\dot q^2] + G(q) + F(\dot q),
 
-with the friction of eq. 3.74, :math:`F(\\dot q) = F_v \\dot q + F_s\\,\\mathrm{sgn}(\\dot q)`.
+with the friction of eq. 3.74, :math:`F(\dot q) = F_v \dot q + F_s\,\mathrm{sgn}(\dot q)`.
 The numbers are computed by the compiled kernels in :mod:`arm3dof.model._kernels`,
 which the simulators call too, so the Python API and the simulations cannot drift apart.
 All methods take single vectors of shape (3,) or batches of shape (..., 3).
@@ -134,7 +134,7 @@ class ArmModel:
 
 
 class ThesisModel(ArmModel):
-    """The thesis's equations of motion exactly as its appendix code has them.
+    """The thesis's equations of motion (eqs. 3.73-3.76) exactly as its appendix code has them.
 
     ``fcn1`` (plant) and ``fcn2`` (feedback linearization) of Appendix B, term by term,
     including what makes them physically inconsistent (see thesis-notes section 3):
@@ -191,7 +191,7 @@ MODEL_NAMES: dict[str, type[ArmModel]] = {"thesis": ThesisModel, "rigid_body": R
 
 
 def make_model(name: str | ArmModel, params: ArmParams | None = None) -> ArmModel:
-    """A model from its name (``"thesis"`` or ``"rigid_body"``) or an existing model."""
+    """Return a model from its name (``"thesis"`` or ``"rigid_body"``); an existing model passes through."""
     if isinstance(name, ArmModel):
         return name
     try:

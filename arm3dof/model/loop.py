@@ -252,9 +252,11 @@ def sincos_lanes(x):
 
 @njit(cache=True, inline="always")
 def _params(W, r, lane):
-    """Kernel parameters ``W[r:r + KERNEL_PARAM_SIZE, lane]`` as a tuple, element by element (a view
-    of W, as ``to_fixed_tuple`` needs, is reference counted with atomic instructions, which do not
-    vectorize)."""
+    """Read kernel parameters ``W[r:r + KERNEL_PARAM_SIZE, lane]`` as a tuple, element by element.
+
+    A view of W, as ``to_fixed_tuple`` needs, is reference counted with atomic instructions,
+    which do not vectorize.
+    """
     return (
         W[r, lane], W[r + 1, lane], W[r + 2, lane], W[r + 3, lane], W[r + 4, lane], W[r + 5, lane],
         W[r + 6, lane], W[r + 7, lane], W[r + 8, lane], W[r + 9, lane], W[r + 10, lane], W[r + 11, lane],
@@ -307,13 +309,13 @@ def _no_sample(S, CP, MEM, W, i0, m, k, t):
 
 @njit(cache=True, inline="always")
 def linearize(m, chi1, chi2, chi3):
-    """tau = M chi + h for the block-structured terms ``m`` = (m11, m22, m23, m32, m33, h1, h2, h3) (eq. 4.2)."""
+    """Return tau = M chi + h for the block terms ``m`` = (m11, m22, m23, m32, m33, h1, h2, h3) (eq. 4.2)."""
     return m[0] * chi1 + m[5], m[1] * chi2 + m[2] * chi3 + m[6], m[3] * chi2 + m[4] * chi3 + m[7]
 
 
 @njit(cache=True, inline="always")
 def _stage(m, x, tau, d, zd):
-    """The state derivative of x = (q, qd, z) at one RK4 stage: the one stage function.
+    """Return the state derivative of x = (q, qd, z) at one RK4 stage: the one stage function.
 
     ``m`` are the plant's terms at the stage's state (with the step's Coulomb sign), ``tau`` the
     applied torque, ``d`` the step's disturbance torque and ``zd`` the law's integrator rates.
@@ -359,8 +361,11 @@ def step_held(model, P, x, tau, dist, dt, n_sub):
 
 @njit(cache=True, inline="always")
 def _plus(x, a, k):
-    """x + a k for 9-tuples, in this order of operations (the RK4 stage states and the sum
-    k1 + 2 k2 + 2 k3 + k4, accumulated left to right)."""
+    """Return x + a k for 9-tuples, in this order of operations.
+
+    The RK4 stage states and the sum k1 + 2 k2 + 2 k3 + k4 are formed with it, accumulated
+    left to right.
+    """
     return (
         x[0] + a * k[0], x[1] + a * k[1], x[2] + a * k[2], x[3] + a * k[3], x[4] + a * k[4],
         x[5] + a * k[5], x[6] + a * k[6], x[7] + a * k[7], x[8] + a * k[8],
@@ -372,8 +377,11 @@ def _plus(x, a, k):
 
 
 def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bool):
-    """The chunk function and the parallel batch kernel of one case: every argument is a compile-time
-    constant of the returned functions (closure cells), so numba specialises and prunes for it."""
+    """Generate the chunk function and the parallel batch kernel of one case.
+
+    Every argument is a compile-time constant of the returned functions (closure cells), so
+    numba specialises and prunes for it.
+    """
     L = law.lanes
     NPAR = law.n_params
     SAMPLED = law.sampled
@@ -388,8 +396,11 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
     @njit(cache=True, error_model="numpy")
     def run_chunk(PP, NP, CP, S, MEM, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, n_sub, dist_chi, band,
                   record, rec, met, i0, m):  # fmt: skip
-        """Runs i0 .. i0 + m - 1 (m <= L; the other lanes repeat run i0). Returns 0.0 when done, else
-        the reason the chunk stopped (_FAR, _SINGULAR; nothing is written then)."""
+        """Simulate runs i0 .. i0 + m - 1 (m <= L; the other lanes repeat run i0).
+
+        Returns 0.0 when done, else the reason the chunk stopped (_FAR, _SINGULAR; nothing is
+        written then).
+        """
         W = np.zeros((ROWS, L))
         h = dt
         for lane in range(L):
@@ -657,11 +668,14 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
 
 
 def _unique_names(token: str, *dispatchers) -> None:
-    """Name each generated function after its token: numba's symbol for a function is its qualified name
-    and a per-process counter, the same sequence in every process, and a driver loaded from the cache keeps
-    the symbols of the process that compiled it, so two drivers of one qualified name (one compiled here,
-    one loaded) could link to each other's code. (Seen: the MPC law's driver, loaded from the cache,
-    calling the chunk function of a law compiled just before it.)"""
+    """Name each generated function after its token, so that no two drivers share a symbol.
+
+    numba's symbol for a function is its qualified name and a per-process counter, the same
+    sequence in every process, and a driver loaded from the cache keeps the symbols of the
+    process that compiled it, so two drivers of one qualified name (one compiled here, one
+    loaded) could link to each other's code: a driver loaded from the cache would call the
+    chunk function of a law compiled before it in this process.
+    """
     suffix = hashlib.sha256(token.encode()).hexdigest()[:16]
     for d in dispatchers:
         d.py_func.__qualname__ = f"{d.py_func.__qualname__}_{suffix}"
@@ -672,7 +686,7 @@ _SOURCE_HASHES: dict[str, str] = {}
 
 
 def _source_hash(fn) -> str:
-    """The sha256 of the file that defines ``fn`` (a numba dispatcher or a Python function)."""
+    """Return the sha256 of the file that defines ``fn`` (a numba dispatcher or a Python function)."""
     py = getattr(fn, "py_func", fn)
     try:
         path = inspect.getsourcefile(py) or ""
@@ -687,8 +701,11 @@ def _source_hash(fn) -> str:
 
 
 def _cache_token(law: CompiledLaw, plant_terms, nom_terms, same: bool, exact: bool) -> str:
-    """What makes one generated driver differ from another, as stable text: the law's functions
-    (module, name and the hash of their source file), its sizes and the case."""
+    """Describe, as stable text, what makes one generated driver differ from another.
+
+    That is the law's functions (module, name and the hash of their source file), its sizes
+    and the case.
+    """
     fns = [f for f in (law.rate, law.zdot, law.init, law.sample) if f is not None]
     parts = [_source_hash(_make_driver), _source_hash(plant_terms), _source_hash(nom_terms)]
     parts += [_source_hash(f) for f in fns]
@@ -727,7 +744,7 @@ def _stable_cache_key(dispatcher, token: str) -> None:
 
 
 def driver(plant_model: int, nom_model: int, law: CompiledLaw, same: bool, exact: bool = False):
-    """The batch kernel of one case, compiled on first use."""
+    """Return the batch kernel of one case, compiled on first use."""
     key = (int(plant_model), int(nom_model), bool(same), bool(exact))
     if key[0] not in _TERMS or key[1] not in _TERMS:
         raise ValueError(f"model ids must be {THESIS} (thesis) or {RIGID_BODY} (rigid body), got {key[:2]}")

@@ -77,21 +77,22 @@ class ArmParams:
             object.__setattr__(self, f.name, value)
 
     def to_array(self) -> np.ndarray:
-        """The parameters as a float64 vector in :data:`PARAM_FIELDS` order."""
+        """Return the parameters as a float64 vector in :data:`PARAM_FIELDS` order."""
         return np.array([getattr(self, name) for name in PARAM_FIELDS], dtype=np.float64)
 
     def replace(self, **changes: float) -> ArmParams:
-        """A copy with some fields changed (validated again)."""
+        """Return a copy with some fields changed (validated again)."""
         return dataclasses.replace(self, **changes)
 
     def kernel_array(self) -> np.ndarray:
-        """The vector the compiled kernels take: :meth:`to_array` plus derived coefficients."""
+        """Return the vector the compiled kernels take: :meth:`to_array` plus derived coefficients."""
         from arm3dof.model._kernels import kernel_params
 
         return kernel_params(self.to_array())
 
     @classmethod
     def from_array(cls, values: np.ndarray) -> ArmParams:
+        """Build parameters from a vector in :data:`PARAM_FIELDS` order (the inverse of :meth:`to_array`)."""
         values = np.asarray(values, dtype=np.float64)
         if values.shape != (len(PARAM_FIELDS),):
             raise ValueError(f"expected {len(PARAM_FIELDS)} parameters, got shape {values.shape}")

@@ -22,7 +22,7 @@ Method
 2. :meth:`PlantDistribution.draw` takes n plants' factors from the caller's generator in
    one fixed order: the mass factors (n, 3), the payload factors (n,), the friction factors
    (n, 2) (viscous, Coulomb). :func:`arm3dof.robust.plants.draw_plants` is these draws
-   followed by the plants' noise, so its plants are bit for bit what they always were.
+   followed by the plants' noise, so a seed gives the same plant factors in both, bit for bit.
 """
 
 from __future__ import annotations
@@ -95,11 +95,11 @@ class PlantDistribution:
         )
 
     def to_dict(self) -> dict[str, float]:
-        """The spreads as a JSON-able mapping (what :meth:`coerce` reads back)."""
+        """Return the spreads as a JSON-able mapping (what :meth:`coerce` reads back)."""
         return asdict(self)
 
     def draw(self, rng: np.random.Generator, n: int = 1) -> np.ndarray:
-        """The factors of ``n`` plants, (n, 6) in :data:`DRAW_COLUMNS` order, from ``rng``.
+        """Draw the factors of ``n`` plants from ``rng``, (n, 6) in :data:`DRAW_COLUMNS` order.
 
         The uniforms are drawn in the documented order (masses, payload, friction), so the
         same generator state gives the same plants whatever the caller.

@@ -45,6 +45,7 @@ class Reference:
     name = "custom"
 
     def evaluate(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return (r, rdot) at times ``t`` (1-D), each of shape (len(t), 3); subclasses define it."""
         raise NotImplementedError
 
     def table(self, dt: float, n: int) -> np.ndarray:
@@ -59,7 +60,7 @@ class Reference:
 
 @dataclass(frozen=True)
 class StepReference(Reference):
-    """A constant target applied at t = 0 (the thesis's step test)."""
+    """A constant target applied at t = 0 (the thesis's step test, section 5.1)."""
 
     target: tuple[float, float, float] = THESIS_TARGET  #: [rad]
     name = "step"
@@ -68,6 +69,7 @@ class StepReference(Reference):
         object.__setattr__(self, "target", _vec3("target", self.target))
 
     def evaluate(self, t):
+        """Return the target at every time, with zero rate."""
         t = np.asarray(t, dtype=np.float64)
         r = np.broadcast_to(np.asarray(self.target), (t.shape[0], 3)).copy()
         return r, np.zeros_like(r)
@@ -86,6 +88,7 @@ class RampReference(Reference):
         object.__setattr__(self, "start", _vec3("start", self.start))
 
     def evaluate(self, t):
+        """Return r = start + slope t and its constant rate ``slope``."""
         t = np.asarray(t, dtype=np.float64)[:, None]
         slope = np.asarray(self.slope)
         return np.asarray(self.start) + slope * t, np.broadcast_to(slope, (t.shape[0], 3)).copy()
@@ -107,6 +110,7 @@ class SineReference(Reference):
             raise ValueError(f"frequency must be finite and non-negative, got {self.frequency!r}")
 
     def evaluate(self, t):
+        """Return r = offset + amplitude sin(2 pi f t) and its rate, with ``math``'s sin and cos."""
         t = np.asarray(t, dtype=np.float64)[:, None]
         w = 2.0 * math.pi * self.frequency
         amp = np.asarray(self.amplitude)
@@ -153,6 +157,7 @@ class CallableReference(Reference):
         return r, (rp - rm) / (2 * eps)
 
     def evaluate(self, t):
+        """Call the function at every time; a rate it does not return is taken by central differences."""
         pairs = [self._one(ti) for ti in np.asarray(t, dtype=np.float64)]
         return np.array([p[0] for p in pairs]), np.array([p[1] for p in pairs])
 

@@ -61,6 +61,7 @@ def _write_files(out: Path, files: dict[str, bytes]) -> None:
 
 
 def section_tune_pid(out: Path, ctx: dict) -> dict:
+    """Build section tune-pid: the default ``tune-pid`` run and its report; return its ``result.json``."""
     from arm3dof.tuning import pid
 
     files = pid.report(pid.tune(pid.TunePIDConfig()))  # the defaults of `tune-pid`
@@ -69,6 +70,7 @@ def section_tune_pid(out: Path, ctx: dict) -> dict:
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:
+    """Build section tune-mpc: the default omega0 search and its report; return its ``result.json``."""
     from arm3dof.tuning import mpc
 
     result = mpc.tune(mpc.TuneConfig())  # the defaults of `arm3dof tune-mpc`
@@ -80,7 +82,7 @@ def section_tune_mpc(out: Path, ctx: dict) -> dict:
 
 
 def check_inputs(committed: Path, only: list[str]) -> None:
-    """Before any work: the committed results that the chosen sections read, and the section folders.
+    """Check, before any work, the committed results that the chosen sections read, and the section folders.
 
     A section folder that is a symbolic link is refused (the swap would replace the link, not
     the folder it points to); ``tune-pid/result.json`` and ``tune-mpc/result.json`` are checked
@@ -102,6 +104,7 @@ def check_inputs(committed: Path, only: list[str]) -> None:
 
 
 def section_thesis(out: Path, ctx: dict) -> dict:
+    """Build section thesis: every table of the thesis against ours, with the tune-pid and tune-mpc results."""
     from arm3dof.reports.reproduction import build_thesis
 
     ga = _ga_result(ctx)
@@ -110,6 +113,7 @@ def section_thesis(out: Path, ctx: dict) -> dict:
 
 
 def section_rl(out: Path, ctx: dict) -> dict:
+    """Build section rl: the shipped policies on every experiment, and their ``metrics.json``."""
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
@@ -145,7 +149,7 @@ def section_rl(out: Path, ctx: dict) -> dict:
 
 
 def _policy_metrics(root: Path, ctx: dict) -> None:
-    """``rl/<dir>/metrics.json`` of every shipped policy, as ``arm3dof evaluate --policy DIR`` writes it.
+    """Write ``rl/<dir>/metrics.json`` of every shipped policy, as ``arm3dof evaluate --policy DIR`` writes it.
 
     The defaults of ``evaluate`` (every experiment, noise seed 0, dt 1 ms, the plant the policy
     was trained on), written under ``root`` beside the section's folder (``EXTRA_FILES``).
@@ -164,6 +168,7 @@ def _policy_metrics(root: Path, ctx: dict) -> None:
 
 
 def section_robustness(out: Path, ctx: dict) -> dict:
+    """Build section robustness: model mismatch and the Monte Carlo of every controller of the comparison."""
     from arm3dof.reports.robustness import build_robustness
 
     # every controller has a compiled law (cmpc's QP, the sampled laws, the policies): all are in the Monte Carlo
@@ -174,6 +179,7 @@ def section_robustness(out: Path, ctx: dict) -> dict:
 
 
 def section_robust_tuning(out: Path, ctx: dict) -> dict:
+    """Build section robust-tuning: the shipped robust GA design against the others on held-out plants."""
     from arm3dof.reports.robust_tuning import ROBUST_LABEL, build_robust_tuning
 
     shipped = ctx["committed"] / "robust-tuning"
@@ -191,6 +197,7 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
 
 
 def section_index(out: Path, ctx: dict) -> dict:
+    """Build ``reports/README.md``: what each section shows, and the headline numbers of the others."""
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
     if comp is not None:  # as results.json holds it (sorted keys), so that a check without comparison agrees

@@ -19,8 +19,8 @@ REL_TOL = 1e-9
 SECTION_DIRS = {"rl": "rl-evaluation", "robust-tuning": "robust-tuning-evaluation", "index": "."}
 #: files a section also rewrites outside its folder (globs relative to reports/): the shipped
 #: policies' ``metrics.json`` (the document ``arm3dof evaluate`` writes) and the shipped robust
-#: run's ``report.md``, re-rendered from its committed ``result.json`` (its GA takes about 15
-#: minutes, too long to rerun for a check; the cheap numbers of its report are recomputed)
+#: run's ``report.md``, re-rendered from its committed ``result.json`` (its GA is too long to
+#: rerun for a check; the cheap numbers of its report are recomputed)
 EXTRA_FILES = {"rl": ("rl/*/metrics.json",), "robust-tuning": ("robust-tuning/report.md",)}
 #: committed files that no section regenerates, and why (``tests/test_report_coverage.py`` fails on
 #: any other file under reports/ that no section regenerates and compares)
@@ -81,12 +81,12 @@ def _compare_md(new: str, old: str, path: str, diffs: list[str]) -> None:
 
 
 def section_dir(name: str) -> str:
-    """The folder of reports/ that section ``name`` builds (``"."`` for the index: ``README.md`` only)."""
+    """Return the folder of reports/ that section ``name`` builds (``"."`` for the index: ``README.md`` only)."""
     return SECTION_DIRS.get(name, name)
 
 
 def compared_files(root: Path, name: str) -> list[Path]:
-    """The JSON and Markdown files of section ``name`` under ``root`` that ``--check`` compares."""
+    """List the JSON and Markdown files of section ``name`` under ``root`` that ``--check`` compares."""
     if name == "index":
         files = [root / "README.md"]
     else:
@@ -97,6 +97,7 @@ def compared_files(root: Path, name: str) -> list[Path]:
 
 
 def compare_trees(new_root: Path, old_root: Path, only: list[str]) -> list[str]:
+    """Compare the regenerated sections ``only`` with the committed ones; return one line per difference."""
     diffs: list[str] = []
     for name in only:
         committed = {p for p in compared_files(old_root, name) if not (name == "index" and p != Path("README.md"))}

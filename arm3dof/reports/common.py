@@ -52,6 +52,7 @@ def rel_diff(ours: float, thesis: float) -> float:
 
 
 def versions() -> dict[str, str]:
+    """Return the versions of Python and of the packages the results depend on (for provenance)."""
     import importlib.metadata as md
 
     out = {"python": platform.python_version()}
@@ -64,6 +65,7 @@ def versions() -> dict[str, str]:
 
 
 def git_commit() -> str:
+    """Return the checkout's commit (``git rev-parse HEAD``), or ``"unknown"`` outside a git checkout."""
     root = Path(__file__).resolve().parents[2]
     try:
         return subprocess.run(
@@ -86,6 +88,7 @@ def save_figure(fig, path: Path) -> None:
 
 
 def plt_agg():
+    """Return ``matplotlib.pyplot`` on the Agg backend unless ``MPLBACKEND`` chooses one (no display needed)."""
     import matplotlib
 
     if os.environ.get("MPLBACKEND") is None:
@@ -96,6 +99,7 @@ def plt_agg():
 
 
 def summary_stats(x: np.ndarray) -> dict[str, float]:
+    """Return mean, p5, median, p95 and max of the finite values of ``x`` (all NaN when none is finite)."""
     x = np.asarray(x, dtype=np.float64)
     finite = x[np.isfinite(x)]
     if finite.size == 0:

@@ -69,6 +69,7 @@ def _summary(m: dict) -> dict[str, float]:
 
 
 def section_comparison(out: Path, ctx: dict) -> dict:
+    """Build section comparison: every controller on step, ramp, sine and the disturbance, tables and figures."""
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
@@ -152,7 +153,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
 
 
 def _headline_under_disturbance(results: dict) -> str:
-    """The thesis's claim "MPC outperforms PIDGA" on the disturbance case, at both injection points.
+    """Check the thesis's claim "MPC outperforms PIDGA" on the disturbance case, at both injection points.
 
     The thesis shows the disturbance case for MPC only (section 6.1); its conclusion compares
     the two controllers. Here both run it, with the thesis's gains, at each injection point.

@@ -33,8 +33,11 @@ def _robust_design_path(ctx: dict) -> Path:
 
 
 def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
-    """Labels of controllers with no compiled law (a Python loop per plant): too slow for 1000-plant Monte
-    Carlos. Every controller of the reports has one (the constrained MPC's QP included), so none today."""
+    """Return the labels of controllers with no compiled law (a Python loop per plant).
+
+    Those are too slow for 1000-plant Monte Carlos. Every controller of the reports has one
+    (the constrained MPC's QP included), so the tuple is empty unless a Python-only one is added.
+    """
     return tuple(k for k, c in ctrls.items() if not hasattr(c, "kernel_law"))
 
 

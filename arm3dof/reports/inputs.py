@@ -21,7 +21,7 @@ def _number(doc: Any, path: Path, field: str, *, optional: bool = False) -> None
 
 
 def read_ga_result(path: Path) -> dict:
-    """A committed ``tune-pid/result.json``, checked (gains kp/ki/kd of 3 numbers, fitness); ValueError."""
+    """Read a committed ``tune-pid/result.json``, checked (gains kp/ki/kd of 3 numbers, fitness); ValueError."""
     from arm3dof._io import read_json
 
     doc = read_json(path)
@@ -39,7 +39,7 @@ def read_ga_result(path: Path) -> dict:
 
 
 def read_mpc_result(path: Path) -> dict:
-    """A committed ``tune-mpc/result.json``, checked (omega0, sweep); ValueError."""
+    """Read a committed ``tune-mpc/result.json``, checked (omega0, sweep); ValueError."""
     from arm3dof._io import read_json
 
     doc = read_json(path)

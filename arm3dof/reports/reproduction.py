@@ -30,6 +30,11 @@ NOISE_SEED = 100  # the thesis's Band-Limited White Noise seed (our stream diffe
 
 
 def second_order_overshoot(xi: float) -> float:
+    """Return the step overshoot [%] of alpha / (s^2 + beta s + alpha) at damping ratio ``xi`` < 1.
+
+    Under exact feedback linearization the MPC loop is this system (eqs. 4.24-4.30), so with
+    xi = 0.74 it overshoots by 3.2 %, not the 0.275 % of Tables 5.3-5.5.
+    """
     return 100.0 * math.exp(-math.pi * xi / math.sqrt(1.0 - xi * xi))
 
 
@@ -117,7 +122,7 @@ def _rows(label: str, key: str, thesis: tuple, ours: list, ctx, absolute: bool =
 
 
 def _headline_under_disturbance(m: dict[str, Any]) -> str:
-    """The thesis's conclusion "MPC outperforms PIDGA" checked on its own disturbance case.
+    """Check the thesis's conclusion "MPC outperforms PIDGA" on its own disturbance case.
 
     The thesis prints the section 6.1 run for MPC only; here PIDGA (Table 5.1 gains) runs the same
     pulse and noise (seed :data:`NOISE_SEED`) at both injection points, chi first (the one that
@@ -141,7 +146,7 @@ def _headline_under_disturbance(m: dict[str, Any]) -> str:
 
 
 def disturbance_signal_stats(run) -> dict[str, Any]:
-    """The disturbance signal of one run (section 3.6.4): pulse, noise and their sum, with the noise's statistics.
+    """Split a run's disturbance signal (section 3.6.4) into pulse, noise and sum, with the noise's statistics.
 
     ``run.disturbance`` is the joint-space signal d(t) before its injection point scales it; the
     pulse is :class:`~arm3dof.model.disturbance.PayloadPulse`, the rest is the band-limited noise.

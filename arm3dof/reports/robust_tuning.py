@@ -46,8 +46,10 @@ def _log_scale(values: np.ndarray) -> bool:
 
 
 def cdf_figure(evaluations: dict[str, Any], title: str, labels: dict[str, str] | None = None):
-    """Empirical CDFs of four metrics (``labels``: attribute -> axis label; default IAE, overshoot,
-    settling time, peak torque), one line per evaluation (log x where they span decades)."""
+    """Draw the empirical CDFs of four metrics, one line per evaluation (log x where they span decades).
+
+    ``labels`` maps an attribute to its axis label; default IAE, overshoot, settling time, peak torque.
+    """
     plt = plt_agg()
     labels = _LABELS if labels is None else labels
     fig, axes = plt.subplots(1, len(labels), figsize=(15, 3.6))
@@ -121,7 +123,7 @@ N_REPLICAS = 2
 def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
     """``report.md`` of the shipped ``tune-pid --plants`` run, re-rendered from its ``result.json``.
 
-    Its GA (about 15 minutes on 2 cores) is not rerun: the settings, gains, design and cost
+    Its GA (far longer than the rest of the report) is not rerun: the settings, gains, design and cost
     history are read back. What is cheap is recomputed: the design's outcome and cost on its
     own tuning plants (which must equal the recorded best cost: a ``RuntimeError`` if not),
     the Table 5.1 gains' baseline on the same plants, the nominal responses and the gap to

@@ -31,8 +31,10 @@ VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
 def _classical(ctrl) -> bool:
-    """An MPC, PID or open-loop description (a frozen dataclass with a compiled law), whose nominal model
-    None stands for the plant's."""
+    """Tell whether ``ctrl`` is an MPC, PID or open-loop description (a frozen dataclass with a compiled law).
+
+    For these a nominal model of None stands for the plant's.
+    """
     import dataclasses
 
     return hasattr(ctrl, "kernel_law") and dataclasses.is_dataclass(ctrl)
@@ -46,9 +48,9 @@ def monte_carlo(
     drawn: tuple | None = None,
     disturbance_at: str = "torque",
 ) -> dict[str, dict]:
-    """Every controller on the same ``n_plants`` plants (:func:`arm3dof.robust.evaluate_over_plants`);
-    ``q0`` (n_plants, 3): perturbed initial angles.
+    """Run every controller on the same ``n_plants`` plants (:func:`arm3dof.robust.evaluate_over_plants`).
 
+    ``q0`` (n_plants, 3): perturbed initial angles.
     ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it;
     ``disturbance_at``: where the plants' tables enter (``"torque"`` or ``"chi"``).
     """
@@ -99,7 +101,7 @@ def perturbations(n: int, seed: int = PERTURBATION_SEED) -> np.ndarray:
 
 
 def _sensitive(values: list[float]) -> bool:
-    """A figure is sensitive when replicas a billionth of a radian apart disagree beyond rounding."""
+    """Tell whether a figure is sensitive: replicas a billionth of a radian apart disagree beyond rounding."""
     v = np.asarray(values, dtype=np.float64)
     if not np.all(np.isfinite(v)):
         return bool(np.any(np.isfinite(v)))
@@ -107,7 +109,7 @@ def _sensitive(values: list[float]) -> bool:
 
 
 def _cell(values: list[float]) -> tuple[str, dict | None]:
-    """The nominal value, with the replicas' range and a dagger when the figure is sensitive."""
+    """Format the nominal value, with the replicas' range and a dagger when the figure is sensitive."""
     if not _sensitive(values):
         return fmt(values[0]), None
     finite = [x for x in values if np.isfinite(x)]
@@ -405,10 +407,12 @@ def monte_carlo_sampled(
     x0: np.ndarray | None = None,
     disturbance_at: str = "torque",
 ) -> dict:
-    """The Monte Carlo of a sampled controller (an RL policy or a ``SampledLaw``) on ``plants`` and
-    their ``tables``: every plant run with the controller inside one compiled loop, torque held per
-    control period (:func:`arm3dof.robust.evaluate.run_kernel_chunk`). Each plant's run is
-    independent of the others and of the thread it runs on."""
+    """Run the Monte Carlo of a sampled controller (an RL policy or a ``SampledLaw``) on ``plants``.
+
+    Every plant runs with its ``tables`` and the controller inside one compiled loop, torque
+    held per control period (:func:`arm3dof.robust.evaluate.run_kernel_chunk`). Each plant's
+    run is independent of the others and of the thread it runs on.
+    """
     from arm3dof.robust.evaluate import controller_chunks, outcomes, run_kernel_chunk
 
     N = len(plants)

@@ -33,14 +33,17 @@ _CDF_LABELS = {
 
 
 def _quantile(values: np.ndarray, q: float) -> float:
-    """An observed value (inverted CDF, no interpolation): +inf stays visible as inf."""
+    """Return an observed value at percentile ``q`` (inverted CDF, no interpolation): +inf stays visible."""
     return float(np.percentile(values, q, method="inverted_cdf"))
 
 
 def joint_pulse_response(omega0: float = 7.5) -> dict[str, Any]:
-    """Why the injection point matters, at the target on the nominal arm: the acceleration an
-    8 N m joint pulse gives, M^-1 (8, 8, 8), against the 8 rad/s^2 at chi, and the static
-    deflections a / omega0^2 of MPC's loop (qdd = -omega0^2 e - 2 xi omega0 qd + a)."""
+    """Show why the injection point matters, at the target on the nominal arm.
+
+    The acceleration an 8 N m joint pulse gives, M^-1 (8, 8, 8), against the 8 rad/s^2 at
+    chi, and the static deflections a / omega0^2 of MPC's loop
+    (qdd = -omega0^2 e - 2 xi omega0 qd + a).
+    """
     M = ThesisModel().inertia(np.asarray(THESIS_TARGET, dtype=np.float64))
     # M is block diagonal (m11; the 2x2 block of joints 2-3): the kernel's block solve, written out
     det = M[1, 1] * M[2, 2] - M[1, 2] * M[2, 1]
@@ -55,6 +58,7 @@ def joint_pulse_response(omega0: float = 7.5) -> dict[str, Any]:
 
 
 def spec_v2_summary(r: SpecV2Result) -> dict[str, Any]:
+    """Return ``r``'s ``--spec v2 --json`` document plus the worst joint's median and p95 of each metric."""
     doc = r.summary()
     doc["worst_joint_quantiles"] = {
         key: {q: _quantile(worst_joint(getattr(r, key)), p) for q, p in (("median", 50), ("p95", 95))}
@@ -64,7 +68,7 @@ def spec_v2_summary(r: SpecV2Result) -> dict[str, Any]:
 
 
 def _rows(results: dict[str, SpecV2Result], docs: dict[str, dict]) -> list[list[str]]:
-    """The table rows, from each controller's :func:`spec_v2_summary` (and its per-plant time at the limit)."""
+    """Build the table rows from each controller's :func:`spec_v2_summary` (and its per-plant time at the limit)."""
     rows = []
     for name, r in results.items():
         d = docs[name]
@@ -189,7 +193,7 @@ def _cdf(worst: dict[str, Any], title: str):
 
 
 def _findings(results: dict[str, dict[str, SpecV2Result]]) -> str:
-    """Computed sentences: who passes which part where (no number is written by hand)."""
+    """Write computed sentences: who passes which part where (no number is written by hand)."""
     lines = []
     for at in POINTS:
         best_rej = max(results[at].items(), key=lambda kv: float(np.mean(kv[1].meets_rejection)))
@@ -213,8 +217,11 @@ def _findings(results: dict[str, dict[str, SpecV2Result]]) -> str:
 
 
 def spec_v2_files(r: SpecV2Result, draws: np.ndarray, title: str) -> dict[str, bytes]:
-    """``robustness.json`` (the ``--spec v2 --json`` document), ``plants.csv`` (per plant and joint)
-    and ``cdf.png`` of one spec v2 evaluation, as bytes (``arm3dof robustness --spec v2 --out``)."""
+    """Return the files of one spec v2 evaluation as bytes, as ``arm3dof robustness --spec v2 --out`` writes them.
+
+    ``robustness.json`` (the ``--spec v2 --json`` document), ``plants.csv`` (per plant and
+    joint) and ``cdf.png``.
+    """
     import io
 
     import matplotlib.pyplot as plt

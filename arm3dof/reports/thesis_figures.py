@@ -1,6 +1,9 @@
-"""The thesis section's figures: MPC against PIDGA on the step (angles, torques, chi, rates, errors),
-torque against velocity (cf. Fig. 5.19), ramp and sine tracking (Figs. 5.20-5.21), the disturbance case at chi
-(the run that reproduces section 6.1) and the disturbance signals (Figs. 3.10-3.12)."""
+"""The thesis section's figures, MPC against PIDGA.
+
+The step (angles, torques, chi, rates, errors), torque against velocity (cf. Fig. 5.19), ramp
+and sine tracking (Figs. 5.20-5.21), the disturbance case at chi (the run that reproduces
+section 6.1) and the disturbance signals (Figs. 3.10-3.12).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +14,7 @@ from arm3dof.reports.common import plt_agg, save_figure
 
 
 def overlay_figures(out: Path, runs: dict[str, Any]) -> list[str]:
+    """Draw the thesis section's figures from ``runs`` (the recorded runs by name) into ``out``; return the names."""
     plt = plt_agg()
     names = []
     mpc, pid = runs["mpc"], runs["pid"]

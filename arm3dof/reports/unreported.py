@@ -21,7 +21,7 @@ from arm3dof.reports.common import rel_diff
 
 
 def _crossings(x: np.ndarray, y: np.ndarray, level: float) -> list[float]:
-    """y interpolated where x crosses ``level`` (in time order)."""
+    """Interpolate y where x crosses ``level`` (in time order)."""
     out = []
     for k in np.nonzero(np.diff(np.sign(x - level)) != 0)[0]:
         f = (level - x[k]) / (x[k + 1] - x[k])
@@ -30,7 +30,7 @@ def _crossings(x: np.ndarray, y: np.ndarray, level: float) -> list[float]:
 
 
 def lagged_velocity_step(tau: float, omega0: float = 7.5, xi: float = 0.74, seconds: float = 5.0, dt: float = 1e-3):
-    """The MPC loop under exact linearization with its velocity measured through a first-order lag.
+    """Solve the MPC loop under exact linearization with its velocity measured through a first-order lag.
 
     Per joint and per radian of step: y'' = chi = alpha (1 - y) - beta v_f, with
     tau v_f' = y' - v_f (``tau`` = 0: no lag). chi(0) = alpha stays exact whatever the lag,
@@ -62,7 +62,7 @@ def lagged_velocity_step(tau: float, omega0: float = 7.5, xi: float = 0.74, seco
 
 
 def velocity_lag_check() -> dict[str, Any]:
-    """A hypothesis for Tables 5.3-5.5's MPC figures: a lag on the measured velocity.
+    """Test a hypothesis for Tables 5.3-5.5's MPC figures: a lag on the measured velocity.
 
     The lag that gives the printed 0.275 % overshoot, and that loop's rise and settling times
     and chi extreme after t = 0 per radian of step, against the printed ones.

@@ -71,8 +71,11 @@ _STEP = np.abs(_TARGET)
 
 
 def shared_plants(sample: PlantSample, q0: np.ndarray | None = None) -> dict[str, np.ndarray]:
-    """What every chunk reads: the plants' parameter rows (n, 11), disturbance tables (n, 10001, 3)
-    and, given, initial angles ``q0`` (n, 3) (a perturbation; the step is still measured from 0)."""
+    """Collect what every chunk reads: the plants' parameter rows and disturbance tables.
+
+    Those are the rows (n, 11), the tables (n, 10001, 3) and, given, initial angles ``q0``
+    (n, 3) (a perturbation; the step is still measured from 0).
+    """
     shared = {"params": sample.params, "tables": np.ascontiguousarray(sample.tables)}
     if q0 is not None:
         shared["q0"] = np.ascontiguousarray(q0, dtype=np.float64)
@@ -84,8 +87,11 @@ def _initial(shared: dict[str, np.ndarray], idx: np.ndarray) -> np.ndarray:
 
 
 class Bound:
-    """A compiled law bound to one parameter vector and a nominal model (rebuilt inside a task from plain
-    data): what :func:`arm3dof.simulate_batch` needs of a controller."""
+    """A compiled law bound to one parameter vector and a nominal model.
+
+    Rebuilt inside a task from plain data, it is what :func:`arm3dof.simulate_batch` needs of
+    a controller.
+    """
 
     __slots__ = ("_law", "_params", "_shared", "control_period", "model")
 
@@ -95,11 +101,12 @@ class Bound:
         self.control_period = control_period
 
     def kernel_law(self) -> tuple:
+        """Return ``(law, params, shared)`` as bound."""
         return self._law, self._params, self._shared
 
 
 def _models(rows: np.ndarray, kind: str = "thesis") -> list:
-    """The models of parameter rows: the plants (thesis model) or a controller's nominal ``kind``."""
+    """Build the models of parameter rows: the plants (thesis model) or a controller's nominal ``kind``."""
     from arm3dof.model import ArmParams, make_model
 
     cache: dict[bytes, Any] = {}
@@ -113,17 +120,20 @@ def _models(rows: np.ndarray, kind: str = "thesis") -> list:
 
 
 def bound_controllers(chunk: dict[str, Any]) -> list[Bound]:
-    """The chunk's controllers: its law with each run's parameter row and nominal model."""
+    """Rebuild the chunk's controllers: its law with each run's parameter row and nominal model."""
     nominals = _models(np.asarray(chunk["nominal"]), chunk.get("nominal_kind", "thesis"))
     law, shared, period = chunk["law"], tuple(chunk.get("shared", ())), chunk.get("period")
     return [Bound(law, np.array(p, dtype=np.float64), shared, m, period) for p, m in zip(chunk["params"], nominals)]
 
 
 def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: the compiled law ``chunk["law"]`` with parameter rows ``chunk["params"]`` (m, n) and
-    nominal models ``chunk["nominal"]`` (m, 11) on plants ``chunk["plant"]`` (m,) of ``shared``, the 10 s
-    step with the plants' disturbance; raw per-run arrays (``saturated``: the share of the 1 ms samples
-    commanding beyond the limit)."""
+    """Run one chunk of a compiled law on its plants (a task function); return raw per-run arrays.
+
+    The law ``chunk["law"]`` with parameter rows ``chunk["params"]`` (m, n) and nominal models
+    ``chunk["nominal"]`` (m, 11) runs on plants ``chunk["plant"]`` (m,) of ``shared``: the 10 s
+    step with the plants' disturbance (``saturated``: the share of the 1 ms samples commanding
+    beyond the limit).
+    """
     from arm3dof.simulation import simulate_batch
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
@@ -166,8 +176,11 @@ def _tabulated(values: np.ndarray):
 
 
 def run_sampled_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: a sampled Python controller (``chunk["cmpc"]``: ``ConstrainedMPC`` keyword
-    arguments) plant by plant, with the metrics computed from the recordings as the kernel computes them."""
+    """Run one chunk of a sampled Python controller plant by plant (a task function).
+
+    ``chunk["cmpc"]`` holds ``ConstrainedMPC`` keyword arguments; the metrics are computed from
+    the recordings as the kernel computes them.
+    """
     from arm3dof.control import ConstrainedMPC
     from arm3dof.simulation import simulate
 
@@ -206,8 +219,10 @@ def kernel_chunks(
     shared: tuple = (),
     period: float | None = None,
 ) -> list[dict[str, Any]]:
-    """Chunks of the runs (candidate c, plant p), c-major (run c n_plants + p), ``chunk_size`` runs each:
-    candidate c is ``law`` with parameters ``param_rows[c]`` and nominal model ``nominal_rows[c]``."""
+    """Split the runs (candidate c, plant p) into chunks of ``chunk_size``, c-major (run c n_plants + p).
+
+    Candidate c is ``law`` with parameters ``param_rows[c]`` and nominal model ``nominal_rows[c]``.
+    """
     nominal_rows = np.atleast_2d(np.asarray(nominal_rows, dtype=np.float64))
     C = nominal_rows.shape[0]
     param_rows = np.asarray(param_rows, dtype=np.float64).reshape(C, -1)
@@ -227,7 +242,7 @@ def kernel_chunks(
 
 
 def gather(results: Sequence[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
-    """The chunks' arrays, concatenated in submission order."""
+    """Concatenate the chunks' arrays in submission order."""
     return {k: np.concatenate([np.asarray(r[k]) for r in results]) for k in results[0]}
 
 
@@ -260,7 +275,7 @@ def _stats(x: np.ndarray) -> dict[str, float]:
 
 
 def summarize(per_plant: dict[str, np.ndarray], n_plants: int, seed: int) -> dict[str, Any]:
-    """The ``arm3dof robustness --json`` document (percentiles over the finite values)."""
+    """Build the ``arm3dof robustness --json`` document (percentiles over the finite values)."""
     doc: dict[str, Any] = {
         "n_plants": int(n_plants),
         "seed": int(seed),
@@ -295,14 +310,16 @@ class PlantEvaluation:
     disturbance_at: str = "torque"  #: where the tables entered ("torque" or "chi")
 
     def summary(self) -> dict[str, Any]:
-        """The ``--json`` document: n_plants, seed, spec, disturbance_at, pass_rate, iae, overshoot,
-        settling_time, peak_torque ({p5, median, p95, max} each), saturated_plants, diverged_plants."""
+        """Return the ``--json`` document.
+
+        Its keys: n_plants, seed, spec, disturbance_at, pass_rate, iae, overshoot, settling_time,
+        peak_torque ({p5, median, p95, max} each), saturated_plants, diverged_plants.
+        """
         return {**summarize(self.__dict__, self.n_plants, self.seed), "disturbance_at": self.disturbance_at}
 
 
 def _with_nominal(controller: Any) -> Any:
-    """A classical controller with the thesis's default nominal model where it has none (a sampled law or a
-    policy has its own)."""
+    """Give a classical controller without a nominal model the thesis's (a sampled law or policy has its own)."""
     import dataclasses
 
     if controller.model is not None or not dataclasses.is_dataclass(controller):
@@ -311,7 +328,7 @@ def _with_nominal(controller: Any) -> Any:
 
 
 def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_CHUNK) -> tuple[Any, list]:
-    """The task function and chunks that run ``controller`` on plants 0..n_plants-1."""
+    """Return the task function and chunks that run ``controller`` on plants 0..n_plants-1."""
     if hasattr(controller, "kernel_law"):
         c = _with_nominal(controller)
         law, params, shared = c.kernel_law()

@@ -18,8 +18,7 @@ Method
    factors (n, 3), the payload factors (n,), the friction factors (n, 2) (viscous,
    Coulomb) (:meth:`arm3dof.model.plant_distribution.PlantDistribution.draw`, which the
    domain-randomized environment uses too), then plant by plant its noise samples. The
-   defaults give exactly the plants the robustness report has used since it was written
-   (same seed, same bits).
+   same seed gives the same plants, bit for bit, so the committed reports can be checked.
 3. **Specification v1** (:data:`SPEC_V1`), on the 10 s step (0, 0, 0) -> (pi/2, -pi/6, -pi/4)
    with the disturbance: |e(10 s)| <= 0.05 rad on every joint, overshoot <= 100 % on every
    joint, no commanded torque beyond the 40 N m limit at any sample, no divergence. It stays
@@ -140,7 +139,7 @@ def draw_plants(
 
 
 def plant_from_row(row: np.ndarray) -> ThesisModel:
-    """The thesis-model plant of one row of :attr:`PlantSample.params`."""
+    """Build the thesis-model plant of one row of :attr:`PlantSample.params`."""
     return ThesisModel(ArmParams.from_array(np.asarray(row, dtype=np.float64)))
 
 

@@ -49,7 +49,7 @@ class ReferenceCase(NamedTuple):
 
 
 def reference_set(seed: int, k: int = 5, scale: float = STEP_SCALE) -> list[ReferenceCase]:
-    """The thesis step, the step x ``scale`` and ``k`` seeded random targets (see the module documentation).
+    """Return the thesis step, the step x ``scale`` and ``k`` seeded random targets (see the module doc).
 
     Parameters
     ----------

@@ -140,7 +140,7 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
 
 
 def _any_joint(b: np.ndarray) -> np.ndarray:
-    """``b.any(axis=2)`` for (m, n, 3): numpy's reduction over a last axis of 3 is slow (0.7 s per 1000 plants)."""
+    """Compute ``b.any(axis=2)`` for (m, n, 3) by hand: numpy's reduction over a last axis of 3 is slow."""
     return b[..., 0] | b[..., 1] | b[..., 2]
 
 
@@ -153,8 +153,10 @@ def _limit_shares(r: _Recorded, limits: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def worst_joint(values: np.ndarray) -> np.ndarray:
-    """The worst joint's |value| per plant, (N,), of (N, 3); a NaN joint (never settled, diverged) makes
-    it +inf, so that it counts as failed, not dropped."""
+    """Return the worst joint's |value| per plant, (N,), of (N, 3).
+
+    A NaN joint (never settled, diverged) makes it +inf, so that it counts as failed, not dropped.
+    """
     v = np.abs(np.asarray(values, dtype=np.float64))
     return np.where(np.isnan(v).any(axis=1), np.inf, np.max(np.nan_to_num(v, nan=0.0, posinf=np.inf), axis=1))
 
@@ -191,8 +193,11 @@ def tracking_metrics(q: np.ndarray, dt: float = DT, band: float = 0.02) -> dict[
 def rejection_metrics(
     q: np.ndarray, dt: float = DT, onset: float = SPEC_V2["rejection"]["onset"], band: float = 0.02
 ) -> dict[str, np.ndarray]:
-    """Peak deflection [rad] and recovery time [s] from the position at the pulse onset, and the final
-    error against the target [rad], per joint, (m, 3), of holding runs ``q`` (m, n + 1, 3)."""
+    """Measure the rejection metrics per joint, (m, 3), of holding runs ``q`` (m, n + 1, 3).
+
+    Peak deflection [rad] and recovery time [s] from the position at the pulse onset, and the
+    final error against the target [rad].
+    """
     k_on = round(onset / dt)
     dev = np.abs(q[:, k_on:, :] - q[:, k_on : k_on + 1, :])
     with np.errstate(invalid="ignore"):
@@ -233,9 +238,11 @@ class SpecV2Result:
         return self.meets_tracking & self.meets_rejection
 
     def summary(self) -> dict[str, Any]:
-        """The ``--spec v2 --json`` document: pass rates (both, tracking, rejection), the worst
-        joint's {p5, median, p95, max} of each metric, and the plants saturating, at the limit
-        and diverged."""
+        """Return the ``--spec v2 --json`` document.
+
+        Pass rates (both, tracking, rejection), the worst joint's {p5, median, p95, max} of each
+        metric, and the plants saturating, at the limit and diverged.
+        """
         from arm3dof.robust.evaluate import _stats
 
         doc: dict[str, Any] = {
@@ -261,10 +268,13 @@ class SpecV2Result:
 
 
 def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: both spec v2 experiments for the plants ``chunk["plant"]`` of ``shared``
+    """Run both spec v2 experiments for one chunk of plants (a task function).
+
+    The plants are ``chunk["plant"]`` of ``shared``
     (:func:`arm3dof.robust.evaluate.shared_plants`), the compiled law ``chunk["law"]`` with its one
     parameter row and nominal model (:func:`arm3dof.robust.evaluate.kernel_chunks`' layout), at
-    ``chunk["disturbance_at"]``."""
+    ``chunk["disturbance_at"]``.
+    """
     from arm3dof.robust.evaluate import _models, bound_controllers
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
@@ -291,8 +301,10 @@ def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
 
 
 def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: int | None = None) -> list[dict]:
-    """The chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1
-    (``chunk_size`` None: :data:`CHUNK` for a continuous law, :data:`CHUNK_HELD` for a sampled one)."""
+    """Return the chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1.
+
+    ``chunk_size`` None: :data:`CHUNK` for a continuous law, :data:`CHUNK_HELD` for a sampled one.
+    """
     from arm3dof.robust.evaluate import _with_nominal
 
     if not hasattr(controller, "kernel_law"):

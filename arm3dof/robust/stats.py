@@ -49,7 +49,7 @@ def _check_confidence(confidence: float) -> float:
 
 
 def pass_rate_interval(passed: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """The exact (Clopper-Pearson) interval of a pass rate of ``passed`` out of ``n``.
+    """Return the exact (Clopper-Pearson) interval of a pass rate of ``passed`` out of ``n``.
 
     Parameters
     ----------
@@ -122,7 +122,7 @@ def seed_spread(values: Sequence[float] | np.ndarray) -> dict[str, float | int]:
 
 
 def interquartile_mean(values: Sequence[float] | np.ndarray) -> float:
-    """The mean of the middle 50 % of ``values`` (25 % cut from each end, as rliable's IQM)."""
+    """Return the mean of the middle 50 % of ``values`` (25 % cut from each end, as rliable's IQM)."""
     from scipy.stats import trim_mean
 
     return float(trim_mean(_finite_values(values, "values", 1), 0.25))
@@ -134,7 +134,7 @@ def iqm_interval(
     confidence: float = CONFIDENCE,
     n_resamples: int = IQM_RESAMPLES,
 ) -> dict[str, Any]:
-    """The interquartile mean of ``values`` with its percentile bootstrap interval.
+    """Return the interquartile mean of ``values`` with its percentile bootstrap interval.
 
     Parameters
     ----------

@@ -130,15 +130,17 @@ class TuneConfig:
         return {k: list(v) for k, v in gains.items()}
 
     def plant(self) -> ArmModel:
+        """Return the plant the search runs on: ``model`` with this ``torque_limit``."""
         return make_model(self.model, ArmParams().replace(torque_limit=self.torque_limit))
 
     def experiment(self) -> dict[str, Any]:
-        """``reference``, ``disturbance``, ``seconds`` for :func:`arm3dof.simulate_batch`."""
+        """Return ``reference``, ``disturbance``, ``seconds`` for :func:`arm3dof.simulate_batch`."""
         from arm3dof.experiments import experiment_kwargs
 
         return experiment_kwargs(self.reference, disturbance=self.disturbance, seconds=self.horizon)
 
     def as_dict(self) -> dict[str, Any]:
+        """Return the settings for ``result.json``'s ``config`` (the horizon resolved, the budget's gains)."""
         kw = self.experiment()
         return {
             "xi": self.xi,
@@ -172,12 +174,12 @@ class Sweep:
 
     @property
     def peak(self) -> np.ndarray:
-        """max |tau_i| over the run, (N, 3); inf for a diverged run."""
+        """Largest |tau_i| over the run, (N, 3); inf for a diverged run."""
         peak = np.maximum(np.abs(self.tau_min), np.abs(self.tau_max))
         return np.where(self.diverged[:, None] | ~np.isfinite(peak), np.inf, peak)
 
     def rows(self, xi: float) -> list[dict[str, Any]]:
-        """The ``sweep`` entries of ``result.json`` (thesis Table 4.1 columns)."""
+        """Return the ``sweep`` entries of ``result.json`` (thesis Table 4.1 columns)."""
         out = []
         for k, om in enumerate(self.omega0):
             par = mpc_parameters(float(om), xi)
@@ -251,7 +253,7 @@ class TuneMPCResult:
         return self.search.omega0
 
     def to_dict(self) -> dict[str, Any]:
-        """The ``result.json`` document."""
+        """Return the ``result.json`` document."""
         doc: dict[str, Any] = {"omega0": self.omega0, "xi": self.config.xi, "budget": self.budget.tolist()}
         if self.omega0 is not None:
             par = mpc_parameters(self.omega0, self.config.xi)
@@ -323,7 +325,7 @@ def tune(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) ->
 
 
 def report(result: TuneMPCResult) -> dict[str, bytes]:
-    """The files of :data:`OUTPUT_FILES`, as bytes by name.
+    """Render the files of :data:`OUTPUT_FILES`, as bytes by name.
 
     ``peak_torque.png``, ``report.md`` (with the Table 4.1 comparison of
     :func:`table_4_1_comparison`) and ``result.json`` (:meth:`TuneMPCResult.to_dict`).

@@ -143,7 +143,7 @@ def _start_edge_line(doc: dict[str, Any]) -> list[str]:
 
 
 def _pid_peak_is_start(doc: dict[str, Any], joint: int) -> bool:
-    """True when the PID budget on ``joint`` is PID's own start torque |M(0) Kp e(0) + G(0)|."""
+    """Tell whether the PID budget on ``joint`` is PID's own start torque |M(0) Kp e(0) + G(0)|."""
     cfg = doc["config"]
     gains = cfg.get("budget_gains")
     if not gains:
@@ -276,7 +276,7 @@ def _table_summary(table41: Sequence[dict[str, Any]]) -> str:
 
 
 def _sig4(a: float, b: float) -> bool:
-    """a and b agree to 4 significant digits (half a unit in the 4th digit of b)."""
+    """Tell whether a and b agree to 4 significant digits (half a unit in the 4th digit of b)."""
     return abs(a - b) <= 0.5 * 10.0 ** (math.floor(math.log10(abs(b))) - 3) + 1e-12
 
 
@@ -324,7 +324,7 @@ def online_constraint_comparison(omega0: float, xi: float, torque_limit: float) 
 
 
 def online_constraint_paragraph(doc: dict[str, Any]) -> list[str]:
-    """The report's section on the comparison (Markdown lines)."""
+    """Write the report's section on the online-constraint comparison (Markdown lines)."""
     c = doc.get("online_constraint")
     if not c:
         return []

@@ -110,7 +110,7 @@ def versions() -> dict[str, str]:
 def result_document(
     result: TunePIDResult, timing: dict[str, Any], versions: dict[str, str], command: str | None = None
 ) -> dict[str, Any]:
-    """The ``result.json`` document (exactly the keys the issue specifies).
+    """Build the ``result.json`` document (exactly the keys the issue specifies).
 
     A run with design genes or over plants adds ``design`` (``friction_fraction``,
     ``integrator_limit``, null for no clamp: what :func:`arm3dof.control.load_pid_design`
@@ -141,7 +141,7 @@ def result_document(
 
 
 def report(result: TunePIDResult, *, started: float | None = None, command: str | None = None) -> dict[str, bytes]:
-    """The files of a tuned ``result``: every name of :data:`OUTPUT_FILES`, as bytes.
+    """Render the files of a tuned ``result``: every name of :data:`OUTPUT_FILES`, as bytes.
 
     Parameters
     ----------

@@ -61,13 +61,13 @@ REJECTED_FACTOR = 10.0
 #: ceil(0.05 N)) translate here to tournament selection (rank-based, so the sign of the
 #: fitness does not matter), simulated binary crossover (SBX) and polynomial mutation (both
 #: stay inside the bounds, like MATLAB's feasible mutation) and an elite of ceil(0.05 N).
-#: In trials on the thesis problem this combination reached the optimum's neighbourhood
-#: for every seed tried; rank selection with scattered crossover (closer to MATLAB's
-#: operators) stalled at IAE 0.61-0.62 for some seeds within 50 generations.
+#: On the thesis problem this combination reaches the optimum's neighbourhood for every
+#: seed tried; rank selection with scattered crossover (closer to MATLAB's operators)
+#: stalls at IAE 0.61-0.62 for some seeds within 50 generations.
 #: SBX and polynomial mutation are pygad's formulas (``sbx_crossover``,
 #: ``polynomial_mutation``), vectorised over the population (:func:`sbx_crossover`,
-#: :func:`polynomial_mutation`): pygad's own versions loop over genes in Python, about
-#: 25 ms per generation, as long as simulating the generation.
+#: :func:`polynomial_mutation`): pygad's own versions loop over genes in Python, which
+#: costs as much as simulating the generation.
 GA_SETTINGS: dict[str, Any] = {
     "parent_selection_type": "tournament",
     "K_tournament": 3,
@@ -303,7 +303,7 @@ class TunePIDConfig:
         return max(2, self.population // 2)
 
     def to_dict(self) -> dict[str, Any]:
-        """The settings, plus the GA operators, for ``result.json``."""
+        """Return the settings, plus the GA operators, for ``result.json``."""
         doc = asdict(self)
         if not self.robust and not self.design_genes:
             for name in _ROBUST_FIELDS:

@@ -6,7 +6,7 @@ Kd in [0, 15], fitness the IAE of the step response (eq. 4.31). Here each genera
 population is one call of :func:`arm3dof.simulate_batch` (pygad's ``fitness_batch_size``),
 so the default run (1910 closed-loop simulations of 5 s: at most 40 + 50 x 38, as pygad
 simulates neither the two elites again nor an offspring it already has a fitness for)
-takes seconds, where pygad's own work is about 2 ms per generation.
+spends its time in the compiled simulations, not in pygad's own work.
 
 The pieces: the settings in :mod:`arm3dof.tuning.pid._config`, the cost (objective,
 penalties, divergence, nominal or over plants) in :mod:`arm3dof.tuning.pid._objective`;
@@ -34,13 +34,13 @@ Operators
 ---------
 Simulated binary crossover (Deb and Agrawal 1995) and polynomial mutation (Deb and Goyal
 1996) with pygad's formulas (``sbx_crossover``, ``polynomial_mutation``), written over whole
-arrays: pygad's own versions loop over genes in Python, about 25 ms per generation, as long
-as simulating the generation. Both keep every gene inside its bounds, like the feasible
+arrays: pygad's own versions loop over genes in Python, which costs as much as simulating
+the generation. Both keep every gene inside its bounds, like the feasible
 mutation of MATLAB's ``ga``; every draw comes from the ``numpy.random.Generator`` passed in.
 
 Powers go through :func:`_power` (the C library's ``pow``, element by element), not numpy's
 ``**``: on AVX-512 CPUs numpy evaluates float64 powers with its own vectorised routine,
-whose last bits differ from ``pow``'s, and the GA's gains then differed between CPUs.
+whose last bits differ from ``pow``'s, so the GA's gains would differ between CPUs.
 """
 
 from __future__ import annotations
@@ -240,7 +240,7 @@ def tune(
 
 
 def _power(base: np.ndarray, exponent: float) -> np.ndarray:
-    """``base ** exponent`` element by element with ``math.pow`` (the same bits on every CPU)."""
+    """Compute ``base ** exponent`` element by element with ``math.pow`` (the same bits on every CPU)."""
     b = np.asarray(base, dtype=np.float64)
     e = float(exponent)
     return np.fromiter((math.pow(v, e) for v in b.ravel().tolist()), dtype=np.float64, count=b.size).reshape(b.shape)

@@ -105,10 +105,10 @@ _TARGET = np.asarray(THESIS_TARGET)
 
 @contextmanager
 def _one_thread():
-    """The batch kernel on the calling thread alone.
+    """Run the batch kernel on the calling thread alone.
 
     A batch of one cannot be shared by a second thread, and waking that thread costs a fork-join
-    per run (milliseconds when the other core is busy); the results do not depend on it.
+    per run, dearest when the other cores are busy; the results do not depend on it.
     """
     import numba
 
@@ -142,7 +142,7 @@ def _cumulative_iae(run: SimulationResult) -> np.ndarray:
 
 
 def _iae_at(cumulative: np.ndarray, seconds: float, dt: float = 1e-3) -> float:
-    """The IAE over ``seconds``, rounded to whole steps as :func:`arm3dof.simulate_batch` rounds it."""
+    """Return the IAE over ``seconds``, rounded to whole steps as :func:`arm3dof.simulate_batch` rounds it."""
     return float(cumulative[int(round(seconds / dt)) - 1])
 
 
@@ -167,10 +167,10 @@ def _orbit(step: np.ndarray, y0: np.ndarray, n: int) -> np.ndarray:
 
 
 def _exact_orbit(a: np.ndarray, y0: np.ndarray, seconds: float, dt: float) -> np.ndarray:
-    """The exact solution of y' = A y (one A (d, d) per joint) sampled at t_k = k dt, k = 0..n."""
+    """Return the exact solution of y' = A y (one A (d, d) per joint) sampled at t_k = k dt, k = 0..n."""
     from scipy.linalg import expm
 
-    # one expm per joint: scipy's expm of a stack of 4 x 4 matrices takes milliseconds, each alone microseconds
+    # one expm per joint: scipy's expm of a stack of 4 x 4 matrices is far slower than one per matrix
     return _orbit(np.stack([expm(m * dt) for m in a]), y0, int(round(seconds / dt)))
 
 
@@ -180,8 +180,11 @@ def _per_joint(kp, ki, kd) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 
 def _error_start(d: int, lagged_state: bool = False) -> np.ndarray:
-    """y_0 (3, d) in the error coordinates for the step from rest: e = r - q0, qd = int e = 0, and
-    the derivative's memory (filter state or previous error) at e(0), so no derivative kick."""
+    """Return y_0 (3, d) in the error coordinates for the step from rest.
+
+    e = r - q0, qd = int e = 0, and the derivative's memory (filter state or previous error)
+    at e(0), so no derivative kick.
+    """
     y0 = np.zeros((3, d))
     y0[:, 0] = _TARGET
     if lagged_state:
@@ -287,7 +290,7 @@ def _filtered_derivative(kp, ki, kd, n_filter: float, seconds: float = 5.0, dt: 
 
 
 def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The numbers behind the report's "why not 0.5607" section (see the module doc).
+    """Compute the numbers behind the report's "why not 0.5607" section (see the module doc).
 
     Parameters
     ----------
@@ -373,7 +376,7 @@ def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
 
 
 def derivative_lag_peaks() -> dict[str, Any]:
-    """The filtered-derivative N at which the Table 5.1 gains reach the printed 0.5607, and its torque peaks."""
+    """Find the filtered-derivative N at which the Table 5.1 gains reach the printed 0.5607, and its torque peaks."""
     from scipy.optimize import brentq
 
     kp, ki, kd = (np.asarray(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
@@ -387,7 +390,7 @@ def derivative_lag_peaks() -> dict[str, Any]:
 
 
 def second_order_step(t, xi: float, omega0: float) -> np.ndarray:
-    """Unit step response of omega0^2 / (s^2 + 2 xi omega0 s + omega0^2), 0 < xi < 1."""
+    """Return the unit step response of omega0^2 / (s^2 + 2 xi omega0 s + omega0^2), 0 < xi < 1."""
     t = np.asarray(t, dtype=np.float64)
     s = math.sqrt(1.0 - xi * xi)
     wd = omega0 * s
@@ -414,7 +417,7 @@ def _settling(xi: float, omega0: float, band: float = 0.02) -> float:
 
 
 def xi_for_overshoot(overshoot_percent: float) -> float:
-    """The damping ratio whose second-order step overshoots by ``overshoot_percent``."""
+    """Return the damping ratio whose second-order step overshoots by ``overshoot_percent``."""
     lg = math.log(overshoot_percent / 100.0)
     return -lg / math.sqrt(math.pi**2 + lg * lg)
 
@@ -426,7 +429,7 @@ def mpc_printed_check(
     printed_rise: float = 0.3168,
     printed_settling: float = 0.5161,
 ) -> dict[str, Any]:
-    """Can Tables 5.3-5.5's MPC figures come from the xi = 0.74, omega0 = 7.5 loop?
+    """Test whether Tables 5.3-5.5's MPC figures can come from the xi = 0.74, omega0 = 7.5 loop.
 
     Returns the exact loop's overshoot, rise and settling times; the interval over which
     its response exceeds ``1 + printed_overshoot / 100`` (a logging grid finer than that

@@ -100,8 +100,11 @@ def genes_to_gains(genes) -> dict[str, tuple[float, float, float]]:
 
 
 def genes_to_design(config: TunePIDConfig, genes) -> dict[str, float]:
-    """The design variables of one gene vector: ``friction_fraction`` (1 without its gene) and
-    ``integrator_limit`` [rad s] (inf without its gene)."""
+    """Return the design variables of one gene vector.
+
+    ``friction_fraction`` (1 without its gene) and ``integrator_limit`` [rad s] (inf without
+    its gene).
+    """
     g = np.asarray(genes, dtype=np.float64).reshape(-1)
     design = {"friction_fraction": 1.0, "integrator_limit": math.inf}
     for k, name in enumerate(config.design_genes):
@@ -110,14 +113,19 @@ def genes_to_design(config: TunePIDConfig, genes) -> dict[str, float]:
 
 
 def nominal_with_friction(model, fraction: float):
-    """``model`` with its viscous friction scaled by ``fraction`` (what the linearization cancels);
-    Coulomb friction, 0.04 N m and sign-switching, is left as it is."""
+    """Return ``model`` with its viscous friction scaled by ``fraction`` (what the linearization cancels).
+
+    Coulomb friction, 0.04 N m and sign-switching (eq. 3.74), is left as it is.
+    """
     return type(model)(model.params.replace(viscous=model.params.viscous * fraction))
 
 
 def candidate_controller(config: TunePIDConfig, genes, nominal=None) -> PIDController:
-    """The PID controller of one gene vector; ``nominal`` is the linearizing model before the friction
-    fraction (None: the plant's own, unless a friction gene needs the configuration's model)."""
+    """Build the PID controller of one gene vector.
+
+    ``nominal`` is the linearizing model before the friction fraction (None: the plant's own,
+    unless a friction gene needs the configuration's model).
+    """
     design = genes_to_design(config, genes)
     if "friction_fraction" in config.design_genes:
         nominal = nominal_with_friction(nominal if nominal is not None else make_model(config.model),
@@ -257,8 +265,11 @@ class RobustPIDObjective:
         return self.outcomes_of([candidate_controller(self.config, g, nominal=self.model) for g in genes])
 
     def outcomes_of(self, ctrls: list) -> dict[str, np.ndarray]:
-        """:meth:`plant_outcomes` of controllers of one compiled law given as such (the Table 5.1 gains; a batch
-        of constrained-MPC designs of one horizon and control period)."""
+        """Return :meth:`plant_outcomes` of controllers of one compiled law given as such.
+
+        For instance the Table 5.1 gains, or a batch of constrained-MPC designs of one horizon
+        and control period.
+        """
         law, _, shared = ctrls[0].kernel_law()
         param_rows = np.stack([c.kernel_law()[1] for c in ctrls])
         nominal_rows = np.stack([c.model.params.to_array() for c in ctrls])
@@ -290,7 +301,7 @@ class RobustPIDObjective:
         return self.costs_from(self.plant_outcomes(genes))
 
     def summary(self, genes: np.ndarray) -> dict[str, Any]:
-        """The tuning plants' outcome of one design (for ``result.json``'s ``robust``)."""
+        """Summarise the tuning plants' outcome of one design (for ``result.json``'s ``robust``)."""
         return self._summary({k: v[0] for k, v in self.plant_outcomes(np.asarray(genes)[None]).items()})
 
     def controller_summary(self, controller: Any) -> dict[str, Any]:
@@ -320,7 +331,7 @@ class RobustPIDObjective:
         }
 
     def simulate(self, genes: np.ndarray) -> BatchResult:
-        """The nominal experiment of the candidates (thesis plant, step, no disturbance, 10 s), for the report."""
+        """Run the nominal experiment of the candidates (thesis plant, step, no disturbance, 10 s), for the report."""
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
         ctrls = [candidate_controller(self.config, g, nominal=self.model) for g in genes]
         self.simulations += len(ctrls)

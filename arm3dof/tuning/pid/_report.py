@@ -65,7 +65,7 @@ FIGURES = {
 def response_runs(
     config: TunePIDConfig, gains: dict[str, Any], design: dict[str, float] | None = None
 ) -> dict[str, SimulationResult]:
-    """Recorded runs of the tuned design and the Table 5.1 gains on the tuning (nominal) experiment."""
+    """Record runs of the tuned design and the Table 5.1 gains on the tuning (nominal) experiment."""
     dist = make_disturbance(config.disturbance)
     kw = {
         "plant": config.model,
@@ -84,7 +84,7 @@ def response_runs(
 def figure_inputs(
     result: TunePIDResult, runs: dict[str, SimulationResult]
 ) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-    """The plain data :func:`arm3dof.tuning.pid._report.render` draws the figures from."""
+    """Gather the plain data :func:`arm3dof.tuning.pid._report.render` draws the figures from."""
     cfg = result.config
     comparable = (
         cfg.objective == "iae"
@@ -112,8 +112,7 @@ def figure_inputs(
 
 
 def render_figures(result: TunePIDResult, runs: dict[str, SimulationResult]) -> dict[str, bytes]:
-    """The figures of :data:`FIGURES`, drawn in this process."""
-
+    """Draw the figures of :data:`FIGURES` in this process."""
     return render(*figure_inputs(result, runs))
 
 
@@ -441,9 +440,11 @@ def _pyplot():
 
 
 def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hspace: float = 0.12) -> None:
-    """Margins in inches, set once: ``tight_layout`` measured every label twice, a fifth of the
-    figures' drawing time. They hold tick labels of five characters (such as -1500) beside a
-    two-line axis label (tests/test_plots.py)."""
+    """Set the margins in inches, once, instead of ``tight_layout``, which measures every label twice.
+
+    They hold tick labels of five characters (such as -1500) beside a two-line axis label
+    (tests/test_plots.py).
+    """
     w, h = fig.get_size_inches()
     fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
 
@@ -534,7 +535,7 @@ def _savefig(fig) -> bytes:
 
 
 def render(spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
-    """The PNG images of :data:`FIGURE_NAMES`, by file name."""
+    """Render the PNG images of :data:`FIGURE_NAMES`, by file name."""
     images = {"fitness.png": _png(fitness_figure(spec, arrays))}
     fig = None
     for name in _DRAWING_ORDER:  # one figure for the three: each panel replaces the lines of the one before
