@@ -30,9 +30,11 @@ __all__ = [
     "integer",
     "non_negative_float",
     "non_negative_int",
+    "population_size",
     "positive_float",
     "positive_int",
     "run_command",
+    "seed32",
     "spread",
     "three_floats",
 ]
@@ -175,6 +177,22 @@ def non_negative_int(text: str) -> int:
     value = integer(text)
     if value < 0:
         raise argparse.ArgumentTypeError(f"must be a non-negative integer, got {text!r}")
+    return value
+
+
+def seed32(text: str) -> int:
+    """A seed in [0, 2**32 - 1] (numpy's RandomState, which pygad seeds, takes 32-bit seeds)."""
+    value = integer(text)
+    if not 0 <= value <= 2**32 - 1:
+        raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
+    return value
+
+
+def population_size(text: str) -> int:
+    """A GA's population: an integer >= 2."""
+    value = positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"must be at least 2, got {text!r}")
     return value
 
 

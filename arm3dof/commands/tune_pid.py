@@ -50,11 +50,12 @@ from arm3dof.commands._cli import (
     CommandError,
     DefaultPath,
     check_writable_dir,
-    integer,
     non_negative_float,
+    population_size,
     positive_float,
     positive_int,
     run_command,
+    seed32,
     spread,
 )
 from arm3dof.tuning.pid import (
@@ -79,20 +80,6 @@ REFERENCES = ("step", "ramp", "sine")
 DISTURBANCES = ("none", "payload", "noise", "both")
 
 
-def _population(text: str) -> int:
-    value = positive_int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"must be at least 2, got {text!r}")
-    return value
-
-
-def _seed(text: str) -> int:
-    value = integer(text)
-    if not 0 <= value <= 2**32 - 1:
-        raise argparse.ArgumentTypeError(f"must be in [0, 2**32 - 1], got {text!r}")
-    return value
-
-
 def build_parser() -> ArgumentParser:
     p = ArgumentParser(
         prog=PROG,
@@ -100,9 +87,11 @@ def build_parser() -> ArgumentParser:
         "(thesis section 4.4, Appendix B).",
     )
     ga = p.add_argument_group("genetic algorithm")
-    ga.add_argument("--population", type=_population, default=40, help="candidates per generation, >= 2 (default 40)")
+    ga.add_argument(
+        "--population", type=population_size, default=40, help="candidates per generation, >= 2 (default 40)"
+    )
     ga.add_argument("--generations", type=positive_int, default=50, help="generations, >= 1 (default 50)")
-    ga.add_argument("--seed", type=_seed, default=0, help="seed of the GA and of the noise realisation (default 0)")
+    ga.add_argument("--seed", type=seed32, default=0, help="seed of the GA and of the noise realisation (default 0)")
     ga.add_argument(
         "--bounds",
         type=non_negative_float,
@@ -136,7 +125,7 @@ def build_parser() -> ArgumentParser:
     co.add_argument("--penalty-weight", type=positive_float, help="penalty per unit of violation, in C0 (default 10)")
     rb = p.add_argument_group("robust tuning (over sampled plants, spec v1's disturbed 10 s step)")
     rb.add_argument("--plants", type=positive_int, metavar="N", help="score every candidate over N sampled plants")
-    rb.add_argument("--plant-seed", type=_seed, default=1, help="seed of the tuning plants and their noise (1)")
+    rb.add_argument("--plant-seed", type=seed32, default=1, help="seed of the tuning plants and their noise (1)")
     rb.add_argument("--mass-spread", type=spread, default=0.3, help="s_m: masses, pulse x U(1-s, 1+s) (0.3)")
     rb.add_argument("--friction-spread", type=spread, default=0.5, help="s_f: friction x U(1-s, 1+s) (0.5)")
     rb.add_argument(

@@ -197,6 +197,14 @@ def describe_controller(controller: object) -> dict[str, Any]:
     """A JSON-ready description of a controller (its kind and parameters)."""
     model = getattr(controller, "model", None)
     nominal = None if model is None else getattr(model, "name", type(model).__name__)
+    if isinstance(controller, MPCController) and controller.parameters is None:  # one omega0 per joint
+        joints = controller.joint_parameters
+        return {
+            "kind": "mpc",
+            "model": nominal,
+            **{key: [getattr(p, key) for p in joints] for key in ("omega0", "c", "p", "w", "alpha", "beta")},
+            "xi": controller.xi,
+        }
     if isinstance(controller, MPCController):
         p = controller.parameters
         return {

@@ -239,17 +239,35 @@ class MPCController(_FLController):
     handling**; the torque limit is met only by the choice of omega0 (see ``tune-mpc``),
     and beyond it the plant simply saturates.
 
-    Construct with (omega0, xi) or with ``MPCController.from_horizon(p, w)``.
+    Construct with (omega0, xi) or with ``MPCController.from_horizon(p, w)``. ``omega0`` is one
+    value for every joint or three, one per joint (the joints' torque needs differ: the
+    robust tuner, ``tune-mpc --plants``, gives each its own), with one ``xi``.
     ``model`` is the nominal model of the feedback linearization (None: the plant's).
     """
 
-    omega0: float = 7.5
+    omega0: float | tuple[float, float, float] = 7.5
     xi: float = 0.74
     model: ArmModel | None = None
-    parameters: MPCParameters = field(init=False, repr=False)
+    #: the law's parameters (one omega0); None with three omega0, whose parameters are :attr:`joint_parameters`
+    parameters: MPCParameters | None = field(init=False, repr=False)
+    #: the parameters of each joint (three times :attr:`parameters` with one omega0)
+    joint_parameters: tuple[MPCParameters, MPCParameters, MPCParameters] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "parameters", mpc_parameters(self.omega0, self.xi))
+        if isinstance(self.omega0, str) or np.ndim(self.omega0) == 0:
+            par = mpc_parameters(self.omega0, self.xi)
+            object.__setattr__(self, "parameters", par)
+            object.__setattr__(self, "joint_parameters", (par, par, par))
+            return
+        try:
+            values = tuple(float(v) for v in self.omega0)  # type: ignore[union-attr]
+        except (TypeError, ValueError):
+            raise ValueError(f"omega0 must be one number or three (one per joint), got {self.omega0!r}") from None
+        if len(values) != 3:
+            raise ValueError(f"omega0 takes one value or three (one per joint), got {list(values)!r}")
+        object.__setattr__(self, "omega0", values)
+        object.__setattr__(self, "parameters", None)
+        object.__setattr__(self, "joint_parameters", tuple(mpc_parameters(o, self.xi) for o in values))
 
     @classmethod
     def from_horizon(cls, p: float, w: float, model: ArmModel | None = None) -> MPCController:
@@ -261,12 +279,18 @@ class MPCController(_FLController):
         return cls(omega0=par.omega0, xi=max(par.xi, XI_MIN), model=model)
 
     @property
-    def alpha(self) -> float:
-        return self.parameters.alpha
+    def alpha(self) -> float | np.ndarray:
+        """omega0^2: a number with one omega0, three (an array) with one per joint."""
+        if self.parameters is not None:
+            return self.parameters.alpha
+        return np.array([p.alpha for p in self.joint_parameters])
 
     @property
-    def beta(self) -> float:
-        return self.parameters.beta
+    def beta(self) -> float | np.ndarray:
+        """2 xi omega0, as :attr:`alpha`."""
+        if self.parameters is not None:
+            return self.parameters.beta
+        return np.array([p.beta for p in self.joint_parameters])
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
         # derivative on the measurement: chi = alpha e - beta qd

@@ -27,6 +27,12 @@ through the choice of omega0, which is what this search makes.
 (``report.md`` and ``peak_torque.png``, from ``_report``, and ``result.json``);
 :func:`table_4_1_comparison` and :func:`format_table_4_1`
 (``_table41``) give the side-by-side reproduction of Table 4.1.
+
+Robust tuning (``tune-mpc --plants N``, ``_robust`` and ``_robust_report``): the analytic law's
+omega0 per joint, xi and friction fraction, or the constrained MPC's weights, observer gain and
+friction fraction (``--controller cmpc``), searched by the GA of ``tune-pid`` over sampled
+plants, scored as ``tune-pid --plants`` scores: :class:`RobustMPCConfig`, :func:`tune_robust`,
+:func:`robust_files`; :func:`controller_from_design` reads the result back.
 """
 
 from __future__ import annotations
@@ -48,24 +54,45 @@ from arm3dof.model.dynamics import MODEL_NAMES, ArmModel, make_model
 from arm3dof.model.params import ArmParams
 from arm3dof.tuning.mpc._edge import PROBES_PER_ROUND, TOLERANCE, EdgeSearch, find_edge
 from arm3dof.tuning.mpc._report import online_constraint_comparison, report_files
+from arm3dof.tuning.mpc._robust import (
+    CONTROLLERS,
+    DEFAULT_BOUNDS,
+    RobustMPCConfig,
+    RobustMPCObjective,
+    RobustMPCResult,
+    controller_from_design,
+    design_of,
+    tune_robust,
+)
+from arm3dof.tuning.mpc._robust_report import ROBUST_OUTPUT_FILES, robust_files
 from arm3dof.tuning.mpc._table41 import TABLE_4_1, format_table_4_1, table_4_1_comparison
 
 __all__ = [
+    "CONTROLLERS",
+    "DEFAULT_BOUNDS",
     "DEFAULT_GRID",
     "OUTPUT_FILES",
+    "ROBUST_OUTPUT_FILES",
     "TABLE_4_1",
     "TOLERANCE",
     "EdgeSearch",
+    "RobustMPCConfig",
+    "RobustMPCObjective",
+    "RobustMPCResult",
     "Sweep",
     "TuneConfig",
     "TuneMPCResult",
+    "controller_from_design",
+    "design_of",
     "find_edge",
     "format_table_4_1",
     "pid_budget",
     "report",
+    "robust_files",
     "run_sweep",
     "table_4_1_comparison",
     "tune",
+    "tune_robust",
 ]
 
 #: [rad/s] default sweep; contains the thesis's five Table 4.1 values

@@ -31,6 +31,7 @@ import time
 from typing import Any
 
 from arm3dof._io import dumps_json
+from arm3dof.tuning._ga import finish_timing, run_timing
 from arm3dof.tuning.pid._config import (
     CONSTRAINT_MODES,
     DIVERGED_FACTOR,
@@ -164,21 +165,9 @@ def report(result: TunePIDResult, *, started: float | None = None, command: str 
     found = versions()
     default_experiment = config.model == "thesis" and config.reference == "step" and config.disturbance == "none"
     plain = default_experiment and config.objective == "iae" and not config.robust and not config.design_genes
-    timing: dict[str, Any] = {
-        "kernel_load_seconds": result.warmup_seconds,
-        "ga_seconds": result.ga_seconds,
-        "simulations": result.simulations,
-        "simulations_per_second": result.simulations / result.ga_seconds if result.ga_seconds > 0 else float("nan"),
-        "workers": result.threads,
-    }
-    if result.backend is not None:
-        timing["backend"] = result.backend
+    timing = run_timing(result.warmup_seconds, result.ga_seconds, result.simulations, result.threads, result.backend)
     gap = thesis_gap(result.gains if plain else None)
     files = build_report(result, versions=found, timing=timing, gap=gap, runs=runs)
-    timing["report_seconds"] = time.perf_counter() - t_report
-    if started is None:
-        timing["total_seconds"] = result.warmup_seconds + result.ga_seconds + timing["report_seconds"]
-    else:
-        timing["total_seconds"] = time.perf_counter() - started
+    finish_timing(timing, t_report, started)
     files["result.json"] = dumps_json(result_document(result, timing, found, command)).encode("utf-8")
     return files

@@ -22,6 +22,7 @@ from arm3dof.model.disturbance import DISTURBANCE_NAMES, make_disturbance
 from arm3dof.model.dynamics import MODEL_NAMES, make_model
 from arm3dof.model.reference import REFERENCE_NAMES
 from arm3dof.simulation import check_dt
+from arm3dof.tuning._ga import GA_SETTINGS, elitism, ga_record, parents_mating
 
 __all__ = [
     "CONSTRAINT_MODES",
@@ -56,27 +57,8 @@ DIVERGED_FACTOR = 100.0
 #: base cost of a rejected (constraint-violating) run, in units of C0
 REJECTED_FACTOR = 10.0
 
-#: GA settings. MATLAB's ``ga`` defaults (rank scaling + stochastic uniform selection,
-#: scattered crossover with fraction 0.8, adaptive-feasible mutation, elite count
-#: ceil(0.05 N)) translate here to tournament selection (rank-based, so the sign of the
-#: fitness does not matter), simulated binary crossover (SBX) and polynomial mutation (both
-#: stay inside the bounds, like MATLAB's feasible mutation) and an elite of ceil(0.05 N).
-#: In trials on the thesis problem this combination reached the optimum's neighbourhood
-#: for every seed tried; rank selection with scattered crossover (closer to MATLAB's
-#: operators) stalled at IAE 0.61-0.62 for some seeds within 50 generations.
-#: SBX and polynomial mutation are pygad's formulas (``sbx_crossover``,
-#: ``polynomial_mutation``), vectorised over the population (:func:`sbx_crossover`,
-#: :func:`polynomial_mutation`): pygad's own versions loop over genes in Python, about
-#: 25 ms per generation, as long as simulating the generation.
-GA_SETTINGS: dict[str, Any] = {
-    "parent_selection_type": "tournament",
-    "K_tournament": 3,
-    "crossover": "sbx",
-    "sbx_eta": 30.0,
-    "mutation": "polynomial",
-    "polynomial_eta": 20.0,
-    "mutation_probability": 1.0 / 9.0,
-}
+#: GA settings (:mod:`arm3dof.tuning._ga`, shared by every tuner): tournament selection, SBX
+#: crossover and polynomial mutation, the translation of MATLAB ``ga``'s defaults.
 
 _SEED_MAX = 2**32 - 1  # numpy RandomState, which pygad seeds, takes 32-bit seeds
 
@@ -296,11 +278,11 @@ class TunePIDConfig:
     @property
     def elitism(self) -> int:
         """MATLAB ``ga``'s default elite count, ceil(0.05 N), at least 1 and below N."""
-        return max(1, min(math.ceil(0.05 * self.population), self.population - 1))
+        return elitism(self.population)
 
     @property
     def parents_mating(self) -> int:
-        return max(2, self.population // 2)
+        return parents_mating(self.population)
 
     def to_dict(self) -> dict[str, Any]:
         """The settings, plus the GA operators, for ``result.json``."""
@@ -310,16 +292,7 @@ class TunePIDConfig:
                 del doc[name]
         doc.update(
             genes=["kp1", "kp2", "kp3", "ki1", "ki2", "ki3", "kd1", "kd2", "kd3", *self.design_genes],
-            ga={
-                **GA_SETTINGS,
-                "keep_elitism": self.elitism,
-                "num_parents_mating": self.parents_mating,
-                "fitness_batch_size": self.population,
-                "save_solutions": False,
-                "save_best_solutions": False,
-                "keep_parents": "pygad default (-1)",
-                "fitness": "-cost (pygad maximises)",
-            },
+            ga=ga_record(self.population),
             cost={
                 "diverged": f"{DIVERGED_FACTOR:g} * C0",
                 "rejected": f"{REJECTED_FACTOR:g} * C0 + C0 * violation",

@@ -10,7 +10,7 @@ takes seconds, where pygad's own work is about 2 ms per generation.
 
 The pieces: the settings in :mod:`arm3dof.tuning.pid._config`, the cost (objective,
 penalties, divergence, nominal or over plants) in :mod:`arm3dof.tuning.pid._objective`;
-this module holds the crossover and mutation and runs pygad with them.
+this module runs :func:`arm3dof.tuning._ga.run_ga` on them.
 
 Randomness and caching
 ----------------------
@@ -30,32 +30,27 @@ generation is ever looked up. (A fresh realisation per generation would need tho
 off too, ``keep_elitism=0`` and ``keep_parents=0``: otherwise the elite would carry a
 fitness measured on the previous generation's draw.)
 
-Operators
----------
-Simulated binary crossover (Deb and Agrawal 1995) and polynomial mutation (Deb and Goyal
-1996) with pygad's formulas (``sbx_crossover``, ``polynomial_mutation``), written over whole
-arrays: pygad's own versions loop over genes in Python, about 25 ms per generation, as long
-as simulating the generation. Both keep every gene inside its bounds, like the feasible
-mutation of MATLAB's ``ga``; every draw comes from the ``numpy.random.Generator`` passed in.
-
-Powers go through :func:`_power` (the C library's ``pow``, element by element), not numpy's
-``**``: on AVX-512 CPUs numpy evaluates float64 powers with its own vectorised routine,
-whose last bits differ from ``pow``'s, and the GA's gains then differed between CPUs.
+The GA itself (pygad, the operators, the seeds) is :mod:`arm3dof.tuning._ga`, which the robust
+``tune-mpc`` tuners run too.
 """
 
 from __future__ import annotations
 
-import math
 import time
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from arm3dof.control import PIDController
 from arm3dof.simulation import BatchResult, simulate_batch
-from arm3dof.tuning.pid._config import GA_SETTINGS, TunePIDConfig
+from arm3dof.tuning._ga import (
+    ProgressCallback,
+    check_workers,
+    numba_threads,
+    polynomial_mutation,
+    run_ga,
+    sbx_crossover,
+)
+from arm3dof.tuning.pid._config import TunePIDConfig
 from arm3dof.tuning.pid._objective import PIDObjective, RobustPIDObjective, genes_to_design, genes_to_gains
 
 __all__ = ["ProgressCallback", "TunePIDResult", "check_workers", "polynomial_mutation", "sbx_crossover", "tune"]
@@ -81,27 +76,6 @@ class TunePIDResult:
     robust: dict[str, Any] | None = None
     threads: int = 1  #: numba threads the batches ran on
     backend: str | None = None  #: the executor's description, where one was given
-
-
-ProgressCallback = Callable[[int, float, float, float], None]
-
-
-def check_workers(workers: int | None) -> int | None:
-    """``workers`` as an int, checked against the threads numba may use (None stays None).
-
-    Raises
-    ------
-    ValueError
-        If ``workers`` is not an integer in [1, ``NUMBA_NUM_THREADS``].
-    """
-    import numba
-
-    if workers is None:
-        return None
-    limit = numba.config.NUMBA_NUM_THREADS
-    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= limit:
-        raise ValueError(f"workers must be an integer in [1, {limit}] (cores numba may use), got {workers!r}")
-    return int(workers)
 
 
 def tune(
@@ -136,9 +110,6 @@ def tune(
     -------
     TunePIDResult
     """
-    import numba
-    import pygad
-
     config = TunePIDConfig() if config is None else config
     n_threads = check_workers(workers)
     if objective is None and config.robust:
@@ -147,76 +118,13 @@ def tune(
         objective = PIDObjective(config)
     elif objective.config != config:
         raise ValueError("objective was built for another configuration")
-    best_hist: list[float] = []
-    mean_hist: list[float] = []
-    t_start = [0.0]
-
-    def fitness_func(ga, solutions, solution_indices):
-        return -objective(np.asarray(solutions, dtype=np.float64))
-
-    def record(ga) -> None:
-        cost = -np.asarray(ga.last_generation_fitness, dtype=np.float64)
-        best_hist.append(float(cost.min()))
-        mean_hist.append(float(cost.mean()))
-        if progress is not None:
-            progress(len(best_hist) - 1, best_hist[-1], mean_hist[-1], time.perf_counter() - t_start[0])
-
-    def on_fitness(ga, fitness):
-        if ga.generations_completed == 0 and not best_hist:
-            record(ga)
-
-    rng = np.random.default_rng(config.seed)  # the operators' stream; pygad's own is seeded too
-    lower, upper = config.lower, config.upper
-    settings = GA_SETTINGS
-
-    def crossover(parents, offspring_size, ga):
-        return sbx_crossover(
-            np.asarray(parents, dtype=np.float64), offspring_size[0], rng, lower, upper, settings["sbx_eta"]
-        )
-
-    def mutation(offspring, ga):
-        return polynomial_mutation(
-            offspring, rng, lower, upper, settings["polynomial_eta"], settings["mutation_probability"]
-        )
-
-    ga = pygad.GA(
-        num_generations=config.generations,
-        num_parents_mating=config.parents_mating,
-        sol_per_pop=config.population,
-        num_genes=config.n_genes,
-        fitness_func=fitness_func,
-        fitness_batch_size=config.population,
-        gene_type=float,
-        gene_space=[{"low": float(lo), "high": float(hi)} for lo, hi in zip(config.lower, config.upper)],
-        keep_elitism=config.elitism,
-        save_solutions=False,
-        save_best_solutions=False,
-        random_seed=config.seed,
-        suppress_warnings=True,
-        on_fitness=on_fitness,
-        on_generation=record,
-        parent_selection_type=settings["parent_selection_type"],
-        K_tournament=settings["K_tournament"],
-        crossover_type=crossover,
-        mutation_type=mutation,
-    )
-    previous = numba.get_num_threads()
-    if n_threads is not None:
-        numba.set_num_threads(n_threads)
-    try:
+    with numba_threads(n_threads) as threads:
         # Load the compiled kernel (on-disk cache, or compile) outside the GA's timing.
         t_warm = time.perf_counter()
         simulate_batch([PIDController()], plant=objective.model, seconds=config.dt, dt=config.dt)
         warmup_seconds = time.perf_counter() - t_warm
-        t_start[0] = time.perf_counter()
-        ga.run()
-        ga_seconds = time.perf_counter() - t_start[0]
-        threads = numba.get_num_threads()
-    finally:
-        numba.set_num_threads(previous)
-    fitness = -np.asarray(ga.last_generation_fitness, dtype=np.float64)
-    k = int(np.argmin(fitness))
-    genes = np.asarray(ga.population[k], dtype=np.float64)
+        run = run_ga(config, objective, progress=progress)
+    genes = run.genes
     sims = objective.simulations
     best = objective.simulate(genes[None])
     robust = objective.summary(genes) if config.robust else None  # type: ignore[union-attr]
@@ -224,11 +132,11 @@ def tune(
     return TunePIDResult(
         config=config,
         gains=genes_to_gains(genes),
-        fitness=float(fitness[k]),
-        history_best=best_hist,
-        history_mean=mean_hist,
+        fitness=run.fitness,
+        history_best=run.history_best,
+        history_mean=run.history_mean,
         simulations=sims,
-        ga_seconds=ga_seconds,
+        ga_seconds=run.seconds,
         warmup_seconds=warmup_seconds,
         best=best,
         violation=float(objective.violation(best)[0]),
@@ -237,68 +145,3 @@ def tune(
         threads=threads,
         backend=executor.describe() if executor is not None and hasattr(executor, "describe") else None,
     )
-
-
-def _power(base: np.ndarray, exponent: float) -> np.ndarray:
-    """``base ** exponent`` element by element with ``math.pow`` (the same bits on every CPU)."""
-    b = np.asarray(base, dtype=np.float64)
-    e = float(exponent)
-    return np.fromiter((math.pow(v, e) for v in b.ravel().tolist()), dtype=np.float64, count=b.size).reshape(b.shape)
-
-
-def sbx_crossover(
-    parents: np.ndarray, n_offspring: int, rng: np.random.Generator, lower: np.ndarray, upper: np.ndarray, eta: float
-) -> np.ndarray:
-    """Bounded simulated binary crossover (Deb and Agrawal 1995), as pygad's ``sbx_crossover``.
-
-    Offspring k mates parents k and k + 1 (cyclically); on every gene the child is one of
-    the two SBX children (chosen at random) of spread factor beta_q, clipped to the bounds.
-    """
-    n_par, n_genes = parents.shape
-    k = np.arange(n_offspring)
-    p1 = np.clip(parents[k % n_par], lower, upper)
-    p2 = np.clip(parents[(k + 1) % n_par], lower, upper)
-    y1, y2 = np.minimum(p1, p2), np.maximum(p1, p2)
-    span = y2 - y1
-    same = span < 1e-14
-    span_safe = np.where(same, 1.0, span)
-    beta = 1.0 + 2.0 * np.minimum(y1 - lower, upper - y2) / span_safe
-    alpha = 2.0 - _power(beta, -(eta + 1.0))
-    u = rng.random((n_offspring, n_genes))
-    inner = u <= 1.0 / alpha
-    # u < 1 and alpha <= 2, so 2 - u alpha > 0
-    beta_q = _power(np.where(inner, u * alpha, 1.0 / (2.0 - u * alpha)), 1.0 / (eta + 1.0))
-    side = np.where(rng.random((n_offspring, n_genes)) < 0.5, -1.0, 1.0)
-    child = np.clip(0.5 * ((y1 + y2) + side * beta_q * span), lower, upper)
-    return np.where(same, p1, child)
-
-
-def polynomial_mutation(
-    offspring: np.ndarray,
-    rng: np.random.Generator,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    eta: float,
-    probability: float,
-) -> np.ndarray:
-    """Bounded polynomial mutation (Deb and Goyal 1996), as pygad's ``polynomial_mutation``.
-
-    Each gene mutates with ``probability``; the step is drawn so that the value stays in
-    [lower, upper]. Genes with lower == upper are set to the bound.
-    """
-    x = np.clip(np.array(offspring, dtype=np.float64), lower, upper)
-    width = upper - lower
-    fixed = width < 1e-14
-    w = np.where(fixed, 1.0, width)
-    mutate = rng.random(x.shape) < probability
-    u = rng.random(x.shape)
-    low_side = u <= 0.5
-    dist = np.where(low_side, 1.0 - (x - lower) / w, 1.0 - (upper - x) / w)
-    e1 = eta + 1.0
-    dist_e1 = _power(dist, e1)
-    spread = np.where(low_side, 2.0 * u + (1.0 - 2.0 * u) * dist_e1, 2.0 * (1.0 - u) + 2.0 * (u - 0.5) * dist_e1)
-    root = _power(spread, 1.0 / e1)
-    change = np.where(low_side, root - 1.0, 1.0 - root)
-    mutated = np.clip(x + change * w, lower, upper)
-    out = np.where(mutate, mutated, x)
-    return np.where(fixed, lower, out)
