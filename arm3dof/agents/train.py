@@ -36,6 +36,7 @@ __all__ = [
     "EVAL_RANDOM_SEED",
     "VEC_ENVS",
     "TrainConfig",
+    "TrainingDiverged",
     "check_env",
     "evaluate_during_training",
     "parameters_sha256",
@@ -145,6 +146,105 @@ def _shown(value: float | None, spec: str) -> str:
     if value is None or not math.isfinite(value):
         return f"{'-':>{spec.split('.')[0] or 1}}"
     return format(value, spec)
+
+
+class TrainingDiverged(ValueError):
+    """Training reached non-finite numbers (the policy's parameters, or a rollout's values).
+
+    Its message is one line naming the step and the hyperparameters that scale the update;
+    raised at once, so nothing of the run is written.
+    """
+
+
+#: hyperparameters (and ``policy_kwargs`` keys) that scale an update: named by the divergence message
+_SCALES = ("learning_rate", "ent_coef", "vf_coef", "max_grad_norm", "clip_range", "tau")
+_POLICY_SCALES = ("log_std_init", "optimizer_kwargs")
+
+
+def _suspects(config: TrainConfig) -> str:
+    """The update's scales the run's file sets (``learning_rate 1, log_std_init 100``), for the message."""
+    from arm3dof.agents.config import parse_policy_kwargs
+
+    hyper = config.hyperparams
+    given = [f"{k} {hyper[k]}" for k in _SCALES if k in hyper]
+    try:
+        kwargs = parse_policy_kwargs(hyper.get("policy_kwargs"))
+    except ValueError:  # pragma: no cover - checked before training
+        kwargs = {}
+    given += [f"{k} {kwargs[k]}" for k in _POLICY_SCALES if k in kwargs]
+    if not given:
+        return "the update's scales are SB3's defaults"
+    return f"{config.hyperparams_file or 'the hyperparameters'} set {', '.join(given)}"
+
+
+def _diverged(config: TrainConfig, step: int, what: str) -> TrainingDiverged:
+    return TrainingDiverged(f"training diverged at step {step:,}: {what} ({_suspects(config)})")
+
+
+def _non_finite_parameters(policy) -> str | None:
+    """The first of ``policy``'s parameters holding a NaN or an infinity, by name; None if all are finite."""
+    import torch
+
+    with torch.no_grad():
+        for name, tensor in policy.named_parameters():
+            if not bool(torch.isfinite(tensor).all()):
+                return name
+    return None
+
+
+def _non_finite_rollout(model) -> str | None:
+    """What of the last rollout is not finite (on-policy buffers: rewards, values, returns), or None."""
+    buffer = getattr(model, "rollout_buffer", None)
+    if buffer is None or not getattr(buffer, "full", False):
+        return None
+    for name in ("rewards", "values", "returns", "log_probs"):
+        arr = getattr(buffer, name, None)
+        if arr is not None and not np.all(np.isfinite(arr)):
+            return name
+    return None
+
+
+#: [env steps] how often the guard looks at the policy's parameters (SAC and TD3 end a rollout
+#: every step or few; PPO at most every rollout)
+GUARD_EVERY = 1000
+
+
+def _divergence_guard(config: TrainConfig):
+    """An SB3 callback: stop at once when the policy's parameters or a rollout stop being finite.
+
+    At a rollout's end, its rewards, values and returns (PPO's buffer; a NumPy pass over
+    ``n_steps x n_envs`` numbers), and every :data:`GUARD_EVERY` steps the parameters (one
+    ``torch.isfinite`` pass over the network); the parameters again when training ends, so
+    that the last update is checked before anything is written. A policy whose output turns
+    non-finite in between is stopped by torch's distribution check (:func:`train`).
+    """
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Guard(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__(verbose=0)
+            self.next_check = 0
+
+        def _check_parameters(self) -> None:
+            self.next_check = self.num_timesteps + GUARD_EVERY
+            name = _non_finite_parameters(self.model.policy)
+            if name is not None:
+                raise _diverged(config, self.num_timesteps, f"the policy's parameter {name} is not finite")
+
+        def _on_rollout_end(self) -> None:
+            what = _non_finite_rollout(self.model)
+            if what is not None:
+                raise _diverged(config, self.num_timesteps, f"the rollout's {what} are not finite")
+            if self.num_timesteps >= self.next_check:
+                self._check_parameters()
+
+        def _on_training_end(self) -> None:
+            self._check_parameters()
+
+        def _on_step(self) -> bool:
+            return True
+
+    return _Guard()
 
 
 def _make_callback(config: TrainConfig, normalizer, bounds, log, progress: bool):
@@ -275,7 +375,27 @@ def train(
     normalizer = venv if isinstance(venv, VecNormalize) else None
     model = cls(policy, venv, seed=config.seed, device="cpu", verbose=0, **algo_kwargs)
     recorder = _make_callback(config, normalizer, bounds, log, progress)
-    model.learn(total_timesteps=config.timesteps, callback=recorder, progress_bar=False)
+    from stable_baselines3.common.callbacks import CallbackList
+
+    try:
+        model.learn(
+            total_timesteps=config.timesteps,
+            callback=CallbackList([_divergence_guard(config), recorder]),
+            progress_bar=False,
+        )
+    except ValueError as exc:
+        # torch's distributions refuse non-finite parameters (a 65-line message with the tensor):
+        # the update before this step made the policy's output NaN or infinite
+        if isinstance(exc, TrainingDiverged) or "found invalid values" not in str(exc):
+            raise
+        first = str(exc).split("\n", 1)[0]
+        parameter = first.split("Expected parameter ", 1)[-1].split(" ", 1)[0] if "Expected parameter" in first else "?"
+        raise _diverged(
+            config, model.num_timesteps, f"the policy's action distribution got a non-finite {parameter}"
+        ) from None
+    finally:
+        if recorder.bar is not None:
+            recorder.bar.close()
     wall = time.perf_counter() - start
     if not recorder.evaluations or recorder.evaluations[-1]["timesteps"] != model.num_timesteps:
         recorder.evaluate()

@@ -38,7 +38,11 @@ and horizon (``--disturbance both --episode-seconds 10``), so that every episode
 payload pulse at 5-5.5 s; the targets stay ``--reference``'s (random by default). The policy still sees only the observation: it is trained to work
 on every arm, not told which one it has.
 
-Bad values exit with code 2 and one line on stderr before anything is trained or written.
+Bad values exit with code 2 and one line on stderr before anything is trained or written. A run
+whose training diverges (the policy's parameters or a rollout's values turn NaN or infinite,
+e.g. ``policy_kwargs: dict(log_std_init=100)``) stops at once with one line naming the step and
+the update's scales the file sets, exit code 2, and nothing written
+(:class:`arm3dof.agents.train.TrainingDiverged`).
 """
 
 from __future__ import annotations
