@@ -20,6 +20,13 @@ it, so the numba kernels load (from the on-disk cache, or compile) once per work
 once per task; a task whose worker dies is retried by Ray up to ``max_retries`` times
 (tasks are pure, so a retry gives the same result). Exceptions raised by the task function
 itself are not retried: they are bugs or bad input and come back to the caller.
+
+While a batch runs, the executor probes the cluster's head (its GCS port) every
+``poll`` seconds; a head that stops answering for ``head_timeout`` seconds (killed, its
+machine gone) ends the batch with one :class:`ConnectionError` line instead of Ray's own
+wait of 60 s and its C++ log. The messages Ray's driver prints about the cluster (a
+worker died) go to stderr, and the workers' own output is not
+forwarded (``log_to_driver=False``): stdout carries only the caller's output.
 """
 
 from __future__ import annotations
@@ -29,8 +36,9 @@ import os
 import signal
 import socket
 import threading
+import time
 from collections.abc import Callable, Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from typing import Any, Protocol
 
 __all__ = [
@@ -134,6 +142,44 @@ def check_ray_address(address: str, timeout: float = 3.0) -> tuple[str, int]:
     return host, port
 
 
+def _accepts(address: str, timeout: float) -> bool:
+    """Whether ``HOST:PORT`` accepts a TCP connection within ``timeout`` seconds.
+
+    The probe of a running batch: a killed head refuses at once, a machine that is gone
+    times out; a live head under load still accepts (the kernel completes the handshake),
+    so a slow cluster is not taken for a dead one.
+    """
+    host, port = parse_address(address)
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+#: Ray's settings for this driver, read by ``ray.init`` from the environment (a value the user
+#: set is kept): ``ray.shutdown`` waited 5 s (Ray's default) to flush the driver's task events to
+#: a head that was gone; and the notice that a task will be retried is published through the
+#: head, so with the head gone its failure printed a C++ error line per task. Ray still retries
+#: the task, and a worker's death is still reported (on stderr, :func:`_driver_messages_to_stderr`).
+_DRIVER_SETTINGS = {
+    "RAY_task_events_shutdown_flush_timeout_ms": "500",
+    "RAY_enable_output_error_log_if_still_retry": "0",
+}
+
+
+@contextmanager
+def _environment_defaults(values: dict[str, str]) -> Iterator[None]:
+    """``os.environ.update(values)`` over a block, except the names the user set; put back after."""
+    added = {k: v for k, v in values.items() if k not in os.environ}
+    os.environ.update(added)
+    try:
+        yield
+    finally:
+        for name in added:
+            os.environ.pop(name, None)
+
+
 def _connect(ray: Any, address: str | None, **kw: Any) -> None:
     """``ray.init``, its failures as one ValueError line (a missing auth token was a 42-line traceback)."""
     try:
@@ -199,6 +245,39 @@ def _sigint_held() -> Iterator[None]:
             previous(signal.SIGINT, received[0])  # Python's default raises KeyboardInterrupt here
 
 
+@contextmanager
+def _driver_messages_to_stderr() -> Iterator[None]:
+    """Ray's driver messages (``(raylet) A worker died or was killed ...``) on stderr, not stdout.
+
+    Ray prints the cluster's error messages from a thread of the driver with
+    ``ray._private.worker.print_to_stdstream``, to ``sys.stdout`` (``is_err`` False), whatever
+    ``log_to_driver`` says: they landed ahead of ``robustness --json``'s document. The function
+    is looked up by name at every call, so it is replaced while the block runs by one that
+    prints the same lines to stderr. Where a Ray version has no such function, nothing
+    changes (``tests/test_ray_cluster_faults.py`` then fails on the stray lines).
+    """
+    try:
+        from ray._private import worker as ray_worker
+    except ImportError:  # pragma: no cover - Ray is imported before this runs
+        yield
+        return
+    original = getattr(ray_worker, "print_to_stdstream", None)
+    if original is None or getattr(original, "_arm3dof_to_stderr", False):
+        yield  # not this Ray's layout, or an outer executor redirects already
+        return
+
+    def to_stderr(data: dict[str, Any], *args: Any, **kw: Any) -> Any:
+        return original({**data, "is_err": True}, *args, **kw)
+
+    to_stderr._arm3dof_to_stderr = True  # type: ignore[attr-defined]
+    ray_worker.print_to_stdstream = to_stderr
+    try:
+        yield
+    finally:
+        if ray_worker.print_to_stdstream is to_stderr:
+            ray_worker.print_to_stdstream = original
+
+
 def _run_task(fn: TaskFunction, shared: Any, chunk: Any, threads: int) -> Any:
     """What a Ray worker runs: the task function with numba limited to the task's CPUs."""
     try:
@@ -225,6 +304,12 @@ class RayExecutor:
         How often Ray resubmits a task whose worker process died.
     connect_timeout
         [s] how long the head may take to answer before the address is reported unreachable.
+    head_timeout
+        [s] how long the head may stop answering during a batch before :meth:`map` gives up
+        with a :class:`ConnectionError` (Ray itself waits 60 s, then ends the process). A
+        head restarted by GCS fault tolerance within this time is not noticed.
+    poll
+        [s] how often :meth:`map` checks the batch and probes the head.
     """
 
     backend = "ray"
@@ -236,15 +321,25 @@ class RayExecutor:
         num_cpus: int | None = None,
         max_retries: int = 3,
         connect_timeout: float = 3.0,
+        head_timeout: float = 5.0,
+        poll: float = 0.5,
     ) -> None:
         if isinstance(max_retries, bool) or not isinstance(max_retries, int) or max_retries < 0:
             raise ValueError(f"max_retries must be a non-negative integer, got {max_retries!r}")
+        for name, value in (("head_timeout", head_timeout), ("poll", poll)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0 < value < math.inf:
+                raise ValueError(f"{name} must be a positive number of seconds, got {value!r}")
         if address is not None:
             check_ray_address(address, connect_timeout)
         ray = _import_ray()
         self._ray = ray
         self.address = address
         self.max_retries = max_retries
+        self.head_timeout = float(head_timeout)
+        self.poll = float(poll)
+        self._lost: str | None = None  # why the head is taken for gone, once it is
+        self._stack = ExitStack()
+        self._stack.enter_context(_driver_messages_to_stderr())
         self._owns = not ray.is_initialized()
         if self._owns:
             kw: dict[str, Any] = {"include_dashboard": False, "log_to_driver": False, "logging_level": "warning"}
@@ -254,8 +349,13 @@ class RayExecutor:
                 kw["runtime_env"] = {"env_vars": env}
             if address is None:
                 kw["num_cpus"] = num_cpus
-            with _keeping_sigterm_handler():
-                _connect(ray, address, **kw)
+            with _keeping_sigterm_handler(), _environment_defaults(_DRIVER_SETTINGS):
+                try:
+                    _connect(ray, address, **kw)
+                except BaseException:
+                    self._stack.close()
+                    raise
+        self._gcs = address or ray.get_runtime_context().gcs_address
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(_run_task)
 
     def put(self, shared: Any) -> Any:
@@ -266,11 +366,15 @@ class RayExecutor:
         # KeyboardInterrupt could leave half done) and acted on after; while waiting, it stops
         # the wait, and the tasks still queued or running are cancelled so that the cluster's
         # CPUs are not kept busy on a batch nobody will read while the command cleans up.
+        # Submitting the first task exports the task function to the head: with the head gone
+        # that blocked for 60 s and ended the process from Ray's C++ code, so check it first.
+        self._require_head(f"before a batch of {len(chunks)} tasks was submitted")
         futures: list[Any] = []
         try:
             with _sigint_held():
                 for chunk in chunks:
                     futures.append(self._remote.remote(fn, shared, chunk, 1))
+            self._wait(futures)
             return self._ray.get(futures)
         except KeyboardInterrupt:
             for future in futures:
@@ -280,11 +384,46 @@ class RayExecutor:
                     pass
             raise
 
+    def _wait(self, futures: list[Any]) -> None:
+        """Until every future is ready, probing the head each :attr:`poll` s; ConnectionError once it is gone."""
+        pending = list(futures)
+        silent: float | None = None
+        while True:
+            _, pending = self._ray.wait(pending, num_returns=len(pending), timeout=self.poll, fetch_local=False)
+            if not pending:
+                return
+            silent = self._probe(silent, f"with {len(pending)} of {len(futures)} tasks unfinished")
+
+    def _probe(self, silent: float | None, when: str) -> float | None:
+        """One probe of the head: None if it answers, else since when it has not; past :attr:`head_timeout`, ConnectionError."""
+        if _accepts(self._gcs, timeout=min(1.0, self.head_timeout)):
+            return None
+        now = time.monotonic()
+        silent = now if silent is None else silent
+        if now - silent >= self.head_timeout:
+            self._lost = (
+                f"the Ray cluster's head at {self._gcs!r} stopped answering for {self.head_timeout:g} s {when} "
+                "(it was stopped, or its machine is gone)"
+            )
+            raise ConnectionError(self._lost)
+        return silent
+
+    def _require_head(self, when: str) -> None:
+        """Return once the head accepts a connection; ConnectionError if it does not for :attr:`head_timeout` s."""
+        if self._lost is not None:
+            raise ConnectionError(self._lost)
+        silent = self._probe(None, when)
+        while silent is not None:
+            time.sleep(self.poll)
+            silent = self._probe(silent, when)
+
     def node_addresses(self) -> list[str]:
         """IP addresses of the cluster's live nodes."""
+        self._require_head("when its nodes were asked for")  # the head answers; blocked for 60 s if gone
         return sorted({n["NodeManagerAddress"] for n in self._ray.nodes() if n.get("Alive")})
 
     def describe(self) -> dict[str, Any]:
+        self._require_head("when its resources were asked for")
         resources = self._ray.cluster_resources()
         return {
             "backend": "ray",
@@ -295,8 +434,11 @@ class RayExecutor:
         }
 
     def close(self) -> None:
-        if self._owns and self._ray.is_initialized():
-            self._ray.shutdown()
+        try:
+            if self._owns and self._ray.is_initialized():
+                self._ray.shutdown()
+        finally:
+            self._stack.close()
 
     def __enter__(self) -> RayExecutor:
         return self
