@@ -131,6 +131,23 @@ def test_rays_driver_messages_go_to_stderr(capsys):
     assert ray_worker.print_to_stdstream is original
 
 
+def test_a_lost_head_during_tune_pid_is_not_logged_by_pygad(capsys):
+    # pygad logs an exception of the fitness function with its traceback before raising it
+    # again: a head killed during tune-pid --backend ray printed two tracebacks before the line.
+    pytest.importorskip("pygad")
+    from arm3dof.tuning.pid import TunePIDConfig, tune
+
+    class LostHead(distributed.LocalExecutor):
+        def map(self, fn, shared, chunks):
+            raise ConnectionError("the Ray cluster's head at '127.0.0.1:1' stopped answering for 5 s")
+
+    cfg = TunePIDConfig(population=4, generations=2, plants=3, friction_bounds=(0.0, 1.0), seed=2)
+    with pytest.raises(ConnectionError, match="stopped answering"):
+        tune(cfg, executor=LostHead())
+    captured = capsys.readouterr()
+    assert captured.err == "" and captured.out == ""
+
+
 # --------------------------------------------------------------------------- a cluster each
 
 

@@ -45,6 +45,7 @@ whose last bits differ from ``pow``'s, and the GA's gains then differed between 
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable
@@ -57,6 +58,13 @@ from arm3dof.control import PIDController
 from arm3dof.simulation import BatchResult, simulate_batch
 from arm3dof.tuning.pid._config import GA_SETTINGS, TunePIDConfig
 from arm3dof.tuning.pid._objective import PIDObjective, RobustPIDObjective, genes_to_design, genes_to_gains
+
+#: pygad's logger: pygad logs every exception of a fitness call with its traceback, then
+#: raises it again; the caller reports it (a Ray head that died mid-run printed two tracebacks
+#: ahead of tune-pid's one line), so this one writes nowhere (its warnings are suppressed too)
+_PYGAD_LOGGER = logging.getLogger("arm3dof.tuning.pid.pygad")
+_PYGAD_LOGGER.addHandler(logging.NullHandler())
+_PYGAD_LOGGER.propagate = False
 
 __all__ = ["ProgressCallback", "TunePIDResult", "check_workers", "polynomial_mutation", "sbx_crossover", "tune"]
 
@@ -193,6 +201,7 @@ def tune(
         save_best_solutions=False,
         random_seed=config.seed,
         suppress_warnings=True,
+        logger=_PYGAD_LOGGER,
         on_fitness=on_fitness,
         on_generation=record,
         parent_selection_type=settings["parent_selection_type"],
