@@ -42,6 +42,7 @@ whose last bits differ from ``pow``'s, and the GA's genes then differed between 
 
 from __future__ import annotations
 
+import logging
 import math
 import time
 from collections.abc import Callable, Iterator
@@ -50,6 +51,13 @@ from dataclasses import dataclass
 from typing import Any, Protocol
 
 import numpy as np
+
+#: pygad's logger: pygad logs every exception of a fitness call with its traceback, then
+#: raises it again; the caller reports it (a Ray head that died mid-run printed two tracebacks
+#: ahead of tune-pid's one line), so this one writes nowhere (its warnings are suppressed too)
+_PYGAD_LOGGER = logging.getLogger("arm3dof.tuning.pygad")
+_PYGAD_LOGGER.addHandler(logging.NullHandler())
+_PYGAD_LOGGER.propagate = False
 
 __all__ = [
     "GA_SETTINGS",
@@ -276,6 +284,7 @@ def run_ga(
         K_tournament=settings["K_tournament"],
         crossover_type=crossover,
         mutation_type=mutation,
+        logger=_PYGAD_LOGGER,
     )
     t_start[0] = time.perf_counter()
     ga.run()
