@@ -12,6 +12,7 @@ load neither numba nor the kernels.
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
 
 # isort: off
@@ -52,7 +53,6 @@ def __getattr__(name: str) -> Any:
     module = _LAZY.get(name)
     if module is None:
         raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    import importlib
 
     value = getattr(importlib.import_module(module), name)
     globals()[name] = value  # once loaded, an ordinary attribute

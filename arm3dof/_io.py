@@ -37,6 +37,7 @@ import ctypes
 import errno
 import fcntl
 import json
+import math
 import os
 import re
 import shutil
@@ -49,6 +50,8 @@ from collections.abc import Callable, Collection, Iterator, Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from arm3dof.limits import MAX_JSON_BYTES
 
@@ -85,10 +88,6 @@ def dumps_json(obj: Any) -> str:
 
 
 def _clean(obj: Any) -> Any:
-    import math
-
-    import numpy as np
-
     if isinstance(obj, dict):
         return {str(k): _clean(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import importlib
 import sys
 
+from arm3dof import __version__
+
 #: subcommand -> module exposing ``main(argv: list[str] | None) -> int``
 COMMANDS: dict[str, tuple[str, str]] = {
     "simulate": ("arm3dof.commands.simulate", "run one experiment and print or write its metrics"),
@@ -32,8 +34,6 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     name, rest = argv[0], argv[1:]
     if name == "--version":
-        from arm3dof import __version__
-
         print(__version__)
         return 0
     if name not in COMMANDS:

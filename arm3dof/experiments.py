@@ -55,7 +55,7 @@ import numpy as np
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import THESIS_TARGET, Reference, StepReference, make_reference
-from arm3dof.simulation import SimulationResult, simulate
+from arm3dof.simulation import SimulationResult, simulate, simulate_batch
 
 __all__ = [
     "DISTURBANCE_POINTS",
@@ -280,7 +280,6 @@ def run_experiment(
         accel = dist.table(np.arange(n + 1) * dt, np.random.default_rng(seed) if dist.is_random else None)
     if at_chi and hasattr(controller, "kernel_law"):
         # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
-        from arm3dof.simulation import simulate_batch
 
         result = simulate_batch(
             [controller],

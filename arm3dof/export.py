@@ -51,7 +51,7 @@ from __future__ import annotations
 
 import math
 
-from arm3dof.model._kernels import DIVERGENCE_RATE
+from arm3dof.model.compiled import DIVERGENCE_RATE
 from arm3dof.model.params import ArmParams
 
 __all__ = ["FORMATS", "MJCF_AXIAL_INERTIA", "mjcf", "rod_radius", "urdf"]

@@ -14,6 +14,7 @@ held in between (:func:`arm3dof.model.loop.step_held`).
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Sequence
 from contextlib import contextmanager
@@ -23,9 +24,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from arm3dof._io import atomic_write_bytes, atomic_write_text
 from arm3dof.limits import MAX_STEPS
 from arm3dof.model import loop as L
-from arm3dof.model._kernels import as_kernel_array
+from arm3dof.model.compiled import as_kernel_array
 from arm3dof.model.disturbance import Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import Reference, make_reference
@@ -167,17 +169,11 @@ class SimulationResult:
         return cols
 
     def to_npz(self, path: str | Path) -> None:
-        import io
-
-        from arm3dof._io import atomic_write_bytes
-
         buf = io.BytesIO()
         np.savez(buf, **self.columns())
         atomic_write_bytes(path, buf.getvalue())
 
     def to_csv(self, path: str | Path) -> None:
-        from arm3dof._io import atomic_write_text
-
         atomic_write_text(path, self.csv_text())
 
     def csv_text(self) -> str:

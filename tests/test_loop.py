@@ -155,7 +155,7 @@ def test_readers_list_every_element():
     W = np.arange(L.R_LAW + 4, dtype=np.float64)[:, None] * np.ones((1, L.LANES))
     assert L._params.py_func(W, L.R_P, 2) == tuple(W[L.R_P : L.R_P + K.KERNEL_PARAM_SIZE, 2])
     assert L._state.py_func(W, L.R_X, 1) == tuple(W[L.R_X : L.R_X + 9, 1])
-    assert L._terms.py_func(W, L.R_NOM, 3) == tuple(W[L.R_NOM : L.R_NOM + 8, 3])
+    assert L.stored_terms.py_func(W, L.R_NOM, 3) == tuple(W[L.R_NOM : L.R_NOM + 8, 3])
     assert L._ref.py_func(W, L.R_REF + 6, 0) == tuple(W[L.R_REF + 6 : L.R_REF + 12, 0])
 
 

@@ -38,6 +38,7 @@ def __getattr__(name: str):
     # Arm3DOFSB3VecEnv subclasses an SB3 class: imported on first use only, so that importing
     # this package still imports neither stable-baselines3 nor torch.
     if name == "Arm3DOFSB3VecEnv":
+        # lazy: subclasses an SB3 class: imports stable_baselines3 and torch (the rl extra)
         from arm3dof.agents.sb3_vec_env import Arm3DOFSB3VecEnv
 
         return Arm3DOFSB3VecEnv

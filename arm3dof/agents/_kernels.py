@@ -25,9 +25,9 @@ import numpy as np
 from numba import njit
 
 from arm3dof.agents.network import forward, forward_columns
-from arm3dof.envs._kernels import _bound
-from arm3dof.model import _kernels as K
-from arm3dof.model.loop import R_CHI, R_NOM, R_REF, R_U, R_X, CompiledLaw, _terms, linearize
+from arm3dof.envs import observation_bound
+from arm3dof.model import compiled as K
+from arm3dof.model.loop import R_CHI, R_NOM, R_REF, R_U, R_X, CompiledLaw, linearize, stored_terms
 
 # Policy configuration vector (see policy_config).
 CFG_SIZE = 10
@@ -41,7 +41,7 @@ MODE_CHI = 1.0
 @njit(cache=True, inline="always")
 def _bounded32(x, lim):
     # the environment's observation bound (NaN read as 0), then its float32 rounding
-    return np.float32(_bound(x, lim))
+    return np.float32(observation_bound(x, lim))
 
 
 @njit(cache=True, inline="always")
@@ -156,7 +156,7 @@ def _policy_sample(S, CP, MEM, W, i0, m, k, t):
             chi_lim = cfg[CFG_CHI]
             c1, c2, c3 = a1 * chi_lim, a2 * chi_lim, a3 * chi_lim
             W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = c1, c2, c3
-            W[R_U, lane], W[R_U + 1, lane], W[R_U + 2, lane] = linearize(_terms(W, R_NOM, lane), c1, c2, c3)
+            W[R_U, lane], W[R_U + 1, lane], W[R_U + 2, lane] = linearize(stored_terms(W, R_NOM, lane), c1, c2, c3)
         else:
             lim = cfg[CFG_TAU]
             W[R_U, lane], W[R_U + 1, lane], W[R_U + 2, lane] = a1 * lim, a2 * lim, a3 * lim

@@ -23,10 +23,16 @@ from __future__ import annotations
 
 import ast
 import inspect
+import math
+import os
+import stat
 from collections.abc import Callable, Mapping
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
+from arm3dof.agents.network import MAX_LAYERS, MAX_WIDTH
 from arm3dof.limits import MAX_CONFIG_BYTES, MAX_TIMESTEPS
 
 __all__ = [
@@ -120,9 +126,6 @@ MAX_CONFIG_DEPTH = 16
 
 def _read_config(path: Path) -> str:
     """The file's text, at most :data:`~arm3dof.limits.MAX_CONFIG_BYTES` of a regular file (a 300 MB file took 137 s)."""
-    import os
-    import stat
-
     with open(path, "rb") as fh:
         if not stat.S_ISREG(os.fstat(fh.fileno()).st_mode):
             raise ValueError(f"hyperparameter file {str(path)!r} is not a regular file")
@@ -281,10 +284,6 @@ POLICIES = ("MlpPolicy",)
 
 def _check_values(hyperparams: Mapping[str, Any], out: Mapping[str, Any]) -> None:
     """Types and ranges of the values SB3 and torch would only fail on later, or train into NaN with."""
-    import math
-
-    from arm3dof.agents.network import MAX_LAYERS, MAX_WIDTH
-
     policy = hyperparams.get("policy", "MlpPolicy")
     if policy not in POLICIES:
         raise ValueError(f"policy must be one of {list(POLICIES)} (Arm3DOF-v0 observes a vector), got {policy!r}")
@@ -341,8 +340,6 @@ def build_algo_kwargs(algo: str, hyperparams: Mapping[str, Any], n_actions: int 
     ``noise_type``/``noise_std`` become ``action_noise``; strings become their values; any
     key the constructor does not take is rejected.
     """
-    import numpy as np
-
     cls = algorithm_class(algo)
     params = inspect.signature(cls.__init__).parameters
     reserved = {"self", "env", "policy", "seed", "device", "verbose", "tensorboard_log", "_init_setup_model"}

@@ -39,6 +39,7 @@ def evaluate_policy(
     The document maps each name to ``compute_metrics(result)`` plus a ``run`` entry laid
     out as ``arm3dof simulate --json``'s.
     """
+    # lazy: not at evaluate's start-up: --help and argument errors stay light
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 

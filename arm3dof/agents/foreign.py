@@ -32,12 +32,18 @@ from __future__ import annotations
 import hashlib
 import json
 import re
+import shutil
+import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
 
-from arm3dof.agents.network import POLICY_FILE
-from arm3dof.agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE
+import gymnasium as gym
+
+from arm3dof._io import atomic_write_bytes, dumps_json, read_json
+from arm3dof.agents.network import POLICY_FILE, network_from_sb3
+from arm3dof.agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE, _load_sb3
+from arm3dof.envs.arm import Arm3DOFEnv
 
 __all__ = ["CONVERTED_SUFFIX", "ZOO_ENV_ID", "resolve_policy"]
 
@@ -110,10 +116,6 @@ def _zoo_yaml(path: Path) -> dict[str, Any]:
 
 def _env_bounds(env_kwargs: dict[str, Any]) -> list[float]:
     """The observation bounds (angle, rate) of ``Arm3DOF-v0`` with these arguments, as train-rl records them."""
-    import gymnasium as gym
-
-    from arm3dof.envs.arm import Arm3DOFEnv
-
     try:
         env = Arm3DOFEnv(**env_kwargs)
     except (TypeError, ValueError) as exc:
@@ -148,7 +150,6 @@ def _converted(directory: Path, digest: str) -> bool:
     config = directory / CONFIG_FILE
     if not ((directory / POLICY_FILE).is_file() and config.is_file()):
         return False
-    from arm3dof._io import read_json
 
     try:
         doc = read_json(config)
@@ -219,13 +220,6 @@ def resolve_policy(path: str | Path, *, trust_pickle: bool = False) -> tuple[Pat
 
 def _write_converted(target: Path, model: Path, normalizer: Path | None, config: dict[str, Any]) -> None:
     """Unpickle the model (and normaliser) with SB3 and write ``policy.npz`` and ``config.json`` as one set."""
-    import shutil
-    import tempfile
-
-    from arm3dof._io import atomic_write_bytes, dumps_json
-    from arm3dof.agents.network import network_from_sb3
-    from arm3dof.agents.policy import _load_sb3
-
     with tempfile.TemporaryDirectory() as tmp:  # _load_sb3 reads a directory's model.zip and vecnormalize.pkl
         staged = Path(tmp)
         shutil.copyfile(model, staged / MODEL_FILE)

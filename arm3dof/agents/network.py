@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 from numba import njit
 
+from arm3dof._io import atomic_write_bytes
 from arm3dof.limits import MAX_POLICY_BYTES
 
 __all__ = [
@@ -260,8 +261,6 @@ class PolicyNetwork:
 
     def save(self, path: str | Path) -> None:
         """Write ``policy.npz`` atomically."""
-        from arm3dof._io import atomic_write_bytes
-
         atomic_write_bytes(Path(path), self.to_bytes())
 
     @classmethod

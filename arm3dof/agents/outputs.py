@@ -16,14 +16,18 @@ from __future__ import annotations
 
 import io
 import math
+import os
 import pickle
 import platform
 from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+import gymnasium
 import numpy as np
 
+import arm3dof
+from arm3dof._io import atomic_write_bytes, atomic_write_text, staged_result, write_json
 from arm3dof.agents.config import ENV_ID
 from arm3dof.agents.network import POLICY_FILE, network_from_sb3
 from arm3dof.agents.policy import CONFIG_FILE, MODEL_FILE, NORMALIZE_FILE
@@ -52,11 +56,8 @@ FINAL_ERROR_BOUND = 0.05
 
 
 def _versions() -> dict[str, str]:
-    import gymnasium
     import stable_baselines3
     import torch
-
-    import arm3dof
 
     return {
         "python": platform.python_version(),
@@ -223,8 +224,6 @@ def write_outputs(
     rename, so ``evaluate`` never sees new weights with an old ``config.json``; files in
     ``out`` that ``train-rl`` does not write (``evaluate``'s plots) are kept.
     """
-    from arm3dof._io import atomic_write_bytes, atomic_write_text, staged_result, write_json
-
     out = Path(out)
     with staged_result(out, OUTPUT_FILES, command="train-rl") as stage:
         written = []
@@ -263,8 +262,6 @@ def write_outputs(
 
 
 def _cpu_count() -> int:
-    import os
-
     try:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # pragma: no cover - not Linux

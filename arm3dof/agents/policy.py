@@ -28,13 +28,16 @@ A policy directory (what ``arm3dof train-rl --out DIR`` writes) holds
 from __future__ import annotations
 
 import math
+import pickle
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from arm3dof.agents.network import POLICY_FILE, PolicyNetwork
+from arm3dof._io import read_json
+from arm3dof.agents.config import algorithm_class
+from arm3dof.agents.network import POLICY_FILE, PolicyNetwork, network_from_sb3
 from arm3dof.agents.wrappers import OBSERVATIONS, tracking_features
 from arm3dof.limits import MAX_CONTROL_PERIOD
 
@@ -67,7 +70,6 @@ def read_policy_config(directory: str | Path, *, trust_pickle: bool = False) -> 
     path = directory / CONFIG_FILE
     if not path.is_file():
         raise ValueError(f"policy directory {str(directory)!r} has no {CONFIG_FILE}")
-    from arm3dof._io import read_json
 
     config = read_json(path)
     if not isinstance(config, dict):
@@ -120,6 +122,7 @@ def _check_env_kwargs(path: Path, env_kwargs: dict[str, Any]) -> None:
     torques); ``action``, ``model`` and ``nominal_model`` must be known names. Errors name
     the file and the key.
     """
+    # lazy: not at train-rl and evaluate's start-up: --help and argument errors stay light
     from arm3dof.model.dynamics import MODEL_NAMES
 
     for key, (lowest, highest) in _ENV_NUMBERS.items():
@@ -166,6 +169,7 @@ class PolicyController:
         env_bounds: tuple[float, float] = (2 * np.pi, 50.0),
         name: str = "rl",
     ) -> None:
+        # lazy: not at train-rl and evaluate's start-up: --help and argument errors stay light
         from arm3dof.agents import _kernels as PK
         from arm3dof.model.dynamics import make_model
 
@@ -239,6 +243,7 @@ class PolicyController:
 
     def kernel_law(self) -> tuple:
         """``(POLICY_LAW, (), (cfg, layout, params, mean, var))`` for the compiled closed-loop driver."""
+        # lazy: not at train-rl and evaluate's start-up: --help and argument errors stay light
         from arm3dof.agents._kernels import POLICY_LAW
 
         shared = self._shared
@@ -269,6 +274,7 @@ class PolicyController:
 
     def torque(self, action: np.ndarray, q: np.ndarray, qd: np.ndarray) -> np.ndarray:
         """Commanded torque [N m] of an action, as ``Arm3DOF-v0`` computes it (the compiled law's last step)."""
+        # lazy: not at train-rl and evaluate's start-up: --help and argument errors stay light
         from arm3dof.agents._kernels import _action_torque
 
         a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -280,6 +286,7 @@ class PolicyController:
         return np.array(tau, dtype=np.float64)
 
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray:
+        # lazy: not at train-rl and evaluate's start-up: --help and argument errors stay light
         from arm3dof.agents._kernels import policy_torque
 
         f64 = np.float64
@@ -315,11 +322,7 @@ class PolicyController:
 
 def _load_sb3(algo: str, directory: Path, normalize: bool):
     """SB3's model and VecNormalize from their pickles: runs pickle, trusted files only."""
-    import pickle
-
     from stable_baselines3.common.vec_env import VecNormalize
-
-    from arm3dof.agents.config import algorithm_class
 
     cls = algorithm_class(algo)
     # Schedules are pickled closures; a constant replaces them (they only matter in training).
@@ -344,8 +347,6 @@ def _load_sb3(algo: str, directory: Path, normalize: bool):
 
 def export_policy(directory: str | Path) -> Path:
     """Write ``policy.npz`` of a policy directory from its SB3 pickles (trusted files only)."""
-    from arm3dof.agents.network import network_from_sb3
-
     directory = Path(directory)
     config = read_policy_config(directory, trust_pickle=True)
     model, normalizer = _load_sb3(config["algo"], directory, bool(config["normalize"]))
@@ -364,8 +365,6 @@ def load_policy(directory: str | Path, *, trust_pickle: bool = False) -> PolicyC
     if (directory / POLICY_FILE).is_file():
         network = PolicyNetwork.load(directory / POLICY_FILE)
     else:
-        from arm3dof.agents.network import network_from_sb3
-
         network = network_from_sb3(*_load_sb3(config["algo"], directory, bool(config["normalize"])))
     if not isinstance(config["env_kwargs"], dict):
         raise ValueError(f"{str(directory / CONFIG_FILE)!r}: env_kwargs must be an object")

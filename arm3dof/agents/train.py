@@ -18,6 +18,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 from arm3dof.agents.config import (
@@ -101,6 +102,7 @@ def _normalizer_sha256(normalizer) -> str | None:
 
 def _evaluation_targets(n: int, seed: int = EVAL_RANDOM_SEED) -> list[tuple[np.ndarray, np.ndarray]]:
     """Fixed (start, target) pairs drawn like ``reference="random"`` (uniform in the joint box)."""
+    # lazy: not at train-rl's start-up: --help and argument errors stay light
     from arm3dof.envs.arm import RANDOM_HIGH, RANDOM_LOW
 
     rng = np.random.default_rng(seed)
@@ -109,6 +111,7 @@ def _evaluation_targets(n: int, seed: int = EVAL_RANDOM_SEED) -> list[tuple[np.n
 
 def evaluate_during_training(controller: PolicyController, config: TrainConfig) -> dict[str, Any]:
     """Deterministic evaluation: the thesis step, and fixed random start/target pairs."""
+    # lazy: not at train-rl's start-up: --help and argument errors stay light
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
     from arm3dof.model.reference import StepReference
@@ -217,6 +220,7 @@ def _make_vec_env(config: TrainConfig, vec_env: str = "dummy"):
 
     env_kwargs = {**config.env_kwargs, "max_episode_steps": config.max_episode_steps}
     if vec_env == "native":
+        # lazy: subclasses an SB3 class: imports stable_baselines3 and torch (the rl extra)
         from arm3dof.agents.sb3_vec_env import Arm3DOFSB3VecEnv
 
         # Seeded as make_vec_env seeds a DummyVecEnv: sub-environment i resets first with seed + i.
@@ -260,8 +264,6 @@ def train(
     import torch
     from stable_baselines3.common.vec_env import VecNormalize
 
-    import arm3dof  # noqa: F401  (registers Arm3DOF-v0)
-
     torch.set_num_threads(config.threads)
     env, bounds = check_env(config)
     env.close()
@@ -294,10 +296,6 @@ def train(
 
 def check_env(config: TrainConfig):
     """Build one environment (validates every keyword) and return it, with its bounds."""
-    import gymnasium as gym
-
-    import arm3dof  # noqa: F401  (registers Arm3DOF-v0)
-
     env = gym.make(ENV_ID, max_episode_steps=config.max_episode_steps, **config.env_kwargs)
     base = env.unwrapped
     return env, (float(base.angle_bound), float(base.velocity_bound))

@@ -19,6 +19,10 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from arm3dof import _startup
+from arm3dof._io import check_destination, swapped
+from arm3dof.limits import check_steps as check
+
 __all__ = [
     "ArgumentParser",
     "CommandError",
@@ -66,9 +70,6 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     sets, if any, were swapped in before it (:func:`arm3dof._io.swapped`); unfinished ones
     are removed and their destinations keep the old set.
     """
-    from arm3dof import _startup
-    from arm3dof._io import swapped
-
     held = _startup.release()  # the start-up's one-line exit, if this is an arm3dof program
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -194,8 +195,6 @@ def three_floats(values: Sequence[float], name: str) -> tuple[float, float, floa
 
 def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt_option: str = "--dt") -> int:
     """Refuse, before any work, a run longer than :data:`arm3dof.limits.MAX_STEPS` steps."""
-    from arm3dof.limits import check_steps as check
-
     try:
         return check(seconds, dt, seconds_name=seconds_option, dt_name=dt_option)
     except ValueError as exc:
@@ -330,8 +329,6 @@ def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None,
     A :class:`DefaultPath` (the option was not given) picks :func:`numbered_default`. Raises
     :class:`CommandError`.
     """
-    from arm3dof._io import check_destination
-
     if isinstance(path, DefaultPath):
         path = numbered_default(path)
     p = check_path(path, option)
@@ -356,6 +353,7 @@ def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None,
 def add_controller_argument(group, default: str | None, what: str = "control law") -> None:
     """``--controller NAME``: the names of the controller registry (:mod:`arm3dof.control.registry`), each
     with its description in ``--help``."""
+    # lazy: a command's --help and argument errors load no numba kernels
     from arm3dof.control import controller_names, controller_spec
 
     names = controller_names()
@@ -375,6 +373,7 @@ def controller_from_args(args: argparse.Namespace, default: str = "mpc") -> obje
     Without ``--controller`` (None), the one controller whose own options are given is meant, else ``default``.
     A flag of another controller's options is an error naming it; ``--model`` (the nominal model) is general.
     """
+    # lazy: a command's --help and argument errors load no numba kernels
     from arm3dof.control import controller_names, controller_spec, make_controller
 
     def given(names) -> list[str]:  # a flag left at None (or a switch left off) is not given

@@ -39,7 +39,9 @@ from pathlib import Path
 from typing import Any
 
 from arm3dof._format import fmt_g
+from arm3dof._io import dumps_json, write_result_set
 from arm3dof.agents.evaluate import EVALUATIONS, evaluate_policy
+from arm3dof.agents.policy import load_policy, read_policy_config
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -125,7 +127,6 @@ def _summary(doc: dict[str, Any], policy: str) -> str:
 
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
-    from arm3dof.agents.policy import load_policy, read_policy_config
 
     experiments = _experiments(args.experiment)
     out = None if args.out is None else check_writable_dir(args.out, own=_own, command="evaluate")
@@ -154,8 +155,6 @@ def _run(argv: list[str] | None) -> int:
         except OSError as exc:
             raise CommandError(f"cannot write --out {str(out)!r}: {exc.strerror or exc}") from None
     if args.json:
-        from arm3dof._io import dumps_json
-
         sys.stdout.write(dumps_json(doc))
     else:
         print(_summary(doc, args.policy))
@@ -170,6 +169,7 @@ def resolve_policy_argument(policy: str, trust_pickle: bool) -> Path:
 
     Shared with ``arm3dof robustness``; a conversion prints one line on stderr.
     """
+    # lazy: not at evaluate's start-up: --help and argument errors stay light
     from arm3dof.agents.foreign import resolve_policy
 
     try:
@@ -192,7 +192,7 @@ def _own(name: str) -> bool:
 
 def _write(out: Path, doc: dict[str, Any], results: dict[str, Any]) -> None:
     """Write the plots and ``metrics.json`` as ``out``'s result set; the policy's own files are kept."""
-    from arm3dof._io import dumps_json, write_result_set
+    # lazy: not at evaluate's start-up: --help and argument errors stay light
     from arm3dof.commands.simulate import plot_result
 
     files = {}

@@ -15,7 +15,9 @@ stderr before anything is written.
 from __future__ import annotations
 
 import sys
+from pathlib import Path
 
+from arm3dof._io import write_result_file
 from arm3dof.commands._cli import ArgumentParser, CommandError, check_path, positive_float, run_command
 
 PROG = "arm3dof export"
@@ -24,6 +26,7 @@ __all__ = ["build_parser", "main"]
 
 
 def build_parser() -> ArgumentParser:
+    # lazy: not at export's start-up: --help and argument errors stay light
     from arm3dof.export import FORMATS
 
     p = ArgumentParser(prog=PROG, description="Write the arm (rigid-body model, thesis parameters) as URDF or MJCF.")
@@ -34,9 +37,7 @@ def build_parser() -> ArgumentParser:
 
 
 def _run(argv: list[str] | None) -> int:
-    from pathlib import Path
-
-    from arm3dof._io import write_result_file
+    # lazy: not at export's start-up: --help and argument errors stay light
     from arm3dof.export import mjcf, urdf
 
     args = build_parser().parse_args(argv)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from arm3dof._io import swapped
+from arm3dof._io import read_json, swapped
 from arm3dof.commands._cli import ArgumentParser, CommandError, Terminated, check_writable_dir, run_command
 from arm3dof.limits import MAX_PLANTS
 from arm3dof.reports.build import SECTIONS, check_inputs, check_reports, write_reports
@@ -70,7 +70,7 @@ def _retrain_argvs(out: Path) -> list[list[str]]:
     The stored ``command`` string is never run: :func:`~arm3dof.commands.train_rl.argv_from_config`
     rebuilds the arguments from checked fields, with ``--out`` inside ``out``.
     """
-    from arm3dof._io import read_json
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.commands import train_rl
 
     argvs = []
@@ -88,6 +88,7 @@ def _retrain_argvs(out: Path) -> list[list[str]]:
 
 
 def _retrain(argvs: list[list[str]]) -> int:
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.commands import train_rl
 
     for argv in argvs:

@@ -38,6 +38,7 @@ import argparse
 import sys
 from typing import Any
 
+from arm3dof._io import dumps_json, write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -106,6 +107,7 @@ def build_parser() -> ArgumentParser:
 
 def _controller(args: argparse.Namespace) -> Any:
     if args.controller == "rl" and args.policy is not None:
+        # lazy: not at robustness's start-up: --help and argument errors stay light
         from arm3dof.commands.evaluate import resolve_policy_argument
 
         args.policy = str(resolve_policy_argument(args.policy, args.trust_pickle))
@@ -121,7 +123,7 @@ def _run(argv: list[str] | None) -> int:
         raise CommandError("--ray-address needs --backend ray")
     controller = _controller(args)
     out = check_writable_dir(args.out, own=OUTPUT_FILES, command="robustness") if args.out is not None else None
-    from arm3dof._io import write_result_set
+    # lazy: not at robustness's start-up: --help and argument errors stay light
     from arm3dof.distributed import make_executor
     from arm3dof.robust import draw_plants, evaluate_over_plants, evaluate_spec_v2
 
@@ -147,15 +149,17 @@ def _run(argv: list[str] | None) -> int:
             )
     finally:
         executor.close()
-    from arm3dof._io import dumps_json
+    # lazy: not at robustness's start-up: --help and argument errors stay light
     from arm3dof.robust.stats import with_pass_rate_intervals
 
     if args.spec == "v1":
+        # lazy: not at robustness's start-up: --help and argument errors stay light
         from arm3dof.reports.robust_tuning import evaluation_files
 
         doc = with_pass_rate_intervals(ev.summary(), {"pass_rate": ev.meets_spec})
         files = evaluation_files(ev, title) if out is not None else {}
     else:
+        # lazy: not at robustness's start-up: --help and argument errors stay light
         from arm3dof.reports.spec_v2 import spec_v2_files, spec_v2_summary
 
         outcomes = {"pass_rate": ev.meets_spec, "tracking_pass_rate": ev.meets_tracking}

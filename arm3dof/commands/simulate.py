@@ -25,10 +25,14 @@ from __future__ import annotations
 
 import io
 import sys
+import textwrap
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from arm3dof._format import fmt_g
+from arm3dof._io import dumps_json, write_result_set
 from arm3dof.commands._cli import (
     ArgumentParser,
     CommandError,
@@ -147,13 +151,10 @@ def plot_result(result, title: str = "") -> dict[str, bytes]:
     and the disturbance torque when there is one. The names are ``tune-pid``'s. The title
     is wrapped to the figure's width rather than clipped.
     """
-    import textwrap
-
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    import numpy as np
 
     images = {}
     t = result.t
@@ -197,8 +198,6 @@ OUTPUT_FILES = ("trajectory.csv", "joints.png", "errors.png", "torques.png", "to
 
 def write_outputs(result, document: dict[str, Any], out: str | Path, title: str = "") -> list[Path]:
     """Write ``trajectory.csv``, the plots and ``metrics.json`` as ``out``'s result set, in one swap."""
-    from arm3dof._io import dumps_json, write_result_set
-
     files = {"trajectory.csv": result.csv_text().encode("utf-8")}
     files.update(plot_result(result, title))
     files["metrics.json"] = dumps_json(document).encode("utf-8")
@@ -249,7 +248,7 @@ def _summary(doc: dict[str, Any]) -> str:
 def _run(argv: list[str] | None) -> int:
     args = build_parser().parse_args(argv)
     # Validate everything before simulating or writing anything.
-    from arm3dof._io import dumps_json
+    # lazy: not at simulate's start-up: --help and argument errors stay light
     from arm3dof.control import describe_controller
     from arm3dof.experiments import experiment_kwargs, run_experiment
     from arm3dof.metrics import compute_metrics

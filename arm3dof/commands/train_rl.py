@@ -54,6 +54,7 @@ from arm3dof.agents.config import (
     ALGOS,
     DEFAULT_ALGO,
     ENV_ID,
+    HYPERPARAMS_DIR,
     build_algo_kwargs,
     default_hyperparams_path,
     load_hyperparams,
@@ -179,6 +180,7 @@ def make_env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
         "action": "chi" if args.action == "fl" else "torque",
     }
     if args.plants:
+        # lazy: not at train-rl's start-up: --help and argument errors stay light
         from arm3dof.model.plant_distribution import PlantDistribution
 
         spreads = {k: getattr(args, k) for k in ("mass_spread", "friction_spread") if getattr(args, k) is not None}
@@ -252,8 +254,6 @@ def _display_path(path: Path) -> str:
     try:
         return str(path.resolve().relative_to(Path.cwd().resolve()))
     except ValueError:
-        from arm3dof.agents.config import HYPERPARAMS_DIR
-
         try:
             return "arm3dof/agents/hyperparams/" + str(path.resolve().relative_to(HYPERPARAMS_DIR))
         except ValueError:
@@ -334,7 +334,6 @@ def argv_from_config(config: dict[str, Any], out: Path) -> list[str]:
         raise CommandError("config.json: not a train-rl configuration")
     algo = pick(config.get("algo"), ALGOS, "algo")
     env = config["env_kwargs"]
-    from arm3dof.agents.config import HYPERPARAMS_DIR
 
     packaged = {f"arm3dof/agents/hyperparams/{p.name}": p for p in sorted(HYPERPARAMS_DIR.glob("*.yml"))}
     hyperparams_file = config.get("hyperparams_file")

@@ -57,6 +57,7 @@ from arm3dof.commands._cli import (
     run_command,
     spread,
 )
+from arm3dof.distributed import make_executor
 from arm3dof.tuning.pid import (
     CONSTRAINT_MODES,
     OBJECTIVES,
@@ -304,7 +305,6 @@ def _run(argv: list[str] | None, t0: float) -> int:
         raise CommandError("--ray-address needs --backend ray")
     if args.backend == "ray" and not config.robust:
         raise CommandError("--backend ray distributes the runs over plants: it needs --plants N")
-    from arm3dof.distributed import make_executor
 
     executor = make_executor(args.backend, address=args.ray_address)  # an unreachable address fails here
     command = shlex.join([PROG, *(sys.argv[1:] if argv is None else argv)])

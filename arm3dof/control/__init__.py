@@ -71,6 +71,7 @@ def __getattr__(name: str):
     # ConstrainedMPC on first use: its module imports scipy.sparse and osqp (0.2 s), which
     # nothing else that imports arm3dof (the environment, tune-pid's GA) needs.
     if name == "ConstrainedMPC":
+        # lazy: imports scipy.sparse and osqp, needed by a constrained-MPC run only
         from arm3dof.control.cmpc import ConstrainedMPC
 
         return ConstrainedMPC

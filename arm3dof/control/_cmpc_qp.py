@@ -78,7 +78,7 @@ import numpy as np
 from numba import njit
 
 from arm3dof.control._boxqp import ACTIVE_SET_ITERS, box_qp, cholesky_solve, factor, spd_inverse
-from arm3dof.model._kernels import model_terms, sgn
+from arm3dof.model.compiled import model_terms, sgn
 
 __all__ = ["cmpc_init", "cmpc_params", "cmpc_sample", "cmpc_sample_model", "cmpc_state_size"]
 

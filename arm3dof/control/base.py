@@ -25,6 +25,7 @@ from typing import Any, Protocol, TypeAlias, runtime_checkable
 
 import numpy as np
 
+from arm3dof._io import read_json
 from arm3dof.control.laws import (
     LIN_DERR,
     LIN_KD,
@@ -102,8 +103,6 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
     A bare ``{"kp": ..., "ki": ..., "kd": ...}`` document is accepted too. Raises ValueError
     naming the file when it cannot be read or lacks a gain.
     """
-    from arm3dof._io import read_json
-
     path = Path(path)
     try:
         path.stat()
@@ -162,7 +161,6 @@ def load_pid_design(path: str | Path) -> dict[str, Any]:
     """
     path = Path(path)
     out: dict[str, Any] = dict(load_pid_gains(path))
-    from arm3dof._io import read_json
 
     doc = read_json(path)
     doc = doc if isinstance(doc, dict) else {}

@@ -78,7 +78,7 @@ from arm3dof.control._cmpc_qp import (
     cmpc_state_size,
 )
 from arm3dof.limits import MAX_CONTROL_PERIOD, MAX_MPC_HORIZON
-from arm3dof.model._kernels import solve_block
+from arm3dof.model.compiled import solve_block
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.loop import R_CHI, R_NOM, R_REF, R_U, R_X, CompiledLaw
 

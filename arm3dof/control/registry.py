@@ -16,12 +16,13 @@ own default.
 
 from __future__ import annotations
 
+import importlib
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from arm3dof.control.base import _three
+from arm3dof.control.base import _three, load_pid_design, pid_from_design
 from arm3dof.control.laws import THESIS_PID_GAINS, MPCController, OpenLoop, PIDController
 from arm3dof.model.dynamics import make_model
 
@@ -51,8 +52,6 @@ class ControllerSpec:
         """The controller of ``options`` (None values left out: the factory's defaults)."""
         factory = self.factory
         if isinstance(factory, str):
-            import importlib
-
             module, _, attr = factory.partition(":")
             factory = getattr(importlib.import_module(module), attr)
         return factory(**{k: v for k, v in options.items() if v is not None})
@@ -110,8 +109,6 @@ def _mpc(omega0: float = 7.5, xi: float = 0.74, model=None) -> MPCController:
 
 
 def _pid(kp=None, ki=None, kd=None, integrator_limit=None, gains=None, model=None) -> PIDController:
-    from arm3dof.control.base import load_pid_design, pid_from_design
-
     if gains is not None:
         given = [f"--{k}" for k, v in (("kp", kp), ("ki", ki), ("kd", kd)) if v is not None]
         if given:
@@ -135,6 +132,7 @@ def _open_loop(torque=(0.0, 0.0, 0.0)) -> OpenLoop:
 
 
 def _cmpc(mpc_horizon=None, control_period=None, model=None, qp_solver=None):
+    # lazy: imports scipy.sparse and osqp, needed by a constrained-MPC run only
     from arm3dof.control.cmpc import DEFAULT_HORIZON, ConstrainedMPC
 
     kw = {} if qp_solver is None else {"qp_solver": qp_solver}

@@ -24,7 +24,10 @@ The classes are imported on first use (``from arm3dof.envs import Arm3DOFEnv``),
 
 from __future__ import annotations
 
+import importlib
 from typing import Any
+
+from gymnasium.envs.registration import register, registry
 
 ENV_ID = "Arm3DOF-v0"
 MAX_EPISODE_STEPS = 500  # the default episode (5 s of 10 ms control steps); not registered, see register_envs
@@ -42,6 +45,7 @@ _LAZY = {
     "Arm3DOFVectorEnv": "arm3dof.envs.vector",
     "FeedbackLinearizationWrapper": "arm3dof.envs.wrappers",
     "SampledPolicy": "arm3dof.envs.wrappers",
+    "observation_bound": "arm3dof.envs._kernels",  # compiled: a policy's law bounds its input the same way
 }
 
 __all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "REWARD_THRESHOLD", *_LAZY, "register_envs"]
@@ -49,8 +53,6 @@ __all__ = ["ENV_ID", "MAX_EPISODE_STEPS", "REWARD_THRESHOLD", *_LAZY, "register_
 
 def register_envs() -> None:
     """Register ``Arm3DOF-v0`` (idempotent). Called on ``import arm3dof``."""
-    from gymnasium.envs.registration import register, registry
-
     if ENV_ID in registry:
         return
     register(
@@ -65,7 +67,5 @@ def register_envs() -> None:
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        import importlib
-
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -24,7 +24,7 @@ import math
 
 from numba import njit
 
-from arm3dof.model import _kernels as K
+from arm3dof.model import compiled as K
 from arm3dof.model.loop import step_held
 from arm3dof.model.params import PARAM_FIELDS
 
@@ -81,7 +81,7 @@ _A3 = PARAM_FIELDS.index("a3")
 
 
 @njit(cache=True, inline="always")
-def _bound(x, lim):
+def observation_bound(x, lim):
     """``x`` clipped to [-lim, lim], NaN reported as 0 (only on a runaway state)."""
     if x != x:
         return 0.0
@@ -179,12 +179,12 @@ def env_step(cfg, st, action, ref, dist, obs, out):
     for j in range(3):
         if not (abs(x[j]) <= qlim and abs(x[3 + j]) <= qdlim):
             runaway = True
-    q1 = _bound(x[0], qlim)
-    q2 = _bound(x[1], qlim)
-    q3 = _bound(x[2], qlim)
-    v1 = _bound(x[3], qdlim)
-    v2 = _bound(x[4], qdlim)
-    v3 = _bound(x[5], qdlim)
+    q1 = observation_bound(x[0], qlim)
+    q2 = observation_bound(x[1], qlim)
+    q3 = observation_bound(x[2], qlim)
+    v1 = observation_bound(x[3], qdlim)
+    v2 = observation_bound(x[4], qdlim)
+    v3 = observation_bound(x[5], qdlim)
     r = ref[k]
     obs[0] = q1
     obs[1] = q2

@@ -14,6 +14,7 @@ from gymnasium import spaces
 from gymnasium.envs.registration import EnvSpec
 
 from arm3dof.envs import _kernels as E
+from arm3dof.envs._render import ArmRenderer
 from arm3dof.limits import MAX_CONTROL_PERIOD, MAX_REFERENCE, MAX_REFERENCE_RATE, MAX_REWARD_WEIGHT, check_steps
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
@@ -478,8 +479,6 @@ class Arm3DOFEnv(gym.Env):
             )
             return None
         if self._renderer is None:
-            from arm3dof.envs._render import ArmRenderer
-
             self._renderer = ArmRenderer(self.render_mode, self.model.params, self.metadata["render_fps"])
         k = min(int(self._st[E.S_K]), self.max_episode_steps)
         return self._renderer.render(self._st[:3].copy(), self._ref[k, :3].copy(), float(self._times[k]))

@@ -112,6 +112,7 @@ __all__ = [
     "CompiledLaw",
     "run_closed_loop",
     "step_held",
+    "stored_terms",
 ]
 
 #: runs per chunk: one AVX2 vector of float64 (and, for a GA's batch of 38 on two threads,
@@ -277,7 +278,8 @@ def _ref(W, r, lane):
 
 
 @njit(cache=True, inline="always")
-def _terms(W, r, lane):
+def stored_terms(W, r, lane):
+    """The eight model terms ``(m11, m22, m23, m32, m33, h1, h2, h3)`` kept in rows ``r..r+7`` of ``lane``."""
     return (
         W[r, lane], W[r + 1, lane], W[r + 2, lane], W[r + 3, lane],
         W[r + 4, lane], W[r + 5, lane], W[r + 6, lane], W[r + 7, lane],
@@ -458,7 +460,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                         src = lane if lane < m else 0
                         u1, u2, u3 = W[R_U, src], W[R_U + 1, src], W[R_U + 2, src]
                         if CHI_OUT:
-                            c1, c2, c3 = linearize(_terms(W, R_NOM, lane), u1, u2, u3)
+                            c1, c2, c3 = linearize(stored_terms(W, R_NOM, lane), u1, u2, u3)
                             W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = u1, u2, u3
                         else:
                             c1, c2, c3 = u1, u2, u3
@@ -470,7 +472,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                     x = _state(W, R_X, lane)
                     u1, u2, u3 = rate(W, R_LAW, lane, x, _ref(W, R_REF, lane))
                     if CHI_OUT:
-                        c1, c2, c3 = linearize(_terms(W, R_NOM, lane), u1, u2, u3)
+                        c1, c2, c3 = linearize(stored_terms(W, R_NOM, lane), u1, u2, u3)
                         W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = u1, u2, u3
                     else:
                         c1, c2, c3 = u1, u2, u3
@@ -484,7 +486,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                 t1, t2, t3 = clip(c1, lim), clip(c2, lim), clip(c3, lim)
                 x = _state(W, R_X, lane)
                 if same:
-                    pm = _terms(W, R_NOM, lane)
+                    pm = stored_terms(W, R_NOM, lane)
                 else:
                     pm = plant_terms(
                         W[R_TRIG, lane], W[R_TRIG + 1, lane], W[R_TRIG + 2, lane], W[R_TRIG + 3, lane],
@@ -550,7 +552,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                     zd = _ZERO3
                 else:
                     zd = zdot(W, R_LAW, lane, x, r0)
-                kk = _stage(_terms(W, R_PRE, lane), x, (W[R_TAU, lane], W[R_TAU + 1, lane], W[R_TAU + 2, lane]),
+                kk = _stage(stored_terms(W, R_PRE, lane), x, (W[R_TAU, lane], W[R_TAU + 1, lane], W[R_TAU + 2, lane]),
                             (W[R_D, lane], W[R_D + 1, lane], W[R_D + 2, lane]), zd)  # fmt: skip
                 for j in range(9):
                     W[R_K + j, lane] = kk[j]

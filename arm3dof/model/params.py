@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from arm3dof.model._kernels import kernel_params
+
 #: Order of the fields in the flat parameter vector the compiled kernels take.
 PARAM_FIELDS: tuple[str, ...] = (
     "d1",
@@ -86,8 +88,6 @@ class ArmParams:
 
     def kernel_array(self) -> np.ndarray:
         """The vector the compiled kernels take: :meth:`to_array` plus derived coefficients."""
-        from arm3dof.model._kernels import kernel_params
-
         return kernel_params(self.to_array())
 
     @classmethod

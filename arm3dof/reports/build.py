@@ -34,7 +34,18 @@ from pathlib import Path
 from typing import Any
 
 from arm3dof._format import fmt, md_table
-from arm3dof._io import atomic_write_bytes, atomic_write_text, write_json
+from arm3dof._io import (
+    atomic_write_bytes,
+    atomic_write_text,
+    commit,
+    discard_stage,
+    dumps_json,
+    locked,
+    new_stage,
+    read_json,
+    recover,
+    write_json,
+)
 from arm3dof.reports.check import EXTRA_FILES, SECTION_DIRS, compare_trees
 from arm3dof.reports.common import git_commit, versions
 from arm3dof.reports.comparison import COMPARE_KEYS, EXPERIMENTS, _shown, _summary, section_comparison
@@ -61,6 +72,7 @@ def _write_files(out: Path, files: dict[str, bytes]) -> None:
 
 
 def section_tune_pid(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.tuning import pid
 
     files = pid.report(pid.tune(pid.TunePIDConfig()))  # the defaults of `tune-pid`
@@ -69,6 +81,7 @@ def section_tune_pid(out: Path, ctx: dict) -> dict:
 
 
 def section_tune_mpc(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.tuning import mpc
 
     result = mpc.tune(mpc.TuneConfig())  # the defaults of `arm3dof tune-mpc`
@@ -102,6 +115,7 @@ def check_inputs(committed: Path, only: list[str]) -> None:
 
 
 def section_thesis(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.reports.reproduction import build_thesis
 
     ga = _ga_result(ctx)
@@ -110,6 +124,7 @@ def section_thesis(out: Path, ctx: dict) -> dict:
 
 
 def section_rl(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
@@ -150,7 +165,7 @@ def _policy_metrics(root: Path, ctx: dict) -> None:
     The defaults of ``evaluate`` (every experiment, noise seed 0, dt 1 ms, the plant the policy
     was trained on), written under ``root`` beside the section's folder (``EXTRA_FILES``).
     """
-    from arm3dof._io import dumps_json
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.agents.evaluate import evaluate_policy
     from arm3dof.agents.policy import load_policy, read_policy_config
 
@@ -164,6 +179,7 @@ def _policy_metrics(root: Path, ctx: dict) -> None:
 
 
 def section_robustness(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.reports.robustness import build_robustness
 
     # every controller has a compiled law (cmpc's QP, the sampled laws, the policies): all are in the Monte Carlo
@@ -174,6 +190,7 @@ def section_robustness(out: Path, ctx: dict) -> dict:
 
 
 def section_robust_tuning(out: Path, ctx: dict) -> dict:
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.reports.robust_tuning import ROBUST_LABEL, build_robust_tuning
 
     shipped = ctx["committed"] / "robust-tuning"
@@ -194,8 +211,6 @@ def section_index(out: Path, ctx: dict) -> dict:
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
     if comp is not None:  # as results.json holds it (sorted keys), so that a check without comparison agrees
-        from arm3dof._io import dumps_json
-
         comp = json.loads(dumps_json(comp))
     else:
         path = ctx["committed"] / "comparison" / "results.json"
@@ -324,8 +339,6 @@ def write_reports(
     section old or new, never missing or mixed. ``written`` (if given) receives the names
     of the sections swapped in. Leftovers of killed runs are removed first, and reported.
     """
-    from arm3dof._io import commit, discard_stage, locked, new_stage, recover
-
     check_inputs(out, only)
     out.mkdir(parents=True, exist_ok=True)
     with locked(out / "report"):
@@ -357,8 +370,6 @@ def write_reports(
     # a partial run (--only) keeps the other sections' timings from the last run that made them
     previous: dict = {}
     try:
-        from arm3dof._io import read_json
-
         old = read_json(out / "provenance.json")
         previous = old.get("timing", {}) if isinstance(old, dict) and isinstance(old.get("timing"), dict) else {}
     except (OSError, ValueError):

@@ -2,18 +2,31 @@
 
 from __future__ import annotations
 
+import importlib.metadata as md
+import io
 import math
 import os
 import platform
 import subprocess
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from arm3dof._format import fmt, md_table  # re-exported: reports/robustness.py imports them from here
 from arm3dof._io import atomic_write_bytes
 
-__all__ = ["fmt", "git_commit", "md_table", "plt_agg", "rel_diff", "save_figure", "summary_stats", "versions"]
+__all__ = [
+    "cdf_figure",
+    "fmt",
+    "git_commit",
+    "md_table",
+    "plt_agg",
+    "rel_diff",
+    "save_figure",
+    "summary_stats",
+    "versions",
+]
 
 
 #: the columns of the thesis's headline comparison (MPC against PIDGA under the thesis's own disturbance), in the
@@ -52,8 +65,6 @@ def rel_diff(ours: float, thesis: float) -> float:
 
 
 def versions() -> dict[str, str]:
-    import importlib.metadata as md
-
     out = {"python": platform.python_version()}
     for pkg in ("arm3dof", "numpy", "scipy", "numba", "pygad", "gymnasium", "stable-baselines3", "torch", "control"):
         try:
@@ -75,8 +86,6 @@ def git_commit() -> str:
 
 def save_figure(fig, path: Path) -> None:
     """Save a matplotlib figure atomically as PNG with no timestamp metadata."""
-    import io
-
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90, metadata={"Software": None})
     atomic_write_bytes(path, buf.getvalue())
@@ -113,3 +122,45 @@ def summary_stats(x: np.ndarray) -> dict[str, float]:
         "p95": float(np.percentile(finite, 95)),
         "max": float(finite.max()),
     }
+
+
+#: the metrics :func:`cdf_figure` draws by default: attribute -> axis label
+_LABELS = {
+    "iae": "IAE [rad s]",
+    "overshoot": "max overshoot [%]",
+    "settling_time": "max settling time [s]",
+    "peak_torque": "peak |tau| [N m]",
+}
+
+
+def _log_scale(values: np.ndarray) -> bool:
+    v = values[np.isfinite(values) & (values > 0)]
+    return v.size > 1 and v.max() / v.min() >= 100.0
+
+
+def cdf_figure(evaluations: dict[str, Any], title: str, labels: dict[str, str] | None = None):
+    """Empirical CDFs of four metrics (``labels``: attribute -> axis label; default IAE, overshoot,
+    settling time, peak torque), one line per evaluation (log x where they span decades)."""
+    plt = plt_agg()
+    labels = _LABELS if labels is None else labels
+    fig, axes = plt.subplots(1, len(labels), figsize=(15, 3.6))
+    for ax, (key, label) in zip(axes, labels.items()):
+        everything = np.concatenate([np.asarray(getattr(e, key), dtype=np.float64) for e in evaluations.values()])
+        log = _log_scale(everything)
+        for name, e in evaluations.items():
+            v = np.sort(np.asarray(getattr(e, key), dtype=np.float64))
+            v = v[np.isfinite(v)]
+            if log:
+                v = v[v > 0]  # a log axis cannot show 0 (e.g. no overshoot); the CDF starts above it
+            y = np.arange(1, v.size + 1) / max(len(getattr(e, key)), 1)
+            ax.step(v, y, where="post", label=name, lw=1.2)
+        if log:
+            ax.set_xscale("log")
+        ax.set_xlabel(label + (" (log)" if log else ""))
+        ax.set_ylim(0, 1.01)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].set_ylabel("share of plants <= x")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig

@@ -8,6 +8,7 @@ metric, what sampling the classical laws at 10 ms changes, and the overlaid figu
 from __future__ import annotations
 
 import math
+import math as _m
 from pathlib import Path
 from typing import Any
 
@@ -69,6 +70,7 @@ def _summary(m: dict) -> dict[str, float]:
 
 
 def section_comparison(out: Path, ctx: dict) -> dict:
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
@@ -138,6 +140,7 @@ def section_comparison(out: Path, ctx: dict) -> dict:
         f"MPC is better on {n_yes} of {len(verdict)} comparisons.\n\n"
         + md_table(["experiment", "against", "metric", "MPC", "PIDGA", "MPC better?"], verdict_rows)
     )
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.reports.figures import overlay_figures
 
     names = overlay_figures(out, runs, CMPC_LABEL)
@@ -179,8 +182,6 @@ def _headline_under_disturbance(results: dict) -> str:
 
 def _wrong_way_note(results: dict) -> str:
     """Which controllers first move a joint away from its target on the step (undershoot), and by how much."""
-    import math as _m
-
     step = (_m.pi / 2, -_m.pi / 6, -_m.pi / 4)  # the thesis step [rad]
     items = []
     for name, r in results["step"].items():
@@ -204,6 +205,7 @@ def _sampling_note(results: dict) -> str:
     plant and nominal model alike, the held torque loses that term; what is left is the hold of
     chi itself. Writes the result into ``results["sampling"]``.
     """
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.control import MPCController, SampledLaw
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics

@@ -8,6 +8,8 @@ and the shipped RL policies (``reports/rl/<dir>``).
 
 from __future__ import annotations
 
+import itertools
+import json
 from pathlib import Path
 from typing import Any
 
@@ -39,6 +41,7 @@ def _not_kernel(ctrls: dict[str, Any]) -> tuple[str, ...]:
 
 
 def _controllers(ctx: dict, with_rl: bool = True) -> dict[str, Any]:
+    # lazy: imports scipy.sparse and osqp, needed by a constrained-MPC run only
     from arm3dof.control import (
         ConstrainedMPC,
         MPCController,
@@ -77,6 +80,7 @@ RL_POLICIES = {"ppo_torque": "RL PPO, raw torque", "ppo_fl_chi300": "RL PPO via 
 
 
 def _rl_controllers(ctx: dict) -> dict[str, Any]:
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.agents.policy import load_policy
 
     out = {}
@@ -96,14 +100,12 @@ def robust_design_note(ctx: dict, label: str = INTEGRAL_LABEL) -> str:
     design is not shipped. Each ablation step adds one design variable, so the held-out pass
     rates say which one buys what.
     """
-    import itertools
-    import json
-
     path = _robust_design_path(ctx)
     if not path.exists():
         return ""
     doc = json.loads(path.read_text())
     design = doc.get("design") or {}
+    # lazy: not at report's start-up: --help and argument errors stay light
     from arm3dof.tuning.pid import TunePIDConfig  # its defaults are the thesis's bounds
 
     def bounds(b) -> str:

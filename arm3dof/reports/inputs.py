@@ -10,6 +10,8 @@ import math
 from pathlib import Path
 from typing import Any
 
+from arm3dof._io import read_json
+
 #: the repository's reports/ (the default of ``arm3dof report --out``)
 DEFAULT_OUT = Path(__file__).resolve().parents[2] / "reports"
 
@@ -22,8 +24,6 @@ def _number(doc: Any, path: Path, field: str, *, optional: bool = False) -> None
 
 def read_ga_result(path: Path) -> dict:
     """A committed ``tune-pid/result.json``, checked (gains kp/ki/kd of 3 numbers, fitness); ValueError."""
-    from arm3dof._io import read_json
-
     doc = read_json(path)
     gains = doc.get("gains") if isinstance(doc, dict) else None
     if not isinstance(gains, dict):
@@ -40,8 +40,6 @@ def read_ga_result(path: Path) -> dict:
 
 def read_mpc_result(path: Path) -> dict:
     """A committed ``tune-mpc/result.json``, checked (omega0, sweep); ValueError."""
-    from arm3dof._io import read_json
-
     doc = read_json(path)
     if not isinstance(doc, dict):
         raise ValueError(f"{str(path)!r} must hold a JSON object, got {type(doc).__name__}")

@@ -20,10 +20,13 @@ from arm3dof._io import atomic_write_text, write_json
 from arm3dof.control import MPCController, PIDController, mpc_parameters
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
-from arm3dof.model import ArmParams, fk
+from arm3dof.model import ArmParams, ThesisModel, fk
+from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
+from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.reports.common import HEADLINE_COLUMNS, headline_row, rel_diff
 from arm3dof.reports.thesis_figures import overlay_figures
 from arm3dof.reports.unreported import unreported_section
+from arm3dof.tuning.pid import derivative_lag_peaks, mpc_printed_check, pid_settling_without_integral, second_order_step
 
 JOINTS = (1, 2, 3)
 NOISE_SEED = 100  # the thesis's Band-Limited White Noise seed (our stream differs from MATLAB's)
@@ -146,8 +149,6 @@ def disturbance_signal_stats(run) -> dict[str, Any]:
     ``run.disturbance`` is the joint-space signal d(t) before its injection point scales it; the
     pulse is :class:`~arm3dof.model.disturbance.PayloadPulse`, the rest is the band-limited noise.
     """
-    from arm3dof.model.disturbance import BandLimitedWhiteNoise, PayloadPulse
-
     pulse = PayloadPulse()(run.t)
     noise = np.asarray(run.disturbance) - pulse
     return {
@@ -194,17 +195,9 @@ def build_thesis(
         "mpc_ramp": run_experiment(mpc, "ramp"),
     }
     m = {k: compute_metrics(v) for k, v in runs.items()}
-    from arm3dof.model import ThesisModel
-    from arm3dof.model.reference import THESIS_TARGET
 
     M_t = ThesisModel().inertia(THESIS_TARGET)
     deflection = np.linalg.solve(M_t, np.full(3, 8.0)) / mpc.alpha
-    from arm3dof.tuning.pid import (
-        derivative_lag_peaks,
-        mpc_printed_check,
-        pid_settling_without_integral,
-        second_order_step,
-    )
 
     mpc_check = mpc_printed_check()
     # offset from the exact peak at which the response reads the printed joint-2/3 overshoots

@@ -19,63 +19,32 @@ decades).
 
 from __future__ import annotations
 
+import dataclasses
 import io
+import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from arm3dof._io import atomic_write_bytes, atomic_write_text, dumps_json, write_json
-from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure
+from arm3dof._io import atomic_write_bytes, atomic_write_text, dumps_json, read_json, write_json
+from arm3dof.control import PIDController, load_pid_design, pid_from_design
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
+from arm3dof.reports.common import cdf_figure, fmt, md_table, save_figure
+from arm3dof.reports.robustness import PERTURBATION, PERTURBATION_SEED, _cell, perturbations
+from arm3dof.robust import evaluate_over_plants
+from arm3dof.robust.plants import DRAW_COLUMNS
+from arm3dof.tuning.pid import RobustPIDObjective, TunePIDConfig, TunePIDResult, report
 
 __all__ = ["HELD_OUT_SEED", "build_robust_tuning", "cdf_figure", "evaluation_files", "write_evaluation"]
 
 #: seed of the held-out plants (tuning uses --plant-seed 1 and smaller; the robustness report 2022)
 HELD_OUT_SEED = 7
-_LABELS = {
-    "iae": "IAE [rad s]",
-    "overshoot": "max overshoot [%]",
-    "settling_time": "max settling time [s]",
-    "peak_torque": "peak |tau| [N m]",
-}
-
-
-def _log_scale(values: np.ndarray) -> bool:
-    v = values[np.isfinite(values) & (values > 0)]
-    return v.size > 1 and v.max() / v.min() >= 100.0
-
-
-def cdf_figure(evaluations: dict[str, Any], title: str, labels: dict[str, str] | None = None):
-    """Empirical CDFs of four metrics (``labels``: attribute -> axis label; default IAE, overshoot,
-    settling time, peak torque), one line per evaluation (log x where they span decades)."""
-    plt = plt_agg()
-    labels = _LABELS if labels is None else labels
-    fig, axes = plt.subplots(1, len(labels), figsize=(15, 3.6))
-    for ax, (key, label) in zip(axes, labels.items()):
-        everything = np.concatenate([np.asarray(getattr(e, key), dtype=np.float64) for e in evaluations.values()])
-        log = _log_scale(everything)
-        for name, e in evaluations.items():
-            v = np.sort(np.asarray(getattr(e, key), dtype=np.float64))
-            v = v[np.isfinite(v)]
-            if log:
-                v = v[v > 0]  # a log axis cannot show 0 (e.g. no overshoot); the CDF starts above it
-            y = np.arange(1, v.size + 1) / max(len(getattr(e, key)), 1)
-            ax.step(v, y, where="post", label=name, lw=1.2)
-        if log:
-            ax.set_xscale("log")
-        ax.set_xlabel(label + (" (log)" if log else ""))
-        ax.set_ylim(0, 1.01)
-        ax.grid(alpha=0.3, which="both")
-    axes[0].set_ylabel("share of plants <= x")
-    axes[0].legend(fontsize=7)
-    fig.suptitle(title)
-    fig.tight_layout()
-    return fig
 
 
 def _csv(ev) -> str:
     cols = ["iae", "overshoot", "settling_time", "peak_torque", "saturated_fraction", "diverged", "meets_spec"]
-    from arm3dof.robust.plants import DRAW_COLUMNS
 
     head = ["plant", *cols, "e1_final", "e2_final", "e3_final", *(f"factor_{c}" for c in DRAW_COLUMNS)]
     lines = [",".join(head)]
@@ -127,12 +96,6 @@ def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
     the Table 5.1 gains' baseline on the same plants, the nominal responses and the gap to
     the thesis. Returns the report's bytes and the recomputed numbers.
     """
-    import dataclasses
-    import math
-
-    from arm3dof._io import read_json
-    from arm3dof.tuning.pid import RobustPIDObjective, TunePIDConfig, TunePIDResult, report
-
     doc = read_json(result_path)
     fields = {f.name for f in dataclasses.fields(TunePIDConfig)}
     cfg = TunePIDConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["config"].items() if k in fields})
@@ -181,12 +144,6 @@ def build_robust_tuning(
     replica), so that a figure that a last-digit change moves is shown with its range and a
     dagger, as in the robustness section. ``note`` (Markdown) goes under the introduction.
     """
-    from arm3dof._io import read_json
-    from arm3dof.control import PIDController, load_pid_design, pid_from_design
-    from arm3dof.experiments import run_experiment
-    from arm3dof.metrics import compute_metrics
-    from arm3dof.robust import evaluate_over_plants
-
     out.mkdir(parents=True, exist_ok=True)
     result_path = shipped / "result.json"
     if not result_path.exists():
@@ -195,7 +152,6 @@ def build_robust_tuning(
     designs = {ROBUST_LABEL: pid_from_design(load_pid_design(result_path))}
     ablation_doc = read_json(shipped / "ablation.json") if (shipped / "ablation.json").exists() else None
     ctrls = {**designs, **controllers}
-    from arm3dof.reports.robustness import PERTURBATION, PERTURBATION_SEED, _cell, perturbations
 
     evaluations = {name: evaluate_over_plants(c, n_plants, HELD_OUT_SEED) for name, c in ctrls.items()}
     replicas = [

@@ -13,28 +13,30 @@
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
 from arm3dof._io import atomic_write_text, write_json
+from arm3dof.distributed import LocalExecutor
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ThesisModel
-from arm3dof.reports.common import fmt, md_table, save_figure, summary_stats
+from arm3dof.reports.common import cdf_figure, fmt, md_table, save_figure, summary_stats
+from arm3dof.reports.spec_v2 import VISCOUS_BINS, build_spec_v2
+from arm3dof.reports.viscous_sweep import block_gain, sweep
+from arm3dof.robust import evaluate_over_plants
+from arm3dof.robust.evaluate import controller_chunks, outcomes, run_kernel_chunk
 from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
-
-#: viscous-factor bins of the Monte Carlo pass rates (descriptive quarters of U(0.5, 1.5), not boundaries)
-VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 
 
 def _classical(ctrl) -> bool:
     """An MPC, PID or open-loop description (a frozen dataclass with a compiled law), whose nominal model
     None stands for the plant's."""
-    import dataclasses
-
     return hasattr(ctrl, "kernel_law") and dataclasses.is_dataclass(ctrl)
 
 
@@ -52,9 +54,6 @@ def monte_carlo(
     ``drawn``: the ``draw_plants(n_plants, seed)`` result when the caller already has it;
     ``disturbance_at``: where the plants' tables enter (``"torque"`` or ``"chi"``).
     """
-    from arm3dof.distributed import LocalExecutor
-    from arm3dof.robust import evaluate_over_plants
-
     sample = draw_plants(n_plants, seed) if drawn is None else drawn
     nominal = ThesisModel()
     executor = LocalExecutor()
@@ -82,8 +81,6 @@ def monte_carlo(
 
 
 def _with_nominal(ctrl, nominal):
-    import dataclasses
-
     return dataclasses.replace(ctrl, model=nominal)
 
 
@@ -218,11 +215,8 @@ def build_robustness(
         ]
         for name, c in results["monte_carlo_chi"].items()
     ]
-    from arm3dof.reports.spec_v2 import build_spec_v2
 
     results["spec_v2"], v2_text = build_spec_v2(out, in_mc, drawn, seed)
-
-    from arm3dof.reports.viscous_sweep import block_gain, sweep
 
     kernel_ctrls = {k: v for k, v in controllers.items() if _classical(v)}
     sweep_result = sweep(kernel_ctrls, SPEC)
@@ -241,9 +235,6 @@ def build_robustness(
     ]
 
     # empirical CDFs, log x where a metric spans two decades or more (diverged plants' outliers)
-    from types import SimpleNamespace
-
-    from arm3dof.reports.robust_tuning import cdf_figure
 
     fig = cdf_figure(
         {name: SimpleNamespace(**r) for name, r in mc.items()},
@@ -409,8 +400,6 @@ def monte_carlo_sampled(
     their ``tables``: every plant run with the controller inside one compiled loop, torque held per
     control period (:func:`arm3dof.robust.evaluate.run_kernel_chunk`). Each plant's run is
     independent of the others and of the thread it runs on."""
-    from arm3dof.robust.evaluate import controller_chunks, outcomes, run_kernel_chunk
-
     N = len(plants)
     if any(p.name != "thesis" for p in plants):
         raise ValueError("monte_carlo_sampled runs thesis-model plants (arm3dof.robust.draw_plants)")

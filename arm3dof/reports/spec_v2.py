@@ -8,22 +8,27 @@ why the two injection points differ (:func:`joint_pulse_response`).
 
 from __future__ import annotations
 
+import io
+import itertools
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
 
+from arm3dof._io import dumps_json
 from arm3dof.model import ThesisModel
 from arm3dof.model.reference import THESIS_TARGET
-from arm3dof.reports.common import fmt, md_table, save_figure
-from arm3dof.robust.plants import PlantSample
+from arm3dof.reports.common import cdf_figure, fmt, md_table, save_figure
+from arm3dof.robust.plants import DRAW_COLUMNS, PlantSample
 from arm3dof.robust.spec_v2 import SPEC_V2, SPEC_V2_TEXT, SpecV2Result, evaluate_spec_v2, worst_joint
 
-__all__ = ["POINTS", "build_spec_v2", "joint_pulse_response", "spec_v2_files", "spec_v2_summary"]
+__all__ = ["POINTS", "VISCOUS_BINS", "build_spec_v2", "joint_pulse_response", "spec_v2_files", "spec_v2_summary"]
 
 #: the injection points, in the order the report lists them
 POINTS = ("torque", "chi")
+#: viscous-factor bins of the Monte Carlo pass rates (descriptive quarters of U(0.5, 1.5), not boundaries)
+VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
 _CDF_LABELS = {
     "overshoot": "tracking: max overshoot [%]",
     "settling_time": "tracking: max settling time [s]",
@@ -160,10 +165,6 @@ def build_spec_v2(out: Path, controllers: dict[str, Any], sample: PlantSample, s
 
 def _viscous_table(results: dict[str, SpecV2Result], viscous: np.ndarray) -> str:
     """Tracking pass counts per viscous-factor bin: where the FL loop's damping goes (see the v1 finding)."""
-    import itertools
-
-    from arm3dof.reports.robustness import VISCOUS_BINS
-
     bins = list(itertools.pairwise(VISCOUS_BINS))
     rows = []
     for name, r in results.items():
@@ -183,8 +184,6 @@ def _viscous_table(results: dict[str, SpecV2Result], viscous: np.ndarray) -> str
 
 
 def _cdf(worst: dict[str, Any], title: str):
-    from arm3dof.reports.robust_tuning import cdf_figure
-
     return cdf_figure(worst, title, labels=_CDF_LABELS)
 
 
@@ -215,12 +214,7 @@ def _findings(results: dict[str, dict[str, SpecV2Result]]) -> str:
 def spec_v2_files(r: SpecV2Result, draws: np.ndarray, title: str) -> dict[str, bytes]:
     """``robustness.json`` (the ``--spec v2 --json`` document), ``plants.csv`` (per plant and joint)
     and ``cdf.png`` of one spec v2 evaluation, as bytes (``arm3dof robustness --spec v2 --out``)."""
-    import io
-
     import matplotlib.pyplot as plt
-
-    from arm3dof._io import dumps_json
-    from arm3dof.robust.plants import DRAW_COLUMNS
 
     per_joint = ("overshoot", "settling_time", "tracking_error", "peak_deflection", "recovery_time", "final_error")
     head = ["plant", *(f"{k}_{j + 1}" for k in per_joint for j in range(3))]

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from arm3dof.model.disturbance import PayloadPulse
 from arm3dof.reports.common import plt_agg, save_figure
 
 
@@ -86,8 +87,6 @@ def overlay_figures(out: Path, runs: dict[str, Any]) -> list[str]:
 
 def _disturbance_signals(plt, out: Path, run) -> str:
     """Figs. 3.10-3.12: the payload pulse, the vibration noise and their sum d(t), per joint."""
-    from arm3dof.model.disturbance import PayloadPulse
-
     pulse = PayloadPulse()(run.t)
     fig, axes = plt.subplots(3, 1, figsize=(8, 6.5), sharex=True)
     for ax, (label, sig) in zip(

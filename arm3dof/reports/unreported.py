@@ -14,10 +14,12 @@ import numpy as np
 
 from arm3dof import thesis_values as TV
 from arm3dof._format import fmt, md_table
-from arm3dof.control import MPCController
+from arm3dof.control import MPCController, OpenLoop, mpc_parameters
 from arm3dof.experiments import run_experiment
-from arm3dof.model import fk
+from arm3dof.metrics import step_metrics
+from arm3dof.model import ThesisModel, fk, ik
 from arm3dof.reports.common import rel_diff
+from arm3dof.tuning.pid import mpc_printed_check
 
 
 def _crossings(x: np.ndarray, y: np.ndarray, level: float) -> list[float]:
@@ -38,8 +40,6 @@ def lagged_velocity_step(tau: float, omega0: float = 7.5, xi: float = 0.74, seco
     sampled every ``dt``. Returns (t, y, chi).
     """
     from scipy.linalg import expm
-
-    from arm3dof.control import mpc_parameters
 
     par = mpc_parameters(omega0, xi)
     a, b = par.alpha, par.beta
@@ -69,8 +69,6 @@ def velocity_lag_check() -> dict[str, Any]:
     """
     from scipy.optimize import brentq
 
-    from arm3dof.metrics import step_metrics
-
     def metrics(tau: float) -> dict[str, float]:
         t, y, chi = lagged_velocity_step(tau)
         m = step_metrics(t, y, 1.0, initial=0.0)
@@ -89,9 +87,6 @@ def velocity_lag_check() -> dict[str, Any]:
 
 def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
     """Section 5.2's chi extremes, Fig. 5.19, Fig. 5.2, the kinematics checks and eq. 3.76, side by side."""
-    from arm3dof.control import OpenLoop
-    from arm3dof.model import ThesisModel, ik
-
     parts = ["\n## Results the thesis prints that the tables above do not cover\n"]
     # chi extremes after t = 0
     step = np.asarray([math.pi / 2, -math.pi / 6, -math.pi / 4])
@@ -114,7 +109,6 @@ def unreported_section(runs: dict[str, Any], results: dict[str, Any]) -> str:
             )
     results["chi_extreme_after_start"] = {"ratio_ours_to_thesis": ratios}
     spread = {k: max(v) - min(v) for k, v in ratios.items()}
-    from arm3dof.tuning.pid import mpc_printed_check
 
     chk = mpc_printed_check()
     alt_xi, alt_w = chk["xi_for_printed_overshoot"], chk["omega0_matching_printed_rise"]

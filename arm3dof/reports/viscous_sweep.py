@@ -21,10 +21,12 @@ gain that removes damping is the largest eigenvalue of the 2x2 block of M^-1, no
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
 
+from arm3dof.control.laws import LIN_KD, LIN_KI, LIN_KP
 from arm3dof.model import ArmParams, ThesisModel
 from arm3dof.model.disturbance import PayloadPulse
 from arm3dof.model.reference import THESIS_TARGET
@@ -68,8 +70,6 @@ def _abscissa(controller, factor: float) -> float:
 
 
 def _gains(controller):
-    from arm3dof.control.laws import LIN_KD, LIN_KI, LIN_KP
-
     _, v, _ = controller.kernel_law()
     return v[LIN_KP : LIN_KP + 3], v[LIN_KI : LIN_KI + 3], v[LIN_KD : LIN_KD + 3]
 
@@ -96,8 +96,6 @@ def sweep(controllers: dict[str, Any], spec: dict[str, float], factors=FACTORS) 
     nominal = ThesisModel()
     out: dict[str, Any] = {"factors": [float(f) for f in factors]}
     for name, ctrl in controllers.items():
-        import dataclasses
-
         # a design's own nominal model (e.g. a friction fraction) is kept; None means the thesis default
         c = ctrl if ctrl.model is not None else dataclasses.replace(ctrl, model=nominal)
         entry: dict[str, Any] = {"linear_runaway_factor": linear_runaway_factor(c)}

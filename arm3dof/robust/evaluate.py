@@ -21,15 +21,19 @@ Method
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from dataclasses import dataclass as _dc
 from typing import Any
 
 import numpy as np
 
 from arm3dof.distributed import LocalExecutor, RayExecutor, make_executor
-from arm3dof.model import ThesisModel
+from arm3dof.experiments import check_disturbance_at
+from arm3dof.model import ArmParams, ThesisModel, make_model
+from arm3dof.model.disturbance import Disturbance
 from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.robust.plants import (
     DEFAULT_FRICTION_SPREAD,
@@ -44,6 +48,7 @@ from arm3dof.robust.plants import (
     overshoot_percent,
     plant_from_row,
 )
+from arm3dof.simulation import simulate, simulate_batch
 
 __all__ = [
     "DEFAULT_CHUNK",
@@ -100,8 +105,6 @@ class Bound:
 
 def _models(rows: np.ndarray, kind: str = "thesis") -> list:
     """The models of parameter rows: the plants (thesis model) or a controller's nominal ``kind``."""
-    from arm3dof.model import ArmParams, make_model
-
     cache: dict[bytes, Any] = {}
     out = []
     for row in rows:
@@ -124,8 +127,6 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
     nominal models ``chunk["nominal"]`` (m, 11) on plants ``chunk["plant"]`` (m,) of ``shared``, the 10 s
     step with the plants' disturbance; raw per-run arrays (``saturated``: the share of the 1 ms samples
     commanding beyond the limit)."""
-    from arm3dof.simulation import simulate_batch
-
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
     b = simulate_batch(
@@ -149,10 +150,6 @@ def run_kernel_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> di
 
 
 def _tabulated(values: np.ndarray):
-    from dataclasses import dataclass as _dc
-
-    from arm3dof.model.disturbance import Disturbance
-
     @_dc(frozen=True, eq=False)
     class Tabulated(Disturbance):
         """A precomputed disturbance table (the plant's own pulse and noise)."""
@@ -168,8 +165,8 @@ def _tabulated(values: np.ndarray):
 def run_sampled_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
     """Task function: a sampled Python controller (``chunk["cmpc"]``: ``ConstrainedMPC`` keyword
     arguments) plant by plant, with the metrics computed from the recordings as the kernel computes them."""
+    # lazy: imports scipy.sparse and osqp, needed by a constrained-MPC run only
     from arm3dof.control import ConstrainedMPC
-    from arm3dof.simulation import simulate
 
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     rows = np.asarray(shared["params"])[idx]
@@ -303,8 +300,6 @@ class PlantEvaluation:
 def _with_nominal(controller: Any) -> Any:
     """A classical controller with the thesis's default nominal model where it has none (a sampled law or a
     policy has its own)."""
-    import dataclasses
-
     if controller.model is not None or not dataclasses.is_dataclass(controller):
         return controller
     return dataclasses.replace(controller, model=ThesisModel())
@@ -391,7 +386,6 @@ def evaluate_over_plants(
     """
     if isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1:
         raise ValueError(f"chunk_size must be a positive integer, got {chunk_size!r}")
-    from arm3dof.experiments import check_disturbance_at
 
     check_disturbance_at(disturbance_at)
     fn, chunks = controller_chunks(controller, n_plants, int(chunk_size))

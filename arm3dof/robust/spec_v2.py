@@ -42,15 +42,18 @@ could depend on the CPU), so it is the same bit for bit on every machine of this
 
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from arm3dof.distributed import make_executor
 from arm3dof.experiments import check_disturbance_at
 from arm3dof.metrics import AT_LIMIT_RTOL
 from arm3dof.model.disturbance import PayloadPulse
 from arm3dof.model.reference import THESIS_TARGET, StepReference
+from arm3dof.robust.evaluate import _models, _stats, _with_nominal, bound_controllers, gather, shared_plants
 from arm3dof.robust.plants import (
     DEFAULT_FRICTION_SPREAD,
     DEFAULT_MASS_SPREAD,
@@ -59,6 +62,7 @@ from arm3dof.robust.plants import (
     PlantSample,
     draw_plants,
 )
+from arm3dof.simulation import simulate_batch
 
 __all__ = [
     "SPEC_V2",
@@ -117,8 +121,6 @@ class _Recorded:
 
 
 def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded:
-    from arm3dof.simulation import simulate_batch
-
     b = simulate_batch(
         list(ctrls),
         plant=list(plants),
@@ -167,8 +169,6 @@ def tracking_metrics(q: np.ndarray, dt: float = DT, band: float = 0.02) -> dict[
     the error left at T, against the target, is returned apart. NaN where step_info has
     none (a response that never settles) or the run diverged.
     """
-    import warnings
-
     import control
 
     m, n1, _ = q.shape
@@ -236,8 +236,6 @@ class SpecV2Result:
         """The ``--spec v2 --json`` document: pass rates (both, tracking, rejection), the worst
         joint's {p5, median, p95, max} of each metric, and the plants saturating, at the limit
         and diverged."""
-        from arm3dof.robust.evaluate import _stats
-
         doc: dict[str, Any] = {
             "n_plants": int(self.n_plants),
             "seed": int(self.seed),
@@ -265,8 +263,6 @@ def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
     (:func:`arm3dof.robust.evaluate.shared_plants`), the compiled law ``chunk["law"]`` with its one
     parameter row and nominal model (:func:`arm3dof.robust.evaluate.kernel_chunks`' layout), at
     ``chunk["disturbance_at"]``."""
-    from arm3dof.robust.evaluate import _models, bound_controllers
-
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
     tables = np.asarray(shared["tables"])[idx]
@@ -293,8 +289,6 @@ def run_spec_v2_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> d
 def spec_v2_chunks(controller, n_plants: int, disturbance_at: str, chunk_size: int | None = None) -> list[dict]:
     """The chunks of :func:`run_spec_v2_chunk` that run ``controller`` on plants 0..n_plants-1
     (``chunk_size`` None: :data:`CHUNK` for a continuous law, :data:`CHUNK_HELD` for a sampled one)."""
-    from arm3dof.robust.evaluate import _with_nominal
-
     if not hasattr(controller, "kernel_law"):
         raise TypeError(f"spec v2 runs controllers with a compiled law (kernel_law()), not {controller!r}")
     c = _with_nominal(controller)
@@ -363,9 +357,6 @@ def evaluate_spec_v2(
         As :func:`arm3dof.robust.evaluate_over_plants` (``chunk_size`` None: a default per
         controller kind); the result does not depend on them.
     """
-    from arm3dof.distributed import make_executor
-    from arm3dof.robust.evaluate import gather, shared_plants
-
     check_disturbance_at(disturbance_at)
     if chunk_size is not None and (
         isinstance(chunk_size, bool) or not isinstance(chunk_size, (int, np.integer)) or chunk_size < 1

@@ -39,13 +39,15 @@ from typing import Any
 
 import numpy as np
 
-from arm3dof.control import XI_MIN, MPCController, PIDController, mpc_parameters
+from arm3dof import __version__
+from arm3dof.control import THESIS_PID_GAINS, XI_MIN, MPCController, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
-from arm3dof.experiments import run_experiment
+from arm3dof.experiments import experiment_kwargs, run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
 from arm3dof.model.dynamics import MODEL_NAMES, ArmModel, make_model
 from arm3dof.model.params import ArmParams
+from arm3dof.simulation import simulate_batch
 from arm3dof.tuning.mpc._edge import PROBES_PER_ROUND, TOLERANCE, EdgeSearch, find_edge
 from arm3dof.tuning.mpc._report import online_constraint_comparison, report_files
 from arm3dof.tuning.mpc._table41 import TABLE_4_1, format_table_4_1, table_4_1_comparison
@@ -122,8 +124,6 @@ class TuneConfig:
 
     def budget_gains(self) -> dict[str, list[float]] | None:
         """PID gains that set the budget (None for ``limit``)."""
-        from arm3dof.control import THESIS_PID_GAINS
-
         if self.budget == "limit":
             return None
         gains = THESIS_PID_GAINS if self.budget == "pidga" else load_pid_gains(self.budget)
@@ -134,8 +134,6 @@ class TuneConfig:
 
     def experiment(self) -> dict[str, Any]:
         """``reference``, ``disturbance``, ``seconds`` for :func:`arm3dof.simulate_batch`."""
-        from arm3dof.experiments import experiment_kwargs
-
         return experiment_kwargs(self.reference, disturbance=self.disturbance, seconds=self.horizon)
 
     def as_dict(self) -> dict[str, Any]:
@@ -201,8 +199,6 @@ def _seeds(config: TuneConfig, kw: dict[str, Any]) -> int | None:
 
 def run_sweep(omegas: Sequence[float], config: TuneConfig) -> Sweep:
     """Run the MPC law at each omega0 (one :func:`arm3dof.simulate_batch` call)."""
-    from arm3dof.simulation import simulate_batch
-
     om = np.asarray(sorted({float(o) for o in omegas}), dtype=np.float64)
     kw = config.experiment()
     plant = config.plant()
@@ -218,8 +214,6 @@ def run_sweep(omegas: Sequence[float], config: TuneConfig) -> Sweep:
 
 def pid_budget(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> np.ndarray:
     """Peak |tau_i| (3,) of PID (default: thesis Table 5.1 gains) on the same experiment."""
-    from arm3dof.simulation import simulate_batch
-
     ctrl = PIDController() if gains is None else PIDController(**gains)
     kw = config.experiment()
     batch = simulate_batch([ctrl], plant=config.plant(), dt=config.dt, seeds=_seeds(config, kw), **kw)
@@ -335,8 +329,6 @@ def _versions() -> dict[str, str]:
     import matplotlib
     import numba
     import scipy
-
-    from arm3dof import __version__
 
     return {
         "arm3dof": __version__,

@@ -28,6 +28,9 @@ import numpy as np
 
 from arm3dof import thesis_values as TV
 from arm3dof._io import dumps_json
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
+from arm3dof.model import ThesisModel
 from arm3dof.model.dynamics import make_model
 from arm3dof.model.params import ArmParams
 from arm3dof.model.reference import THESIS_TARGET
@@ -284,8 +287,6 @@ MASS_ERROR = 0.8  #: nominal link masses as a fraction of the plant's in the mis
 
 
 def _figures(result) -> dict[str, Any]:
-    from arm3dof.metrics import compute_metrics
-
     m = compute_metrics(result)
     tau = np.abs(np.asarray(result.tau))
     limit = float(result.torque_limit)
@@ -305,9 +306,8 @@ def _figures(result) -> dict[str, Any]:
 
 def online_constraint_comparison(omega0: float, xi: float, torque_limit: float) -> dict[str, Any]:
     """Both controllers on the thesis step (thesis plant, ``torque_limit``), nominal and with masses 20 % low."""
+    # lazy: imports scipy.sparse and osqp, needed by a constrained-MPC run only
     from arm3dof.control import ConstrainedMPC, MPCController
-    from arm3dof.experiments import run_experiment
-    from arm3dof.model import ArmParams, ThesisModel
 
     base = ArmParams().replace(torque_limit=torque_limit)
     plant = ThesisModel(base)

@@ -21,6 +21,7 @@ from arm3dof import thesis_values as TV
 from arm3dof.control import MPCController, mpc_parameters
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import THESIS_TARGET
+from arm3dof.simulation import simulate_batch
 
 __all__ = ["REASON_THRESHOLD", "TABLE_4_1", "format_table_4_1", "table_4_1_comparison"]
 
@@ -88,8 +89,6 @@ def table_4_1_comparison(
     ``"transient"`` (``exact`` None). ``reason`` is one line for entries more than 3 % off,
     else "".
     """
-    from arm3dof.simulation import simulate_batch
-
     plant = make_model(model)
     om = sorted(TABLE_4_1)
     batch = simulate_batch([MPCController(o, xi) for o in om], plant=plant, seconds=seconds, dt=dt, record=True)

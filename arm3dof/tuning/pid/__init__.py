@@ -27,6 +27,8 @@ True
 
 from __future__ import annotations
 
+import importlib.metadata as md
+import platform
 import time
 from typing import Any
 
@@ -95,9 +97,6 @@ OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.m
 
 def versions() -> dict[str, str]:
     """Versions of Python and of the packages that decide a tuning run's numbers."""
-    import importlib.metadata as md
-    import platform
-
     out = {"python": platform.python_version()}
     for pkg in ("arm3dof", "numpy", "numba", "pygad", "scipy"):
         try:

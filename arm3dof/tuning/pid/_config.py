@@ -17,10 +17,12 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof.experiments import default_seconds
 from arm3dof.limits import MAX_GENERATIONS, MAX_PLANTS, MAX_POPULATION, check_steps
 from arm3dof.model.disturbance import DISTURBANCE_NAMES, make_disturbance
 from arm3dof.model.dynamics import MODEL_NAMES, make_model
 from arm3dof.model.reference import REFERENCE_NAMES
+from arm3dof.robust.plants import SECONDS, check_spread
 from arm3dof.simulation import check_dt
 
 __all__ = [
@@ -187,8 +189,6 @@ class TunePIDConfig:
         if self.horizon is None and self.plants is not None:
             object.__setattr__(self, "horizon", 10.0)  # spec v1 reads e(10 s)
         elif self.horizon is None:
-            from arm3dof.experiments import default_seconds
-
             object.__setattr__(self, "horizon", float(default_seconds(self.reference, self.disturbance)))
         horizon = _optional_positive("horizon", self.horizon)
         if horizon < self.dt:  # type: ignore[operator]
@@ -214,8 +214,6 @@ class TunePIDConfig:
         self._check_design()
 
     def _check_design(self) -> None:
-        from arm3dof.robust.plants import SECONDS, check_spread
-
         if self.friction_bounds is not None:
             lo, hi = _bounds("friction fraction", self.friction_bounds)
             if hi > 1.0:

@@ -79,6 +79,8 @@ from typing import Any
 import numpy as np
 
 from arm3dof.control import THESIS_PID_GAINS, PIDController
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
 from arm3dof.model.dynamics import ThesisModel
 from arm3dof.model.reference import THESIS_TARGET
 from arm3dof.simulation import SimulationResult, simulate, simulate_batch
@@ -462,10 +464,6 @@ def mpc_printed_check(
 
 def pid_settling_without_integral() -> dict[str, Any]:
     """PIDGA step metrics (thesis model, thesis step) with the Table 5.1 Ki and with Ki = 0."""
-    from arm3dof.control import THESIS_PID_GAINS, PIDController
-    from arm3dof.experiments import run_experiment
-    from arm3dof.metrics import compute_metrics
-
     kp, ki, kd = (tuple(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
     documents = {
         label: compute_metrics(run_experiment(PIDController(kp, gains_ki, kd), "step"))

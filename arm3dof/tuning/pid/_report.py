@@ -29,11 +29,13 @@ from arm3dof import thesis_values as TV
 from arm3dof._format import fmt, md_table
 from arm3dof.control import THESIS_PID_GAINS, PIDController, pid_from_design
 from arm3dof.metrics import compute_metrics
+from arm3dof.model import ThesisModel
 from arm3dof.model.disturbance import make_disturbance
 from arm3dof.simulation import SimulationResult, simulate
 from arm3dof.tuning.pid._config import TunePIDConfig
 from arm3dof.tuning.pid._ga import TunePIDResult
 from arm3dof.tuning.pid._gap import mpc_printed_check, pid_settling_without_integral
+from arm3dof.tuning.pid._objective import RobustPIDObjective
 
 __all__ = [
     "FIGURES",
@@ -308,9 +310,6 @@ def build_report(
     m_tuned, m_thesis = compute_metrics(runs["tuned"]), compute_metrics(runs["thesis"])
     baseline = None
     if result.robust is not None:  # the Table 5.1 gains on the same tuning plants, with the same objective
-        from arm3dof.model import ThesisModel
-        from arm3dof.tuning.pid._objective import RobustPIDObjective
-
         thesis_pid = PIDController(**THESIS_PID_GAINS, model=ThesisModel())  # the nominal model the GA's designs scale
         baseline = RobustPIDObjective(cfg).controller_summary(thesis_pid)
     random_noise = make_disturbance(cfg.disturbance).is_random
