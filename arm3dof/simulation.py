@@ -234,6 +234,39 @@ def _as_list(value, n: int, name: str) -> list:
     return [value] * n
 
 
+def _disturbance_tables(
+    disturbance_tables, disturbance, seeds, times: np.ndarray, N: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The disturbance torques of :func:`simulate_batch`: the tables, (K, n + 1, 3), and each run's row in them."""
+    n = times.size - 1
+    if disturbance_tables is not None:
+        tables = np.asarray(disturbance_tables, dtype=np.float64)
+        if tables.ndim == 2:
+            tables = tables[None]
+        if tables.shape[1:] != (n + 1, 3) or tables.shape[0] not in (1, N):
+            raise ValueError(f"disturbance_tables must have shape (n+1, 3) or (N, n+1, 3), got {tables.shape}")
+        if not np.all(np.isfinite(tables)):
+            raise ValueError("disturbance_tables must be finite")
+        dist_idx = np.zeros(N, dtype=np.int64) if tables.shape[0] == 1 else np.arange(N, dtype=np.int64)
+    else:
+        dist = make_disturbance(disturbance)
+        if dist.is_random:
+            if seeds is None:
+                raise ValueError(f"disturbance {dist.name!r} is random: pass seeds")
+            if isinstance(seeds, (list, tuple, np.ndarray)):
+                seed_list = _as_list(list(seeds), N, "seeds")
+                uniq = list(dict.fromkeys(seed_list))
+                tables = np.stack([dist.table(times, _rng(s)) for s in uniq])
+                dist_idx = np.array([uniq.index(s) for s in seed_list], dtype=np.int64)
+            else:
+                tables = dist.table(times, _rng(seeds))[None]
+                dist_idx = np.zeros(N, dtype=np.int64)
+        else:
+            tables = dist.table(times, None)[None]
+            dist_idx = np.zeros(N, dtype=np.int64)
+    return tables, dist_idx
+
+
 def simulate_batch(
     controllers: Sequence | Any,
     *,
@@ -318,31 +351,7 @@ def simulate_batch(
         groups.setdefault(key, []).append(i)
 
     times = np.arange(n + 1) * dt
-    if disturbance_tables is not None:
-        tables = np.asarray(disturbance_tables, dtype=np.float64)
-        if tables.ndim == 2:
-            tables = tables[None]
-        if tables.shape[1:] != (n + 1, 3) or tables.shape[0] not in (1, N):
-            raise ValueError(f"disturbance_tables must have shape (n+1, 3) or (N, n+1, 3), got {tables.shape}")
-        if not np.all(np.isfinite(tables)):
-            raise ValueError("disturbance_tables must be finite")
-        dist_idx = np.zeros(N, dtype=np.int64) if tables.shape[0] == 1 else np.arange(N, dtype=np.int64)
-    else:
-        dist = make_disturbance(disturbance)
-        if dist.is_random:
-            if seeds is None:
-                raise ValueError(f"disturbance {dist.name!r} is random: pass seeds")
-            if isinstance(seeds, (list, tuple, np.ndarray)):
-                seed_list = _as_list(list(seeds), N, "seeds")
-                uniq = list(dict.fromkeys(seed_list))
-                tables = np.stack([dist.table(times, _rng(s)) for s in uniq])
-                dist_idx = np.array([uniq.index(s) for s in seed_list], dtype=np.int64)
-            else:
-                tables = dist.table(times, _rng(seeds))[None]
-                dist_idx = np.zeros(N, dtype=np.int64)
-        else:
-            tables = dist.table(times, None)[None]
-            dist_idx = np.zeros(N, dtype=np.int64)
+    tables, dist_idx = _disturbance_tables(disturbance_tables, disturbance, seeds, times, N)
 
     ref_table = ref.table(dt, n)[None]
     ref_idx = np.zeros(N, dtype=np.int64)

@@ -318,6 +318,12 @@ def _validate(net: PolicyNetwork, source: str) -> None:
         raise _fail(source, "params contain NaN or inf")
     object.__setattr__(net, "layout", np.ascontiguousarray(layout, dtype=np.int64))
     object.__setattr__(net, "params", np.ascontiguousarray(params))
+    _validate_layers(net, source)
+    _validate_normalization(net, source)
+
+
+def _validate_layers(net: PolicyNetwork, source: str) -> None:
+    """Each layer's width, activation and offsets follow the packed layout of ``params``."""
     expected_offset = 0
     prev_out = None
     for k, (n_in, n_out, act, w0, b0) in enumerate(net.layout.tolist()):
@@ -331,8 +337,12 @@ def _validate(net: PolicyNetwork, source: str) -> None:
             raise _fail(source, f"layer {k} offsets ({w0}, {b0}) do not follow the packed layout")
         expected_offset = b0 + n_out
         prev_out = n_out
-    if expected_offset != params.shape[0]:
-        raise _fail(source, f"params has {params.shape[0]} values; the layout needs {expected_offset}")
+    if expected_offset != net.params.shape[0]:
+        raise _fail(source, f"params has {net.params.shape[0]} values; the layout needs {expected_offset}")
+
+
+def _validate_normalization(net: PolicyNetwork, source: str) -> None:
+    """The observation normalization: one finite mean and variance per input, positive epsilon and clip."""
     n_in = int(net.layout[0, 0])
     if net.obs_mean is not None:
         for name in ("obs_mean", "obs_var"):

@@ -221,7 +221,25 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     if "\0" in text:
         raise CommandError(f"{option} {text!r} contains a NUL character")
     p = Path(text)
-    shown = text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)"
+    _check_lengths(p, option, text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)")
+    resolved = Path(os.path.realpath(p))
+    for root in FORBIDDEN_ROOTS:
+        if resolved == Path(root) or Path(root) in resolved.parents:
+            raise CommandError(f"{option} {text!r} is under {root}, which holds no files to write results in")
+    if p.is_symlink() and not p.exists():
+        raise CommandError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
+    if file and (p.is_dir() or text.endswith(os.sep)):
+        raise CommandError(f"{option} {text!r} is a directory; give a file name")
+    if not file and p.exists() and not p.is_dir():
+        raise CommandError(f"{option} {text!r} exists and is not a directory")
+    if resolved.exists() and os.path.ismount(resolved):
+        raise CommandError(f"{option} {text!r} is a mount point, which cannot be swapped; give a folder inside it")
+    _check_writable(resolved.parent, option, text)
+    return p
+
+
+def _check_lengths(p: Path, option: str, shown: str) -> None:
+    """The path and each of its names within the file system's limits (read where the path would be)."""
     probe = Path(p.absolute().anchor)  # the deepest existing folder, walked down from the root
     for part in p.absolute().parts[1:]:
         if len(os.fsencode(part)) > 255 or not (probe / part).is_dir():
@@ -237,19 +255,11 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     for part in p.parts:
         if len(os.fsencode(part)) > name_max:
             raise CommandError(f"{option} {shown!r}: a name is longer than the {name_max} bytes the file system allows")
-    resolved = Path(os.path.realpath(p))
-    for root in FORBIDDEN_ROOTS:
-        if resolved == Path(root) or Path(root) in resolved.parents:
-            raise CommandError(f"{option} {text!r} is under {root}, which holds no files to write results in")
-    if p.is_symlink() and not p.exists():
-        raise CommandError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
-    if file and (p.is_dir() or text.endswith(os.sep)):
-        raise CommandError(f"{option} {text!r} is a directory; give a file name")
-    if not file and p.exists() and not p.is_dir():
-        raise CommandError(f"{option} {text!r} exists and is not a directory")
-    if resolved.exists() and os.path.ismount(resolved):
-        raise CommandError(f"{option} {text!r} is a mount point, which cannot be swapped; give a folder inside it")
-    probe = resolved.parent
+
+
+def _check_writable(parent: Path, option: str, text: str) -> None:
+    """The nearest existing folder at or above ``parent`` takes a new folder (made and removed at once)."""
+    probe = parent
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
@@ -258,7 +268,6 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
         os.rmdir(tempfile.mkdtemp(prefix=".arm3dof-probe-", dir=probe))
     except OSError as exc:
         raise CommandError(f"{option} {text!r} is not writable ({str(probe)!r}: {exc.strerror or exc})") from None
-    return p
 
 
 #: The result files of each command that writes a folder (``tests/test_result_folders.py`` keeps this

@@ -132,7 +132,7 @@ def _held_terms(n, H, g, x, held, out):
 
 
 @njit(cache=True)
-def _projected_newton(n, H, g, lo, hi, x, w, max_iter):
+def _projected_newton(n, H, g, lo, hi, x, w, max_iter):  # noqa: C901  one compiled solver loop over one workspace
     """Minimise x^T H x / 2 + g^T x over lo <= x <= hi by projected Newton (module docstring).
 
     ``x`` holds the warm start on entry and the solution on exit; ``w`` is the workspace

@@ -165,7 +165,7 @@ def _linear_terms(p, s, N, q, qd, r, rd, d, lin, eq, ev):
 
 
 @njit(cache=True)
-def _range_space(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter):
+def _range_space(p, s, N, m11, m22, m23, m32, m33, h1, h2, h3, max_iter):  # noqa: C901  one compiled active-set loop
     """The whole QP in chi by primal-dual active set on the torque rows (module docstring, 2).
 
     With the fixed inverse Hessians H_j^-1 (in ``p``), the unconstrained plan is

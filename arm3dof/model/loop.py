@@ -373,7 +373,7 @@ def _plus(x, a, k):
 # The driver, generated per (plant model, nominal model, law, same parameters, exact sines)
 
 
-def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bool):
+def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bool):  # noqa: C901  run_chunk's
     """The chunk function and the parallel batch kernel of one case: every argument is a compile-time
     constant of the returned functions (closure cells), so numba specialises and prunes for it."""
     L = law.lanes
@@ -388,7 +388,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
     trig = sincos if exact else sincos_lanes
 
     @njit(cache=True, error_model="numpy")
-    def run_chunk(PP, NP, CP, S, MEM, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, n_sub, dist_chi, band,
+    def run_chunk(PP, NP, CP, S, MEM, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, n_sub, dist_chi, band,  # noqa: C901  the RK4 lane loop; branches on constants are pruned at compile time
                   record, rec, met, i0, m):  # fmt: skip
         """Runs i0 .. i0 + m - 1 (m <= L; the other lanes repeat run i0). Returns 0.0 when done, else
         the reason the chunk stopped (_FAR, _SINGULAR; nothing is written then)."""

@@ -176,7 +176,7 @@ def _disturbance_signals_text(st: dict[str, Any]) -> str:
     )
 
 
-def build_thesis(
+def build_thesis(  # noqa: C901  one report page, written in the order it reads
     out: Path, ga_gains: dict | None = None, ga_fitness: float | None = None, sweep: list | None = None
 ) -> dict:
     """Write ``out/README.md``, ``out/results.json`` and the figures; return the results."""
