@@ -14,6 +14,7 @@ held in between (:func:`arm3dof.model.loop.step_held`).
 
 from __future__ import annotations
 
+import io
 import math
 from collections.abc import Sequence
 from contextlib import contextmanager
@@ -23,9 +24,10 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from arm3dof._io import atomic_write_bytes, atomic_write_text
 from arm3dof.limits import MAX_STEPS
 from arm3dof.model import loop as L
-from arm3dof.model._kernels import as_kernel_array
+from arm3dof.model.compiled import as_kernel_array
 from arm3dof.model.disturbance import Disturbance, make_disturbance
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.reference import Reference, make_reference
@@ -175,18 +177,12 @@ class SimulationResult:
 
     def to_npz(self, path: str | Path) -> None:
         """Write :meth:`columns` to ``path`` as a ``.npz`` file, atomically."""
-        import io
-
-        from arm3dof._io import atomic_write_bytes
-
         buf = io.BytesIO()
         np.savez(buf, **self.columns())
         atomic_write_bytes(path, buf.getvalue())
 
     def to_csv(self, path: str | Path) -> None:
         """Write :meth:`csv_text` to ``path``, atomically."""
-        from arm3dof._io import atomic_write_text
-
         atomic_write_text(path, self.csv_text())
 
     def csv_text(self) -> str:
@@ -246,6 +242,39 @@ def _as_list(value, n: int, name: str) -> list:
             raise ValueError(f"{name} has {len(value)} entries, expected {n}")
         return list(value)
     return [value] * n
+
+
+def _disturbance_tables(
+    disturbance_tables, disturbance, seeds, times: np.ndarray, N: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Build the disturbance torques of :func:`simulate_batch`: the tables, (K, n + 1, 3), and each run's row in them."""
+    n = times.size - 1
+    if disturbance_tables is not None:
+        tables = np.asarray(disturbance_tables, dtype=np.float64)
+        if tables.ndim == 2:
+            tables = tables[None]
+        if tables.shape[1:] != (n + 1, 3) or tables.shape[0] not in (1, N):
+            raise ValueError(f"disturbance_tables must have shape (n+1, 3) or (N, n+1, 3), got {tables.shape}")
+        if not np.all(np.isfinite(tables)):
+            raise ValueError("disturbance_tables must be finite")
+        dist_idx = np.zeros(N, dtype=np.int64) if tables.shape[0] == 1 else np.arange(N, dtype=np.int64)
+    else:
+        dist = make_disturbance(disturbance)
+        if dist.is_random:
+            if seeds is None:
+                raise ValueError(f"disturbance {dist.name!r} is random: pass seeds")
+            if isinstance(seeds, (list, tuple, np.ndarray)):
+                seed_list = _as_list(list(seeds), N, "seeds")
+                uniq = list(dict.fromkeys(seed_list))
+                tables = np.stack([dist.table(times, _rng(s)) for s in uniq])
+                dist_idx = np.array([uniq.index(s) for s in seed_list], dtype=np.int64)
+            else:
+                tables = dist.table(times, _rng(seeds))[None]
+                dist_idx = np.zeros(N, dtype=np.int64)
+        else:
+            tables = dist.table(times, None)[None]
+            dist_idx = np.zeros(N, dtype=np.int64)
+    return tables, dist_idx
 
 
 def simulate_batch(
@@ -332,31 +361,7 @@ def simulate_batch(
         groups.setdefault(key, []).append(i)
 
     times = np.arange(n + 1) * dt
-    if disturbance_tables is not None:
-        tables = np.asarray(disturbance_tables, dtype=np.float64)
-        if tables.ndim == 2:
-            tables = tables[None]
-        if tables.shape[1:] != (n + 1, 3) or tables.shape[0] not in (1, N):
-            raise ValueError(f"disturbance_tables must have shape (n+1, 3) or (N, n+1, 3), got {tables.shape}")
-        if not np.all(np.isfinite(tables)):
-            raise ValueError("disturbance_tables must be finite")
-        dist_idx = np.zeros(N, dtype=np.int64) if tables.shape[0] == 1 else np.arange(N, dtype=np.int64)
-    else:
-        dist = make_disturbance(disturbance)
-        if dist.is_random:
-            if seeds is None:
-                raise ValueError(f"disturbance {dist.name!r} is random: pass seeds")
-            if isinstance(seeds, (list, tuple, np.ndarray)):
-                seed_list = _as_list(list(seeds), N, "seeds")
-                uniq = list(dict.fromkeys(seed_list))
-                tables = np.stack([dist.table(times, _rng(s)) for s in uniq])
-                dist_idx = np.array([uniq.index(s) for s in seed_list], dtype=np.int64)
-            else:
-                tables = dist.table(times, _rng(seeds))[None]
-                dist_idx = np.zeros(N, dtype=np.int64)
-        else:
-            tables = dist.table(times, None)[None]
-            dist_idx = np.zeros(N, dtype=np.int64)
+    tables, dist_idx = _disturbance_tables(disturbance_tables, disturbance, seeds, times, N)
 
     ref_table = ref.table(dt, n)[None]
     ref_idx = np.zeros(N, dtype=np.int64)

@@ -19,6 +19,10 @@ import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
+from arm3dof import _startup
+from arm3dof._io import check_destination, swapped
+from arm3dof.limits import check_steps as check
+
 __all__ = [
     "ArgumentParser",
     "CommandError",
@@ -68,9 +72,6 @@ def run_command(prog: str, fn: Callable[[], int | None]) -> int:
     sets, if any, were swapped in before it (:func:`arm3dof._io.swapped`); unfinished ones
     are removed and their destinations keep the old set.
     """
-    from arm3dof import _startup
-    from arm3dof._io import swapped
-
     held = _startup.release()  # the start-up's one-line exit, if this is an arm3dof program
     previous = None
     if threading.current_thread() is threading.main_thread():
@@ -212,8 +213,6 @@ def three_floats(values: Sequence[float], name: str) -> tuple[float, float, floa
 
 def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt_option: str = "--dt") -> int:
     """Refuse, before any work, a run longer than :data:`arm3dof.limits.MAX_STEPS` steps."""
-    from arm3dof.limits import check_steps as check
-
     try:
         return check(seconds, dt, seconds_name=seconds_option, dt_name=dt_option)
     except ValueError as exc:
@@ -240,7 +239,25 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     if "\0" in text:
         raise CommandError(f"{option} {text!r} contains a NUL character")
     p = Path(text)
-    shown = text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)"
+    _check_lengths(p, option, text if len(text) <= 80 else text[:60] + f"...({len(text)} characters)")
+    resolved = Path(os.path.realpath(p))
+    for root in FORBIDDEN_ROOTS:
+        if resolved == Path(root) or Path(root) in resolved.parents:
+            raise CommandError(f"{option} {text!r} is under {root}, which holds no files to write results in")
+    if p.is_symlink() and not p.exists():
+        raise CommandError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
+    if file and (p.is_dir() or text.endswith(os.sep)):
+        raise CommandError(f"{option} {text!r} is a directory; give a file name")
+    if not file and p.exists() and not p.is_dir():
+        raise CommandError(f"{option} {text!r} exists and is not a directory")
+    if resolved.exists() and os.path.ismount(resolved):
+        raise CommandError(f"{option} {text!r} is a mount point, which cannot be swapped; give a folder inside it")
+    _check_writable(resolved.parent, option, text)
+    return p
+
+
+def _check_lengths(p: Path, option: str, shown: str) -> None:
+    """Check the path and each of its names are within the file system's limits (read where the path would be)."""
     probe = Path(p.absolute().anchor)  # the deepest existing folder, walked down from the root
     for part in p.absolute().parts[1:]:
         if len(os.fsencode(part)) > 255 or not (probe / part).is_dir():
@@ -256,19 +273,11 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
     for part in p.parts:
         if len(os.fsencode(part)) > name_max:
             raise CommandError(f"{option} {shown!r}: a name is longer than the {name_max} bytes the file system allows")
-    resolved = Path(os.path.realpath(p))
-    for root in FORBIDDEN_ROOTS:
-        if resolved == Path(root) or Path(root) in resolved.parents:
-            raise CommandError(f"{option} {text!r} is under {root}, which holds no files to write results in")
-    if p.is_symlink() and not p.exists():
-        raise CommandError(f"{option} {text!r} is a symbolic link to {os.readlink(p)!r}, which does not exist")
-    if file and (p.is_dir() or text.endswith(os.sep)):
-        raise CommandError(f"{option} {text!r} is a directory; give a file name")
-    if not file and p.exists() and not p.is_dir():
-        raise CommandError(f"{option} {text!r} exists and is not a directory")
-    if resolved.exists() and os.path.ismount(resolved):
-        raise CommandError(f"{option} {text!r} is a mount point, which cannot be swapped; give a folder inside it")
-    probe = resolved.parent
+
+
+def _check_writable(parent: Path, option: str, text: str) -> None:
+    """Check that the nearest existing folder at or above ``parent`` takes a new folder (made and removed at once)."""
+    probe = parent
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
@@ -277,7 +286,6 @@ def check_path(path: str | os.PathLike, option: str = "--out", *, file: bool = F
         os.rmdir(tempfile.mkdtemp(prefix=".arm3dof-probe-", dir=probe))
     except OSError as exc:
         raise CommandError(f"{option} {text!r} is not writable ({str(probe)!r}: {exc.strerror or exc})") from None
-    return p
 
 
 #: The result files of each command that writes a folder (``tests/test_result_folders.py`` keeps this
@@ -350,8 +358,6 @@ def check_writable_dir(path: str | os.PathLike, option: str = "--out", own=None,
     A :class:`DefaultPath` (the option was not given) picks :func:`numbered_default`. Raises
     :class:`CommandError`.
     """
-    from arm3dof._io import check_destination
-
     if isinstance(path, DefaultPath):
         path = numbered_default(path)
     p = check_path(path, option)
@@ -378,6 +384,7 @@ def add_controller_argument(group, default: str | None, what: str = "control law
 
     Each name is listed with its description in ``--help`` (:mod:`arm3dof.control.registry`).
     """
+    # lazy: a command's --help and argument errors load no numba kernels
     from arm3dof.control import controller_names, controller_spec
 
     names = controller_names()
@@ -397,6 +404,7 @@ def controller_from_args(args: argparse.Namespace, default: str = "mpc") -> obje
     Without ``--controller`` (None), the one controller whose own options are given is meant, else ``default``.
     A flag of another controller's options is an error naming it; ``--model`` (the nominal model) is general.
     """
+    # lazy: a command's --help and argument errors load no numba kernels
     from arm3dof.control import controller_names, controller_spec, make_controller
 
     def given(names) -> list[str]:  # a flag left at None (or a switch left off) is not given

@@ -276,6 +276,7 @@ def _progress(total: int, quiet: bool):
 
 
 def _run_robust(args: argparse.Namespace, argv: list[str] | None, t0: float) -> int:
+    # lazy: the robust tuner's modules load when it runs: --help and argument errors stay light
     from arm3dof.distributed import make_executor
     from arm3dof.tuning.pid import check_workers
 

@@ -112,6 +112,7 @@ __all__ = [
     "CompiledLaw",
     "run_closed_loop",
     "step_held",
+    "stored_terms",
 ]
 
 #: runs per chunk: one AVX2 vector of float64 (and, for a GA's batch of 38 on two threads,
@@ -279,7 +280,8 @@ def _ref(W, r, lane):
 
 
 @njit(cache=True, inline="always")
-def _terms(W, r, lane):
+def stored_terms(W, r, lane):
+    """Read the eight model terms ``(m11, m22, m23, m32, m33, h1, h2, h3)`` kept in rows ``r..r+7`` of ``lane``."""
     return (
         W[r, lane], W[r + 1, lane], W[r + 2, lane], W[r + 3, lane],
         W[r + 4, lane], W[r + 5, lane], W[r + 6, lane], W[r + 7, lane],
@@ -376,7 +378,7 @@ def _plus(x, a, k):
 # The driver, generated per (plant model, nominal model, law, same parameters, exact sines)
 
 
-def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bool):
+def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bool):  # noqa: C901  run_chunk's
     """Generate the chunk function and the parallel batch kernel of one case.
 
     Every argument is a compile-time constant of the returned functions (closure cells), so
@@ -394,7 +396,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
     trig = sincos if exact else sincos_lanes
 
     @njit(cache=True, error_model="numpy")
-    def run_chunk(PP, NP, CP, S, MEM, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, n_sub, dist_chi, band,
+    def run_chunk(PP, NP, CP, S, MEM, refs, ref_idx, dists, dist_idx, q0s, qd0s, dt, n, n_sub, dist_chi, band,  # noqa: C901  the RK4 lane loop; branches on constants are pruned at compile time
                   record, rec, met, i0, m):  # fmt: skip
         """Simulate runs i0 .. i0 + m - 1 (m <= L; the other lanes repeat run i0).
 
@@ -469,7 +471,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                         src = lane if lane < m else 0
                         u1, u2, u3 = W[R_U, src], W[R_U + 1, src], W[R_U + 2, src]
                         if CHI_OUT:
-                            c1, c2, c3 = linearize(_terms(W, R_NOM, lane), u1, u2, u3)
+                            c1, c2, c3 = linearize(stored_terms(W, R_NOM, lane), u1, u2, u3)
                             W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = u1, u2, u3
                         else:
                             c1, c2, c3 = u1, u2, u3
@@ -481,7 +483,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                     x = _state(W, R_X, lane)
                     u1, u2, u3 = rate(W, R_LAW, lane, x, _ref(W, R_REF, lane))
                     if CHI_OUT:
-                        c1, c2, c3 = linearize(_terms(W, R_NOM, lane), u1, u2, u3)
+                        c1, c2, c3 = linearize(stored_terms(W, R_NOM, lane), u1, u2, u3)
                         W[R_CHI, lane], W[R_CHI + 1, lane], W[R_CHI + 2, lane] = u1, u2, u3
                     else:
                         c1, c2, c3 = u1, u2, u3
@@ -495,7 +497,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                 t1, t2, t3 = clip(c1, lim), clip(c2, lim), clip(c3, lim)
                 x = _state(W, R_X, lane)
                 if same:
-                    pm = _terms(W, R_NOM, lane)
+                    pm = stored_terms(W, R_NOM, lane)
                 else:
                     pm = plant_terms(
                         W[R_TRIG, lane], W[R_TRIG + 1, lane], W[R_TRIG + 2, lane], W[R_TRIG + 3, lane],
@@ -561,7 +563,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
                     zd = _ZERO3
                 else:
                     zd = zdot(W, R_LAW, lane, x, r0)
-                kk = _stage(_terms(W, R_PRE, lane), x, (W[R_TAU, lane], W[R_TAU + 1, lane], W[R_TAU + 2, lane]),
+                kk = _stage(stored_terms(W, R_PRE, lane), x, (W[R_TAU, lane], W[R_TAU + 1, lane], W[R_TAU + 2, lane]),
                             (W[R_D, lane], W[R_D + 1, lane], W[R_D + 2, lane]), zd)  # fmt: skip
                 for j in range(9):
                     W[R_K + j, lane] = kk[j]

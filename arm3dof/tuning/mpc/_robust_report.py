@@ -23,8 +23,7 @@ from arm3dof.model import ThesisModel
 from arm3dof.simulation import simulate_batch
 from arm3dof.tuning._ga import finish_timing, run_timing
 from arm3dof.tuning.mpc._robust import RobustMPCObjective, RobustMPCResult, build_controller
-from arm3dof.tuning.pid import versions
-from arm3dof.tuning.pid._report import _png, fitness_figure
+from arm3dof.tuning.pid import fitness_figure, png_bytes, versions
 
 __all__ = ["ROBUST_OUTPUT_FILES", "baseline_controller", "robust_files", "robust_result_document"]
 
@@ -122,7 +121,7 @@ def robust_files(result: RobustMPCResult, *, command: str, started: float | None
     spec = {"objective": f"{cfg.robust_objective} robust", "population": cfg.population, "seed": cfg.seed}
     spec["thesis_line"] = None
     arrays = {"history_best": np.asarray(result.history_best), "history_mean": np.asarray(result.history_mean)}
-    files: dict[str, bytes] = {"fitness.png": _png(fitness_figure(spec, arrays))}
+    files: dict[str, bytes] = {"fitness.png": png_bytes(fitness_figure(spec, arrays))}
     text = [
         f"# tune-mpc --controller {cfg.controller} --plants {cfg.plants}: the {label[cfg.controller]}, tuned robustly",
         "",

@@ -27,6 +27,8 @@ True
 
 from __future__ import annotations
 
+import importlib.metadata as md
+import platform
 import time
 from typing import Any
 
@@ -58,7 +60,7 @@ from arm3dof.tuning.pid._gap import (
     thesis_gap,
 )
 from arm3dof.tuning.pid._objective import PIDObjective, RobustPIDObjective, candidate_controller, genes_to_gains
-from arm3dof.tuning.pid._report import build_report, response_runs
+from arm3dof.tuning.pid._report import build_report, fitness_figure, png_bytes, response_runs
 
 __all__ = [
     "CONSTRAINT_MODES",
@@ -77,9 +79,11 @@ __all__ = [
     "candidate_controller",
     "check_workers",
     "derivative_lag_peaks",
+    "fitness_figure",
     "genes_to_gains",
     "mpc_printed_check",
     "pid_settling_without_integral",
+    "png_bytes",
     "polynomial_mutation",
     "report",
     "result_document",
@@ -96,9 +100,6 @@ OUTPUT_FILES = ("fitness.png", "joints.png", "torques.png", "chi.png", "report.m
 
 def versions() -> dict[str, str]:
     """Versions of Python and of the packages that decide a tuning run's numbers."""
-    import importlib.metadata as md
-    import platform
-
     out = {"python": platform.python_version()}
     for pkg in ("arm3dof", "numpy", "numba", "pygad", "scipy"):
         try:

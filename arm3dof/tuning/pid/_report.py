@@ -29,11 +29,13 @@ from arm3dof import thesis_values as TV
 from arm3dof._format import fmt, md_table
 from arm3dof.control import THESIS_PID_GAINS, PIDController, pid_from_design
 from arm3dof.metrics import compute_metrics
+from arm3dof.model import ThesisModel
 from arm3dof.model.disturbance import make_disturbance
 from arm3dof.simulation import SimulationResult, simulate
 from arm3dof.tuning.pid._config import TunePIDConfig
 from arm3dof.tuning.pid._ga import TunePIDResult
 from arm3dof.tuning.pid._gap import mpc_printed_check, pid_settling_without_integral
+from arm3dof.tuning.pid._objective import RobustPIDObjective
 
 __all__ = [
     "FIGURES",
@@ -43,6 +45,7 @@ __all__ = [
     "build_report",
     "figure_inputs",
     "fitness_figure",
+    "png_bytes",
     "render",
     "render_figures",
     "response_figure",
@@ -307,9 +310,6 @@ def build_report(
     m_tuned, m_thesis = compute_metrics(runs["tuned"]), compute_metrics(runs["thesis"])
     baseline = None
     if result.robust is not None:  # the Table 5.1 gains on the same tuning plants, with the same objective
-        from arm3dof.model import ThesisModel
-        from arm3dof.tuning.pid._objective import RobustPIDObjective
-
         thesis_pid = PIDController(**THESIS_PID_GAINS, model=ThesisModel())  # the nominal model the GA's designs scale
         baseline = RobustPIDObjective(cfg).controller_summary(thesis_pid)
     random_noise = make_disturbance(cfg.disturbance).is_random
@@ -449,7 +449,8 @@ def _fixed_layout(fig, left: float, right: float, bottom: float, top: float, hsp
     fig.subplots_adjust(left=left / w, right=1.0 - right / w, bottom=bottom / h, top=1.0 - top / h, hspace=hspace)
 
 
-def _png(fig) -> bytes:
+def png_bytes(fig) -> bytes:
+    """Return ``fig`` as PNG bytes and close it."""
     data = _savefig(fig)
     _pyplot().close(fig)
     return data
@@ -536,7 +537,7 @@ def _savefig(fig) -> bytes:
 
 def render(spec: dict[str, Any], arrays: dict[str, np.ndarray]) -> dict[str, bytes]:
     """Render the PNG images of :data:`FIGURE_NAMES`, by file name."""
-    images = {"fitness.png": _png(fitness_figure(spec, arrays))}
+    images = {"fitness.png": png_bytes(fitness_figure(spec, arrays))}
     fig = None
     for name in _DRAWING_ORDER:  # one figure for the three: each panel replaces the lines of the one before
         fig = response_figure(spec, arrays, name, fig)
