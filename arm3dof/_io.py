@@ -297,6 +297,7 @@ def locked(dest: Path) -> Iterator[None]:
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
+_renameat2: ctypes._NamedFuncPointer | None  # typeshed's type of a CDLL function
 try:
     _renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
     _renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]

@@ -204,8 +204,8 @@ def _run_task(fn: TaskFunction, shared: Any, chunk: Any, threads: int) -> Any:
     try:
         import numba
 
-        if numba.get_num_threads() != threads:
-            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
+        if numba.get_num_threads() != threads:  # (ignore: numba's config attributes are set at run time)
+            numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))  # type: ignore[attr-defined]
     except ImportError:  # pragma: no cover - numba is a dependency
         pass
     return fn(shared, chunk)

@@ -282,7 +282,7 @@ def run_experiment(
         # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
         from arm3dof.simulation import simulate_batch
 
-        result = simulate_batch(
+        recordings = simulate_batch(
             [controller],
             plant=model,
             reference=kw["reference"],
@@ -292,7 +292,9 @@ def run_experiment(
             q0=q0,
             record=True,
             disturbance_at="chi",
-        ).recordings[0]
+        ).recordings
+        assert recordings is not None  # record=True
+        result = recordings[0]
         result.disturbance[:] = accel
         result.info.update(chi_fixed_point_iterations=0, chi_fixed_point_change=0.0)
     elif at_chi:

@@ -51,7 +51,7 @@ class SampledController(Protocol):
     def __call__(self, t: float, q: np.ndarray, qd: np.ndarray, r: np.ndarray, rd: np.ndarray) -> np.ndarray: ...
 
 
-def check_dt(dt: float, name: str = "dt") -> float:
+def check_dt(dt: Any, name: str = "dt") -> float:
     try:
         dt = float(dt)
     except (TypeError, ValueError):
@@ -172,7 +172,7 @@ class SimulationResult:
         from arm3dof._io import atomic_write_bytes
 
         buf = io.BytesIO()
-        np.savez(buf, **self.columns())
+        np.savez(buf, **self.columns())  # type: ignore[arg-type]  # numpy's stub: ** may fill allow_pickle
         atomic_write_bytes(path, buf.getvalue())
 
     def to_csv(self, path: str | Path) -> None:
@@ -241,14 +241,14 @@ def _as_list(value, n: int, name: str) -> list:
 def simulate_batch(
     controllers: Sequence | Any,
     *,
-    plant: str | ArmModel | Sequence = "thesis",
+    plant: str | ArmModel | Sequence[str | ArmModel] = "thesis",
     reference: str | Reference | None = None,
     disturbance: str | Disturbance | None = None,
     seconds: float = 5.0,
     dt: float = 1e-3,
     q0=(0.0, 0.0, 0.0),
     qd0=(0.0, 0.0, 0.0),
-    seeds: Sequence[int | None] | int | None = None,
+    seeds: Sequence[int | None] | int | np.random.Generator | None = None,
     disturbance_tables: np.ndarray | None = None,
     record: bool = False,
     disturbance_at: str = "torque",
@@ -294,10 +294,10 @@ def simulate_batch(
     N = len(controllers)
     if N == 0:
         raise ValueError("controllers must not be empty")
-    if isinstance(plant, (list, tuple)):
-        plants = [make_model(p) for p in _as_list(plant, N, "plant")]
-    else:
+    if isinstance(plant, (str, ArmModel)):
         plants = [make_model(plant)] * N  # one model object (and parameter vector) for all runs
+    else:
+        plants = [make_model(p) for p in _as_list(plant, N, "plant")]
     ref = make_reference(reference)
     q0a = _vec3_or_rows("q0", q0, N)
     qd0a = _vec3_or_rows("qd0", qd0, N)
@@ -379,7 +379,13 @@ def simulate_batch(
         recordings = [
             SimulationResult(
                 times.copy(),
-                *(rec[i, a] for a in range(7)),
+                rec[i, 0],  # the arrays of _RECORDED, in its order
+                rec[i, 1],
+                rec[i, 2],
+                rec[i, 3],
+                rec[i, 4],
+                rec[i, 5],
+                rec[i, 6],
                 torque_limit=plants[i].params.torque_limit,
                 diverged=bool(met[i, L.MET_DIVERGED]),
                 info=dict(info[i]),
@@ -431,7 +437,7 @@ def simulate(
     compiled law (``kernel_law()``), to check one against the other.
     """
     if hasattr(controller, "kernel_law") and (compiled or not isinstance(controller, SampledController)):
-        return simulate_batch(
+        recordings = simulate_batch(
             [controller],
             plant=plant,
             reference=reference,
@@ -442,7 +448,9 @@ def simulate(
             qd0=qd0,
             seeds=seed,
             record=True,
-        ).recordings[0]  # type: ignore[index]
+        ).recordings
+        assert recordings is not None  # record=True
+        return recordings[0]
     if isinstance(controller, SampledController):
         return _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0, qd0, seed)
     raise TypeError(f"controller {controller!r} is neither a kernel controller nor a SampledController")
@@ -496,7 +504,10 @@ def _simulate_sampled(controller, plant, reference, disturbance, seconds, dt, q0
     if diverged:
         for name in _RECORDED:
             out[name][last + 1 :] = np.nan
-    result = SimulationResult(times, **out, torque_limit=float(lim), diverged=diverged)
+    result = SimulationResult(
+        times, out["q"], out["qd"], out["reference"], out["disturbance"], out["chi"], out["tau_command"], out["tau"],
+        torque_limit=float(lim), diverged=diverged,
+    )  # fmt: skip
     run_info = getattr(controller, "run_info", None)
     if callable(run_info):  # e.g. ConstrainedMPC's qp_failures, so that the metrics carry them
         result.info.update(run_info())

@@ -222,7 +222,7 @@ class PolicyNetwork:
     def normalize_obs(self, obs: np.ndarray) -> np.ndarray:
         """SB3's ``VecNormalize.normalize_obs`` (float64)."""
         obs = np.asarray(obs, dtype=np.float64)
-        if self.obs_mean is None:
+        if self.obs_mean is None or self.obs_var is None:  # the two come together
             return obs
         return np.clip((obs - self.obs_mean) / np.sqrt(self.obs_var + self.epsilon), -self.clip_obs, self.clip_obs)
 
@@ -343,6 +343,7 @@ def _validate(net: PolicyNetwork, source: str) -> None:
             if not np.all(np.isfinite(v)):
                 raise _fail(source, f"{name} contains NaN or inf")
             object.__setattr__(net, name, np.ascontiguousarray(v, dtype=np.float64))
+        assert net.obs_var is not None  # an array: checked just above
         if np.any(net.obs_var < 0):
             raise _fail(source, "obs_var is negative")
     if not (math.isfinite(net.epsilon) and net.epsilon > 0 and math.isfinite(net.clip_obs) and net.clip_obs > 0):

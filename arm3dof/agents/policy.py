@@ -52,7 +52,12 @@ __all__ = [
 MODEL_FILE = "model.zip"
 NORMALIZE_FILE = "vecnormalize.pkl"
 CONFIG_FILE = "config.json"
-_CONFIG_TYPES = {"algo": str, "env_kwargs": dict, "observation": str, "normalize": (dict, type(None), bool)}
+_CONFIG_TYPES: dict[str, type | tuple[type, ...]] = {
+    "algo": str,
+    "env_kwargs": dict,
+    "observation": str,
+    "normalize": (dict, type(None), bool),
+}
 
 
 def read_policy_config(directory: str | Path, *, trust_pickle: bool = False) -> dict[str, Any]:
@@ -129,7 +134,7 @@ def _check_env_kwargs(path: Path, env_kwargs: dict[str, Any]) -> None:
         if value is None and key == "control_period":
             continue
         ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-        if not ok or not lowest < value <= highest:
+        if not ok or not isinstance(value, (int, float)) or not lowest < value <= highest:  # (isinstance: narrows)
             raise ValueError(
                 f"{str(path)!r}: env_kwargs.{key} must be a number in ({lowest:g}, {highest:g}], got {value!r}"
             )
@@ -206,8 +211,9 @@ class PolicyController:
         cfg[PK.CFG_CHI] = self.chi_limit
         self.kernel_config = cfg
         unit = np.ones(n_obs)
-        self._mean = network.obs_mean if network.normalize else np.zeros(n_obs)
-        self._var = network.obs_var if network.normalize else unit
+        # network.normalize (obs_mean set), spelled out so that the types narrow; obs_var is then set too
+        self._mean = network.obs_mean if network.obs_mean is not None else np.zeros(n_obs)
+        self._var = network.obs_var if network.obs_mean is not None and network.obs_var is not None else unit
         width = int(max(network.layout[:, 0].max(), network.layout[:, 1].max()))
         self._scratch = (np.empty(12), np.empty(width), np.empty(width))
         self.last_action = np.zeros(3)
@@ -219,7 +225,7 @@ class PolicyController:
         """Load what ``arm3dof train-rl --out DIR`` wrote (see the module docstring)."""
         return load_policy(directory, trust_pickle=trust_pickle)
 
-    def kernel_arguments(self) -> tuple:
+    def kernel_arguments(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
         """``(cfg, layout, params, mean, var, nominal id, nominal parameters)`` of :func:`policy_torque`."""
         nom = self.nominal_model
         return (

@@ -123,12 +123,12 @@ class Arm3DOFSB3VecEnv(VecEnv):
         features = self._features(obs)
         if dones.any():
             # SB3 resets in the same step: keep the last observation, start the new episodes now.
-            for i in np.flatnonzero(dones):
+            for i in np.flatnonzero(dones).tolist():
                 infos[i]["terminal_observation"] = features[i].copy()
             new_obs, new_info = self.venv.reset(options={"reset_mask": dones})
             features = features.copy()
             features[dones] = self._features(new_obs[dones])
-            for i in np.flatnonzero(dones):
+            for i in np.flatnonzero(dones).tolist():
                 self.reset_infos[i] = {"ee_position": new_info["ee_position"][i].copy()}
             self._returns[dones] = 0.0
             self._lengths[dones] = 0

@@ -140,7 +140,7 @@ def evaluate_during_training(controller: PolicyController, config: TrainConfig) 
     }
 
 
-def _shown(value: float | None, spec: str) -> str:
+def _shown(value: float | np.floating | None, spec: str) -> str:
     """``value`` formatted with ``spec``, or ``-`` (as wide) when there is none or it is not finite."""
     if value is None or not math.isfinite(value):
         return f"{'-':>{spec.split('.')[0] or 1}}"
@@ -213,14 +213,14 @@ VEC_ENVS = ("dummy", "native")
 
 
 def _make_vec_env(config: TrainConfig, vec_env: str = "dummy"):
-    from stable_baselines3.common.vec_env import VecNormalize
+    from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
     env_kwargs = {**config.env_kwargs, "max_episode_steps": config.max_episode_steps}
     if vec_env == "native":
         from arm3dof.agents.sb3_vec_env import Arm3DOFSB3VecEnv
 
         # Seeded as make_vec_env seeds a DummyVecEnv: sub-environment i resets first with seed + i.
-        venv = Arm3DOFSB3VecEnv(config.n_envs, env_kwargs, observation=config.observation)
+        venv: VecEnv = Arm3DOFSB3VecEnv(config.n_envs, env_kwargs, observation=config.observation)
         venv.seed(config.seed)
     elif vec_env == "dummy":
         from stable_baselines3.common.env_util import make_vec_env
@@ -297,7 +297,9 @@ def check_env(config: TrainConfig):
     import gymnasium as gym
 
     import arm3dof  # noqa: F401  (registers Arm3DOF-v0)
+    from arm3dof.envs.arm import Arm3DOFEnv
 
     env = gym.make(ENV_ID, max_episode_steps=config.max_episode_steps, **config.env_kwargs)
     base = env.unwrapped
+    assert isinstance(base, Arm3DOFEnv)  # what ENV_ID makes
     return env, (float(base.angle_bound), float(base.velocity_bound))

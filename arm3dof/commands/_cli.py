@@ -53,7 +53,7 @@ def _terminate(signum, frame):
 class ArgumentParser(argparse.ArgumentParser):
     """argparse that raises :class:`CommandError` instead of printing usage and exiting."""
 
-    def error(self, message: str):  # type: ignore[override]
+    def error(self, message: str):
         raise CommandError(f"{self.prog}: {message}")
 
 

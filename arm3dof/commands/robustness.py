@@ -142,7 +142,7 @@ def _run(argv: list[str] | None) -> int:
             )
         else:
             sample = draw_plants(args.plants, args.seed, args.mass_spread, args.friction_spread)
-            ev = evaluate_spec_v2(
+            ev_v2 = evaluate_spec_v2(
                 controller, sample=sample, seed=args.seed, disturbance_at=args.disturbance_at, executor=executor
             )
     finally:
@@ -158,9 +158,11 @@ def _run(argv: list[str] | None) -> int:
     else:
         from arm3dof.reports.spec_v2 import spec_v2_files, spec_v2_summary
 
-        outcomes = {"pass_rate": ev.meets_spec, "tracking_pass_rate": ev.meets_tracking}
-        doc = with_pass_rate_intervals(spec_v2_summary(ev), {**outcomes, "rejection_pass_rate": ev.meets_rejection})
-        files = spec_v2_files(ev, sample.draws, title) if out is not None else {}
+        outcomes = {"pass_rate": ev_v2.meets_spec, "tracking_pass_rate": ev_v2.meets_tracking}
+        doc = with_pass_rate_intervals(
+            spec_v2_summary(ev_v2), {**outcomes, "rejection_pass_rate": ev_v2.meets_rejection}
+        )
+        files = spec_v2_files(ev_v2, sample.draws, title) if out is not None else {}
     if out is not None:
         files["robustness.json"] = dumps_json(doc).encode()  # the printed document, intervals included
         try:

@@ -36,6 +36,7 @@ from arm3dof.control.laws import (
     MPCController,
     OpenLoop,
     PIDController,
+    PIDGains,
 )
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.loop import CompiledLaw
@@ -64,7 +65,8 @@ class KernelController(Protocol):
     of arrays, empty for most laws). A sampled law's controller also has ``control_period``.
     """
 
-    model: ArmModel | None
+    @property
+    def model(self) -> ArmModel | None: ...
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]: ...
 
@@ -76,7 +78,7 @@ Controller: TypeAlias = KernelController | SampledController
 def check_controller(controller: object) -> Controller:
     """Return ``controller`` if it can be simulated, else raise a TypeError naming it."""
     if isinstance(controller, KernelController) or isinstance(controller, SampledController):
-        return controller  # type: ignore[return-value]
+        return controller
     raise TypeError(
         f"{controller!r} is not a controller: it needs kernel_law() and model (compiled) or "
         "control_period, reset() and __call__(t, q, qd, r, rd) (sampled)"
@@ -96,7 +98,7 @@ def _three(name: str, value) -> tuple[float, float, float]:
     return tuple(float(v) for v in arr)  # type: ignore[return-value]
 
 
-def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
+def load_pid_gains(path: str | Path) -> PIDGains:
     """PID gains from a ``tune-pid`` result file: ``{"gains": {"kp": [3], "ki": [3], "kd": [3]}, ...}``.
 
     A bare ``{"kp": ..., "ki": ..., "kd": ...}`` document is accepted too. Raises ValueError
@@ -116,12 +118,12 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
     gains = doc.get("gains", doc) if isinstance(doc, dict) else None
     if not isinstance(gains, dict):
         raise ValueError(f"gains file {str(path)!r} has no 'gains' object")
-    out = {}
+    out: dict[str, tuple[float, float, float]] = {}
     for key in ("kp", "ki", "kd"):
         if key not in gains:
             raise ValueError(f"gains file {str(path)!r} lacks gains.{key}")
         out[key] = _file_three(path, f"gains.{key}", gains[key])
-    return out
+    return PIDGains(kp=out["kp"], ki=out["ki"], kd=out["kd"])
 
 
 def _file_three(path: Path, key: str, value: Any) -> tuple[float, float, float]:

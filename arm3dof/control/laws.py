@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TypedDict
 
 import numpy as np
 from numba import njit
@@ -32,6 +33,7 @@ __all__ = [
     "MPCParameters",
     "OpenLoop",
     "PIDController",
+    "PIDGains",
     "mpc_parameters",
     "mpc_parameters_from_horizon",
 ]
@@ -39,8 +41,17 @@ __all__ = [
 #: The smallest damping ratio for which c = omega0 p = 2 xi - sqrt(4 xi^2 - 2) is real.
 XI_MIN = 1.0 / math.sqrt(2.0)
 
+
+class PIDGains(TypedDict):
+    """PID gains, three per gain (one per joint): the keyword arguments of :class:`PIDController`."""
+
+    kp: tuple[float, float, float]
+    ki: tuple[float, float, float]
+    kd: tuple[float, float, float]
+
+
 #: Thesis Table 5.1 (PIDGA gains).
-THESIS_PID_GAINS = {
+THESIS_PID_GAINS: PIDGains = {
     "kp": (59.8715, 57.1300, 59.8410),
     "ki": (0.0023, 0.2977, 0.1017),
     "kd": (9.7203, 8.8529, 9.6193),
@@ -281,7 +292,7 @@ def _gains(name: str, value) -> tuple[float, float, float]:
             raise ValueError(f"{name} must be finite, got {list(value)}")
         if any(v < 0 for v in value):
             raise ValueError(f"{name} must be non-negative, got {list(value)}")
-        return value  # type: ignore[return-value]
+        return value
     try:
         arr = np.asarray(value, dtype=np.float64)
     except (TypeError, ValueError):

@@ -11,11 +11,16 @@ turned into errors.
 from __future__ import annotations
 
 import logging
+from typing import TYPE_CHECKING, cast
 
 import numpy as np
 from gymnasium.error import DependencyNotInstalled
 
 from arm3dof.model.params import ArmParams
+
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+    from mpl_toolkits.mplot3d import Axes3D
 
 _NON_INTERACTIVE = {"agg", "cairo", "pdf", "pgf", "ps", "svg", "template", "module://matplotlib_inline.backend_inline"}
 _SIZE_INCHES = 4.0
@@ -73,7 +78,7 @@ class ArmRenderer:
         self.params = params
         self.fps = fps
         self.blit = blit
-        self._fig = None
+        self._fig: Figure | None = None
         self._warned = False
 
     def _setup(self) -> None:
@@ -102,7 +107,8 @@ class ArmRenderer:
             FigureCanvasAgg(fig)
         # The 3-D box is drawn inside its axes' rectangle but its tick labels and axis labels
         # stand outside it: the rectangle leaves them room at the bottom and on the right.
-        ax = fig.add_axes((_AXES_LEFT, _AXES_BOTTOM, _AXES_WIDTH, _AXES_HEIGHT), projection="3d")
+        # cast: matplotlib's stubs type add_axes as returning Axes whatever the projection
+        ax = cast("Axes3D", fig.add_axes((_AXES_LEFT, _AXES_BOTTOM, _AXES_WIDTH, _AXES_HEIGHT), projection="3d"))
         reach = self.params.a2 + self.params.a3
         ax.set_xlim(-reach, reach)
         ax.set_ylim(-reach, reach)
@@ -137,16 +143,20 @@ class ArmRenderer:
 
     def _on_draw(self, event) -> None:
         """After a full draw: keep it as the background and draw the moving artists over it."""
-        self._background = self._fig.canvas.copy_from_bbox(self._fig.bbox)
+        assert self._fig is not None  # connected in _setup
+        # a canvas that supports blitting (Agg-based) has copy_from_bbox; matplotlib's stubs type the base canvas
+        self._background = self._fig.canvas.copy_from_bbox(self._fig.bbox)  # type: ignore[attr-defined]
         self._draw_artists()
 
     def _draw_artists(self) -> None:
+        assert self._fig is not None  # called after _setup
         for a in self._artists:
             self._fig.draw_artist(a)
 
     def render(self, q: np.ndarray, r: np.ndarray, t: float) -> np.ndarray | None:
         if self._fig is None:
             self._setup()
+        assert self._fig is not None  # set by _setup
         arm = arm_points(q, self.params)
         target = arm_points(r, self.params)
         self._arm_line.set_data_3d(arm[:, 0], arm[:, 1], arm[:, 2])
@@ -167,7 +177,7 @@ class ArmRenderer:
                 self._plt.show(block=False)
                 self._plt.pause(1.0 / self.fps)
             return None
-        return np.asarray(canvas.buffer_rgba())[..., :3].copy()
+        return np.asarray(canvas.buffer_rgba())[..., :3].copy()  # type: ignore[attr-defined]  # rgb_array: an Agg canvas
 
     def close(self) -> None:
         if self._fig is not None and self.mode == "human":

@@ -6,7 +6,7 @@ import dataclasses
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, fields
-from typing import Any, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -19,6 +19,9 @@ from arm3dof.model.disturbance import DISTURBANCE_NAMES, Disturbance, make_distu
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.plant_distribution import PlantDistribution
 from arm3dof.model.reference import REFERENCE_NAMES, Reference, StepReference, make_reference
+
+if TYPE_CHECKING:
+    from arm3dof.envs._render import ArmRenderer
 
 __all__ = [
     "ANGLE_MARGIN",
@@ -290,8 +293,10 @@ class Arm3DOFEnv(gym.Env):
       arm per reset) was added in 0.2.0 too; without it every episode is as before.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}  # noqa: RUF012 (gym.Env's)
     _spec: EnvSpec | None = None  # see the spec property
+    observation_space: spaces.Box
+    action_space: spaces.Box
 
     def __init__(
         self,
@@ -400,7 +405,7 @@ class Arm3DOFEnv(gym.Env):
         if not self.disturbance.is_random:
             self._dist[:] = self.disturbance.table(self._dist_times, None)
         self._accel = self._dist.copy() if disturbance_at == "chi" else None  # [rad/s^2] at chi
-        self._renderer = None
+        self._renderer: ArmRenderer | None = None
 
     @property
     def dt(self) -> float:
@@ -613,8 +618,9 @@ class Arm3DOFEnv(gym.Env):
                 disturbance = dataclasses.replace(disturbance, payload=dataclasses.replace(pulse, amplitude=amplitude))
         if disturbance is not self.disturbance or disturbance.is_random:
             self._dist[:] = disturbance.table(self._dist_times, rng)
-            if getattr(self, "_accel", None) is not None:
-                self._accel[:] = self._dist
+            accel = getattr(self, "_accel", None)
+            if accel is not None:
+                accel[:] = self._dist
         st = self._st
         st[:] = 0.0
         if q0 is not None:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import copy
 import math
-from typing import Any, ClassVar
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -97,7 +97,7 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
     options go to every reset sub-environment.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "autoreset_mode": AutoresetMode.NEXT_STEP}  # noqa: RUF012
 
     def __init__(
         self, num_envs: int = 1, *, max_episode_steps: int | None = None, parallel: bool = False, **kwargs: Any
@@ -149,7 +149,9 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         n = self.num_envs
         if seed is None:
             seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+        elif isinstance(seed, bool):
+            raise ValueError(f"seed must be None, a non-negative integer or a list of them, got {seed!r}")
+        elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + i for i in range(n)]
         else:
             seeds = list(seed)
@@ -225,11 +227,16 @@ class Arm3DOFVectorEnv(gym.vector.VectorEnv):
         infos["_runaway"] = stepped
         return obs, out[:, E.O_REWARD].copy(), terminated, truncated, infos
 
-    def render(self) -> tuple[np.ndarray | None, ...] | None:
+    def render(self) -> tuple[np.ndarray, ...] | None:
         if self.render_mode is None:
             gym.logger.warn("You are calling render method without specifying any render mode.")
             return None
-        return tuple(env.render() for env in self.envs)
+        frames = []
+        for env in self.envs:
+            frame = env.render()
+            assert frame is not None  # render_mode "rgb_array": every sub-environment draws its frame
+            frames.append(frame)
+        return tuple(frames)
 
     def close_extras(self, **kwargs: Any) -> None:
         for env in self.envs:

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
@@ -71,12 +71,17 @@ class FeedbackLinearizationWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs)
         self.chi_limit = _positive("chi_limit", chi_limit)
         self._cfg = base._make_cfg("chi", self.nominal_model, self.chi_limit)
 
+    def _base(self) -> Arm3DOFEnv:
+        base = self.env.unwrapped
+        assert isinstance(base, Arm3DOFEnv)  # checked in __init__
+        return base
+
     def command_torque(self, action: Any, q: Any, qd: Any) -> np.ndarray:
         """The torque [N m] that the chi ``action`` commands at (q, qd), before saturation."""
-        return self.env.unwrapped._command_torque(self._cfg, action, q, qd)
+        return self._base()._command_torque(self._cfg, action, q, qd)
 
-    def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        base = self.env.unwrapped
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        base = self._base()
         saved = base._cfg
         self._cfg[E.C_P : E.C_NP] = saved[E.C_P : E.C_NP]  # the episode's plant (a new one per reset under plants)
         base._cfg = self._cfg

@@ -378,7 +378,7 @@ def _make_driver(plant_terms, nom_terms, law: CompiledLaw, same: bool, exact: bo
     NPAR = law.n_params
     SAMPLED = law.sampled
     CHI_OUT = law.output == "chi"
-    ROWS = R_LAW + (0 if SAMPLED else NPAR)
+    ROWS = R_LAW + (0 if SAMPLED or NPAR is None else NPAR)  # NPAR is None only for a sampled law
     rate = law.rate or _no_rate
     zdot = law.zdot or _no_rate
     init = law.init or _no_init
@@ -780,7 +780,7 @@ def run_closed_loop(
     band: float = BAND,
     record: bool = False,
     rec: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray | None]:
+) -> tuple[np.ndarray, np.ndarray]:
     """Run N closed-loop simulations of ``n`` RK4 steps of ``dt`` with one law.
 
     Per run i: plant model id ``plant_model[i]`` and kernel parameters ``PP[i]``; nominal
@@ -833,7 +833,7 @@ def run_closed_loop(
         status = _run_group(driver(pm, nm, law, same), rows, fixed, mem_g, rec_g, met_g, law.lanes)
         far = np.flatnonzero(status == _FAR)
         if far.size:  # a run beyond 1e5 rad: those chunks again with the exact (libm-fallback) sines
-            again = np.concatenate([np.arange(c * law.lanes, min((c + 1) * law.lanes, sel.size)) for c in far])
+            again = np.concatenate([np.arange(c * law.lanes, min((c + 1) * law.lanes, sel.size)) for c in far.tolist()])
             m2, r2 = np.empty((again.size, MET_SIZE)), np.ascontiguousarray(rec_g[again])
             mm2 = np.zeros((again.size, mem.shape[1]))
             rows2 = [np.ascontiguousarray(a[again]) for a in rows]

@@ -77,7 +77,11 @@ class StepReference(Reference):
 class RampReference(Reference):
     """r(t) = start + slope t."""
 
-    slope: tuple[float, float, float] = tuple(x / 10.0 for x in THESIS_TARGET)  #: [rad/s]
+    slope: tuple[float, float, float] = (
+        THESIS_TARGET[0] / 10.0,
+        THESIS_TARGET[1] / 10.0,
+        THESIS_TARGET[2] / 10.0,
+    )  #: [rad/s]
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: [rad]
     name = "ramp"
 

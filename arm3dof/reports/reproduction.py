@@ -281,11 +281,11 @@ def build_thesis(
     )
     # FK checks
     fk_rows = []
-    for label, q in (
+    for label, pose in (
         ("(pi/2, -pi/6, -pi/4)", (math.pi / 2, -math.pi / 6, -math.pi / 4)),
         ("(0, 0, 0)", (0.0, 0.0, 0.0)),
     ):
-        pos = fk(q)[:3, 3]
+        pos = fk(pose)[:3, 3]
         for axis, t_val, o_val in zip("xyz", TV.FK_POSES[label]["position"], pos):
             fk_rows.append([f"{label} {axis}", fmt(t_val), fmt(o_val), fmt(o_val - t_val) + " (abs)", ""])
     results["fk"] = {
@@ -319,7 +319,7 @@ def build_thesis(
             w0 = float(entry["omega0"])
             if w0 not in TV.TABLE_4_1:
                 continue
-            printed = TV.TABLE_4_1[w0]
+            printed_row = TV.TABLE_4_1[w0]
             ours = [
                 entry["tau_min"][0],
                 entry["tau_max"][0],
@@ -329,7 +329,7 @@ def build_thesis(
                 entry["tau_max"][2],
             ]
             for name, t_val, o_val in zip(
-                ("tau1 min", "tau1 max", "tau2 min", "tau2 max", "tau3 min", "tau3 max"), printed, ours
+                ("tau1 min", "tau1 max", "tau2 min", "tau2 max", "tau3 min", "tau3 max"), printed_row, ours
             ):
                 d = rel_diff(o_val, t_val)
                 rows.append(
@@ -351,6 +351,7 @@ def build_thesis(
     # Table 5.1
     sections.append("\n## Table 5.1: PIDGA gains\n")
     if ga_gains is not None:
+        assert ga_fitness is not None  # given with ga_gains
         rows = []
         for k in ("kp", "ki", "kd"):
             for j in range(3):

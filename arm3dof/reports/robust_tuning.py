@@ -135,7 +135,10 @@ def shipped_report(result_path: Path) -> tuple[bytes, dict[str, Any]]:
 
     doc = read_json(result_path)
     fields = {f.name for f in dataclasses.fields(TunePIDConfig)}
-    cfg = TunePIDConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in doc["config"].items() if k in fields})
+    kwargs: dict[str, Any] = {
+        k: tuple(v) if isinstance(v, list) else v for k, v in doc["config"].items() if k in fields
+    }
+    cfg = TunePIDConfig(**kwargs)
     lim = doc["design"].get("integrator_limit")
     design = {
         "friction_fraction": float(doc["design"]["friction_fraction"]),
@@ -314,7 +317,7 @@ def build_robust_tuning(
         )
         + "\n![Empirical CDFs](cdf.png)\n\n"
     )
-    if ablation_rows:
+    if ablation_doc is not None and ablation_rows:  # rows only from an ablation.json
         text += (
             "## Ablation: what each design variable contributes\n\n"
             f"{ablation_doc.get('note', '')}\n\n"

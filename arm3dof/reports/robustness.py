@@ -24,7 +24,7 @@ from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model import ThesisModel
 from arm3dof.reports.common import fmt, md_table, save_figure, summary_stats
-from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
+from arm3dof.robust.plants import SPEC, SPEC_TEXT, PlantSample, draw_plants
 
 #: viscous-factor bins of the Monte Carlo pass rates (descriptive quarters of U(0.5, 1.5), not boundaries)
 VISCOUS_BINS = (0.5, 0.75, 1.0, 1.25, 1.5)
@@ -43,7 +43,7 @@ def monte_carlo(
     n_plants: int = 1000,
     seed: int = 2022,
     q0: np.ndarray | None = None,
-    drawn: tuple | None = None,
+    drawn: PlantSample | None = None,
     disturbance_at: str = "torque",
 ) -> dict[str, dict]:
     """Every controller on the same ``n_plants`` plants (:func:`arm3dof.robust.evaluate_over_plants`);
@@ -173,7 +173,7 @@ def build_robustness(
     rows = []
     summary = {}
     for name, r in mc.items():
-        s = {k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
+        s: dict[str, Any] = {k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
         s["share_meeting_spec"] = float(np.mean(r["meets_spec"]))
         s["share_saturating"] = float(np.mean(r["saturated_fraction"] > 0))
         s["diverged"] = int(np.sum(r["diverged"]))

@@ -56,9 +56,9 @@ def lagged_velocity_step(tau: float, omega0: float = 7.5, xi: float = 0.74, seco
     for _ in range(n):
         x = step[:3, :3] @ x + step[:3, 3]
         xs.append(x)
-    xs = np.asarray(xs)
-    v = xs[:, 2] if tau > 0 else xs[:, 1]
-    return np.arange(n + 1) * dt, xs[:, 0], a * (1.0 - xs[:, 0]) - b * v
+    orbit = np.asarray(xs)
+    v = orbit[:, 2] if tau > 0 else orbit[:, 1]
+    return np.arange(n + 1) * dt, orbit[:, 0], a * (1.0 - orbit[:, 0]) - b * v
 
 
 def velocity_lag_check() -> dict[str, Any]:

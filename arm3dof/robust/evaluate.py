@@ -307,7 +307,7 @@ def _with_nominal(controller: Any) -> Any:
 
     if controller.model is not None or not dataclasses.is_dataclass(controller):
         return controller
-    return dataclasses.replace(controller, model=ThesisModel())
+    return dataclasses.replace(controller, model=ThesisModel())  # type: ignore[type-var]  # typeshed: is_dataclass(Any) may be a class
 
 
 def controller_chunks(controller: Any, n_plants: int, chunk_size: int = DEFAULT_CHUNK) -> tuple[Any, list]:
@@ -410,7 +410,7 @@ def evaluate_over_plants(
     elif len(sample.plants) != n_plants:
         raise ValueError(f"sample holds {len(sample.plants)} plants, not n_plants = {n_plants}")
     own = executor is None
-    ex = make_executor(backend, address=ray_address) if own else executor
+    ex = make_executor(backend, address=ray_address) if executor is None else executor  # own
     try:
         raw = gather(ex.map(fn, ex.put(shared_plants(sample, q0)), chunks))
         info = ex.describe()

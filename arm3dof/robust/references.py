@@ -71,10 +71,11 @@ def reference_set(seed: int, k: int = 5, scale: float = STEP_SCALE) -> list[Refe
         raise ValueError(f"k (the number of random targets) must be a non-negative integer, got {k!r}")
     if isinstance(scale, bool) or not isinstance(scale, (int, float, np.floating)) or not 0 < scale < np.inf:
         raise ValueError(f"scale must be a positive finite number, got {scale!r}")
-    thesis = tuple(float(x) for x in THESIS_TARGET)
-    larger = tuple(float(scale) * x for x in thesis)
+    thesis = (float(THESIS_TARGET[0]), float(THESIS_TARGET[1]), float(THESIS_TARGET[2]))
+    larger = (float(scale) * thesis[0], float(scale) * thesis[1], float(scale) * thesis[2])
     rng = np.random.default_rng(int(seed))
-    drawn = [tuple(float(x) for x in rng.uniform(RANDOM_LOW, RANDOM_HIGH)) for _ in range(int(k))]
+    draws = [rng.uniform(RANDOM_LOW, RANDOM_HIGH) for _ in range(int(k))]
+    drawn = [(float(x[0]), float(x[1]), float(x[2])) for x in draws]
     cases = [("thesis step", thesis), (f"step x{float(scale):g}", larger)]
     cases += [(f"random {i + 1}", target) for i, target in enumerate(drawn)]
     return [ReferenceCase(name, target, StepReference(target)) for name, target in cases]

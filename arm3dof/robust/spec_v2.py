@@ -131,6 +131,7 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
         disturbance_at=disturbance_at,
     )
     recs = b.recordings
+    assert recs is not None  # record=True
     return _Recorded(
         np.stack([r.q for r in recs]),
         np.stack([r.tau_command for r in recs]),

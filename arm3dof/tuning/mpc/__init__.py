@@ -41,6 +41,7 @@ import numpy as np
 
 from arm3dof.control import XI_MIN, MPCController, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
+from arm3dof.control.laws import PIDGains
 from arm3dof.experiments import run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
@@ -127,7 +128,7 @@ class TuneConfig:
         if self.budget == "limit":
             return None
         gains = THESIS_PID_GAINS if self.budget == "pidga" else load_pid_gains(self.budget)
-        return {k: list(v) for k, v in gains.items()}
+        return {"kp": list(gains["kp"]), "ki": list(gains["ki"]), "kd": list(gains["kd"])}
 
     def plant(self) -> ArmModel:
         return make_model(self.model, ArmParams().replace(torque_limit=self.torque_limit))
@@ -216,7 +217,7 @@ def run_sweep(omegas: Sequence[float], config: TuneConfig) -> Sweep:
     return Sweep(om, batch.tau_min, batch.tau_max, batch.saturated_fraction, batch.diverged)
 
 
-def pid_budget(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> np.ndarray:
+def pid_budget(config: TuneConfig, gains: PIDGains | None = None) -> np.ndarray:
     """Peak |tau_i| (3,) of PID (default: thesis Table 5.1 gains) on the same experiment."""
     from arm3dof.simulation import simulate_batch
 
@@ -267,7 +268,7 @@ class TuneMPCResult:
         return doc
 
 
-def tune(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> TuneMPCResult:
+def tune(config: TuneConfig, gains: PIDGains | None = None) -> TuneMPCResult:
     """Sweep, bound and edge search (see the module documentation).
 
     Parameters

@@ -42,7 +42,7 @@ class _Evaluator:
         self.fn = fn
         self.cache: dict[float, tuple[np.ndarray, bool]] = {}
 
-    def __call__(self, omegas: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+    def __call__(self, omegas: Sequence[float] | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         omegas = [float(o) for o in omegas]
         if not omegas:
             return np.empty((0, 3)), np.empty(0, dtype=bool)
@@ -116,8 +116,8 @@ def _lattice(lo: float, hi: float, tol: float, m: int) -> list[float]:
 
 def find_edge(
     peaks: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]],
-    budget: Sequence[float],
-    grid: Sequence[float],
+    budget: Sequence[float] | np.ndarray,
+    grid: Sequence[float] | np.ndarray,
     *,
     tol: float = TOLERANCE,
     probes_per_round: int = PROBES_PER_ROUND,

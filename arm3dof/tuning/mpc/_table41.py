@@ -111,7 +111,7 @@ def table_4_1_comparison(
                 else:
                     where, exact = "transient", None
                 printed = TABLE_4_1[o][j][e]
-                entry = {
+                entry: dict[str, Any] = {
                     "omega0": o,
                     "alpha": par.alpha,
                     "beta": par.beta,

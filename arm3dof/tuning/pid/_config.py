@@ -96,7 +96,7 @@ def _bounds(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-def _choice(name: str, value: str, choices: tuple[str, ...]) -> str:
+def _choice(name: str, value: str, choices: tuple[str, ...] | dict[str, Any]) -> str:
     if value not in choices:
         raise ValueError(f"unknown {name} {value!r}; expected one of {', '.join(choices)}")
     return value
@@ -191,7 +191,8 @@ class TunePIDConfig:
 
             object.__setattr__(self, "horizon", float(default_seconds(self.reference, self.disturbance)))
         horizon = _optional_positive("horizon", self.horizon)
-        if horizon < self.dt:  # type: ignore[operator]
+        assert horizon is not None  # set just above
+        if horizon < self.dt:
             raise ValueError(f"horizon ({horizon!r} s) must be at least one step of dt ({self.dt!r} s)")
         check_steps(horizon, self.dt, seconds_name="horizon")  # before any reference table is built
         object.__setattr__(self, "horizon", horizon)

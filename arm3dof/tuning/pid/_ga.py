@@ -98,7 +98,8 @@ def check_workers(workers: int | None) -> int | None:
 
     if workers is None:
         return None
-    limit = numba.config.NUMBA_NUM_THREADS
+    # ignore: numba sets its config attributes at run time, and its stubs do not declare them
+    limit = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= limit:
         raise ValueError(f"workers must be an integer in [1, {limit}] (cores numba may use), got {workers!r}")
     return int(workers)
@@ -109,7 +110,7 @@ def tune(
     *,
     progress: ProgressCallback | None = None,
     workers: int | None = None,
-    objective: PIDObjective | None = None,
+    objective: PIDObjective | RobustPIDObjective | None = None,
     executor: Any = None,
 ) -> TunePIDResult:
     """Tune the nine PID gains with pygad (see the module documentation).

@@ -297,7 +297,7 @@ def thesis_gap(tuned: dict[str, Any] | None = None) -> dict[str, Any]:
     """
     from scipy.optimize import brentq, minimize_scalar
 
-    kp, ki, kd = (np.asarray(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
+    kp, ki, kd = THESIS_PID_GAINS["kp"], THESIS_PID_GAINS["ki"], THESIS_PID_GAINS["kd"]
     out: dict[str, Any] = {"printed": PRINTED_FITNESS}
     with _one_thread():
         long_run = simulate(PIDController(kp, ki, kd), seconds=max(HORIZONS), dt=1e-3)
@@ -466,7 +466,7 @@ def pid_settling_without_integral() -> dict[str, Any]:
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
-    kp, ki, kd = (tuple(THESIS_PID_GAINS[k]) for k in ("kp", "ki", "kd"))
+    kp, ki, kd = THESIS_PID_GAINS["kp"], THESIS_PID_GAINS["ki"], THESIS_PID_GAINS["kd"]
     documents = {
         label: compute_metrics(run_experiment(PIDController(kp, gains_ki, kd), "step"))
         for label, gains_ki in (("with_ki", ki), ("ki_zero", (0.0, 0.0, 0.0)))

@@ -239,7 +239,7 @@ class RobustPIDObjective:
     """
 
     def __init__(self, config: TunePIDConfig, executor: Any = None, chunk_size: int = DEFAULT_CHUNK) -> None:
-        if not config.robust:
+        if config.plants is None:  # not config.robust
             raise ValueError("RobustPIDObjective needs a configuration with plants set")
         self.config = config
         self.model = ThesisModel()  # the nominal model before the friction fraction
@@ -263,6 +263,7 @@ class RobustPIDObjective:
         param_rows = np.stack([c.kernel_law()[1] for c in ctrls])
         nominal_rows = np.stack([c.model.params.to_array() for c in ctrls])
         n = self.config.plants
+        assert n is not None  # checked in __init__
         period = getattr(ctrls[0], "control_period", None) if law.sampled else None  # one period for the batch
         chunks = kernel_chunks(law, param_rows, nominal_rows, n, self.chunk_size, shared=tuple(shared), period=period)
         raw = gather(self.executor.map(run_kernel_chunk, self.shared, chunks))
@@ -324,6 +325,7 @@ class RobustPIDObjective:
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
         ctrls = [candidate_controller(self.config, g, nominal=self.model) for g in genes]
         self.simulations += len(ctrls)
+        assert self.config.horizon is not None  # set in TunePIDConfig.__post_init__
         return simulate_batch(ctrls, plant=self.model, seconds=self.config.horizon, dt=self.config.dt)
 
     def violation(self, res: BatchResult) -> np.ndarray:

@@ -67,7 +67,7 @@ def response_runs(
 ) -> dict[str, SimulationResult]:
     """Recorded runs of the tuned design and the Table 5.1 gains on the tuning (nominal) experiment."""
     dist = make_disturbance(config.disturbance)
-    kw = {
+    kw: dict[str, Any] = {
         "plant": config.model,
         "reference": config.reference,
         "disturbance": dist,
@@ -380,7 +380,7 @@ def build_report(
         _printed_mpc_text(),
         "",
     ]
-    if result.robust is not None:
+    if baseline is not None:  # set above exactly when result.robust is not None
         lines.append(_robust_section(result, baseline))
     if gap is not None:
         lines.append(_gap_section(gap))
