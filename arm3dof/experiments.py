@@ -132,7 +132,7 @@ def _target(target) -> tuple[float, float, float]:
         raise ValueError(f"target must be three joint angles [rad], got {np.asarray(target).tolist()!r}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"target must be finite, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def make_experiment_reference(experiment: str | Reference = "step", target=None) -> Reference:

@@ -189,7 +189,7 @@ def spread(text: str) -> float:
 def three_floats(values: Sequence[float], name: str) -> tuple[float, float, float]:
     if len(values) != 3:
         raise CommandError(f"{name} takes three values (one per joint), got {len(values)}")
-    return tuple(values)  # type: ignore[return-value]
+    return (values[0], values[1], values[2])
 
 
 def check_steps(seconds: float, dt: float, seconds_option: str = "--seconds", dt_option: str = "--dt") -> int:

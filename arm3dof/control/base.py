@@ -95,7 +95,7 @@ def _three(name: str, value) -> tuple[float, float, float]:
         arr = np.repeat(arr, 3)
     if arr.shape != (3,):
         raise ValueError(f"{name} takes three values (one per joint), got {np.asarray(value).tolist()!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def load_pid_gains(path: str | Path) -> PIDGains:
@@ -133,7 +133,8 @@ def _file_three(path: Path, key: str, value: Any) -> tuple[float, float, float]:
         raise ValueError(
             f"gains file {str(path)!r}: {key} takes three values (one per joint), finite JSON numbers, got {value!r}"
         )
-    return tuple(float(v) for v in (values * 3 if len(values) == 1 else values))  # type: ignore[return-value]
+    v = values * 3 if len(values) == 1 else values
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def _json_number(value: Any) -> bool:

@@ -304,7 +304,7 @@ def _gains(name: str, value) -> tuple[float, float, float]:
         raise ValueError(f"{name} must be finite, got {np.asarray(value).tolist()}")
     if np.any(arr < 0):
         raise ValueError(f"{name} must be non-negative, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 @dataclass(frozen=True)

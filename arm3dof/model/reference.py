@@ -36,7 +36,7 @@ def _vec3(name: str, value) -> tuple[float, float, float]:
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 class Reference:

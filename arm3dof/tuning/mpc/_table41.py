@@ -95,7 +95,8 @@ def table_4_1_comparison(
     batch = simulate_batch([MPCController(o, xi) for o in om], plant=plant, seconds=seconds, dt=dt, record=True)
     entries = []
     for k, o in enumerate(om):
-        rec = batch.recordings[k]  # type: ignore[index]
+        assert batch.recordings is not None  # record=True
+        rec = batch.recordings[k]
         par = mpc_parameters(o, xi)
         tau0, tau0p = _start_torques(plant, par.alpha)
         for j in range(3):

@@ -96,7 +96,7 @@ Q0 = np.zeros(3)
 def genes_to_gains(genes) -> dict[str, tuple[float, float, float]]:
     """``{"kp", "ki", "kd"}`` of one gene vector (Kp1..3, Ki1..3, Kd1..3, then any design genes)."""
     g = [float(v) for v in np.asarray(genes, dtype=np.float64).reshape(-1)[:9]]
-    return {"kp": tuple(g[0:3]), "ki": tuple(g[3:6]), "kd": tuple(g[6:9])}  # type: ignore[dict-item]
+    return {"kp": (g[0], g[1], g[2]), "ki": (g[3], g[4], g[5]), "kd": (g[6], g[7], g[8])}
 
 
 def genes_to_design(config: TunePIDConfig, genes) -> dict[str, float]:
@@ -137,7 +137,8 @@ class PIDObjective:
         self.reference = make_reference(config.reference)
         self.disturbance = make_disturbance(config.disturbance)
         self.seeds = config.noise_seed if self.disturbance.is_random else None
-        n = int(round(config.horizon / config.dt))  # type: ignore[operator]
+        assert config.horizon is not None  # set in TunePIDConfig.__post_init__
+        n = int(round(config.horizon / config.dt))
         table = self.reference.table(config.dt, n)
         r = table[::2, :3]  # r at the samples t_k = k dt
         self.t = np.arange(n + 1) * config.dt
@@ -162,12 +163,13 @@ class PIDObjective:
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
         controllers = [candidate_controller(self.config, g) for g in genes]
         self.simulations += len(controllers)
+        assert self.config.horizon is not None  # set in TunePIDConfig.__post_init__
         return simulate_batch(
             controllers,
             plant=self.model,
             reference=self.reference,
             disturbance=self.disturbance,
-            seconds=self.config.horizon,  # type: ignore[arg-type]
+            seconds=self.config.horizon,
             dt=self.config.dt,
             q0=Q0,
             seeds=self.seeds,
