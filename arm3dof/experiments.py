@@ -132,7 +132,7 @@ def _target(target) -> tuple[float, float, float]:
         raise ValueError(f"target must be three joint angles [rad], got {np.asarray(target).tolist()!r}")
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"target must be finite, got {arr.tolist()}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 def make_experiment_reference(experiment: str | Reference = "step", target=None) -> Reference:
@@ -281,7 +281,7 @@ def run_experiment(
     if at_chi and hasattr(controller, "kernel_law"):
         # the compiled loop injects at chi itself: tau_d,k = M_nom(q_k) d_k, in one run
 
-        result = simulate_batch(
+        recordings = simulate_batch(
             [controller],
             plant=model,
             reference=kw["reference"],
@@ -291,7 +291,9 @@ def run_experiment(
             q0=q0,
             record=True,
             disturbance_at="chi",
-        ).recordings[0]
+        ).recordings
+        assert recordings is not None  # record=True
+        result = recordings[0]
         result.disturbance[:] = accel
         result.info.update(chi_fixed_point_iterations=0, chi_fixed_point_change=0.0)
     elif at_chi:

@@ -37,6 +37,7 @@ from arm3dof.control.laws import (
     MPCController,
     OpenLoop,
     PIDController,
+    PIDGains,
 )
 from arm3dof.model.dynamics import ArmModel, make_model
 from arm3dof.model.loop import CompiledLaw
@@ -65,7 +66,10 @@ class KernelController(Protocol):
     of arrays, empty for most laws). A sampled law's controller also has ``control_period``.
     """
 
-    model: ArmModel | None
+    @property
+    def model(self) -> ArmModel | None:
+        """Return the nominal model of the feedback linearization (None: the plant's own)."""
+        ...
 
     def kernel_law(self) -> tuple[CompiledLaw, np.ndarray, tuple]:
         """Return ``(law, params, shared)``: the compiled law, its parameter vector and its shared arrays."""
@@ -79,7 +83,7 @@ Controller: TypeAlias = KernelController | SampledController
 def check_controller(controller: object) -> Controller:
     """Return ``controller`` if it can be simulated, else raise a TypeError naming it."""
     if isinstance(controller, KernelController) or isinstance(controller, SampledController):
-        return controller  # type: ignore[return-value]
+        return controller
     raise TypeError(
         f"{controller!r} is not a controller: it needs kernel_law() and model (compiled) or "
         "control_period, reset() and __call__(t, q, qd, r, rd) (sampled)"
@@ -96,10 +100,10 @@ def _three(name: str, value) -> tuple[float, float, float]:
         arr = np.repeat(arr, 3)
     if arr.shape != (3,):
         raise ValueError(f"{name} takes three values (one per joint), got {np.asarray(value).tolist()!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
-def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
+def load_pid_gains(path: str | Path) -> PIDGains:
     """PID gains from a ``tune-pid`` result file: ``{"gains": {"kp": [3], "ki": [3], "kd": [3]}, ...}``.
 
     A bare ``{"kp": ..., "ki": ..., "kd": ...}`` document is accepted too. Raises ValueError
@@ -117,12 +121,12 @@ def load_pid_gains(path: str | Path) -> dict[str, tuple[float, float, float]]:
     gains = doc.get("gains", doc) if isinstance(doc, dict) else None
     if not isinstance(gains, dict):
         raise ValueError(f"gains file {str(path)!r} has no 'gains' object")
-    out = {}
+    out: dict[str, tuple[float, float, float]] = {}
     for key in ("kp", "ki", "kd"):
         if key not in gains:
             raise ValueError(f"gains file {str(path)!r} lacks gains.{key}")
         out[key] = _file_three(path, f"gains.{key}", gains[key])
-    return out
+    return PIDGains(kp=out["kp"], ki=out["ki"], kd=out["kd"])
 
 
 def _file_three(path: Path, key: str, value: Any) -> tuple[float, float, float]:
@@ -132,7 +136,8 @@ def _file_three(path: Path, key: str, value: Any) -> tuple[float, float, float]:
         raise ValueError(
             f"gains file {str(path)!r}: {key} takes three values (one per joint), finite JSON numbers, got {value!r}"
         )
-    return tuple(float(v) for v in (values * 3 if len(values) == 1 else values))  # type: ignore[return-value]
+    v = values * 3 if len(values) == 1 else values
+    return (float(v[0]), float(v[1]), float(v[2]))
 
 
 def _json_number(value: Any) -> bool:

@@ -36,7 +36,7 @@ def _vec3(name: str, value) -> tuple[float, float, float]:
     arr = np.broadcast_to(np.asarray(value, dtype=np.float64), (3,))
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite, got {value!r}")
-    return tuple(float(v) for v in arr)  # type: ignore[return-value]
+    return (float(arr[0]), float(arr[1]), float(arr[2]))
 
 
 class Reference:
@@ -79,7 +79,11 @@ class StepReference(Reference):
 class RampReference(Reference):
     """r(t) = start + slope t."""
 
-    slope: tuple[float, float, float] = tuple(x / 10.0 for x in THESIS_TARGET)  #: [rad/s]
+    slope: tuple[float, float, float] = (
+        THESIS_TARGET[0] / 10.0,
+        THESIS_TARGET[1] / 10.0,
+        THESIS_TARGET[2] / 10.0,
+    )  #: [rad/s]
     start: tuple[float, float, float] = (0.0, 0.0, 0.0)  #: [rad]
     name = "ramp"
 

@@ -31,7 +31,7 @@ from arm3dof.reports.spec_v2 import VISCOUS_BINS, build_spec_v2
 from arm3dof.reports.viscous_sweep import block_gain, sweep
 from arm3dof.robust import evaluate_over_plants
 from arm3dof.robust.evaluate import controller_chunks, outcomes, run_kernel_chunk
-from arm3dof.robust.plants import SPEC, SPEC_TEXT, draw_plants
+from arm3dof.robust.plants import SPEC, SPEC_TEXT, PlantSample, draw_plants
 
 
 def _classical(ctrl) -> bool:
@@ -47,7 +47,7 @@ def monte_carlo(
     n_plants: int = 1000,
     seed: int = 2022,
     q0: np.ndarray | None = None,
-    drawn: tuple | None = None,
+    drawn: PlantSample | None = None,
     disturbance_at: str = "torque",
 ) -> dict[str, dict]:
     """Run every controller on the same ``n_plants`` plants (:func:`arm3dof.robust.evaluate_over_plants`).
@@ -172,7 +172,7 @@ def build_robustness(
     rows = []
     summary = {}
     for name, r in mc.items():
-        s = {k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
+        s: dict[str, Any] = {k: summary_stats(r[k]) for k in ("iae", "overshoot", "settling_time", "peak_torque")}
         s["share_meeting_spec"] = float(np.mean(r["meets_spec"]))
         s["share_saturating"] = float(np.mean(r["saturated_fraction"] > 0))
         s["diverged"] = int(np.sum(r["diverged"]))

@@ -48,6 +48,7 @@ import numpy as np
 from arm3dof import __version__
 from arm3dof.control import THESIS_PID_GAINS, XI_MIN, MPCController, PIDController, mpc_parameters
 from arm3dof.control.base import load_pid_gains
+from arm3dof.control.laws import PIDGains
 from arm3dof.experiments import experiment_kwargs, run_experiment
 from arm3dof.metrics import compute_metrics
 from arm3dof.model.disturbance import DISTURBANCE_NAMES
@@ -154,7 +155,7 @@ class TuneConfig:
         if self.budget == "limit":
             return None
         gains = THESIS_PID_GAINS if self.budget == "pidga" else load_pid_gains(self.budget)
-        return {k: list(v) for k, v in gains.items()}
+        return {"kp": list(gains["kp"]), "ki": list(gains["ki"]), "kd": list(gains["kd"])}
 
     def plant(self) -> ArmModel:
         """Return the plant the search runs on: ``model`` with this ``torque_limit``."""
@@ -241,7 +242,7 @@ def run_sweep(omegas: Sequence[float], config: TuneConfig) -> Sweep:
     return Sweep(om, batch.tau_min, batch.tau_max, batch.saturated_fraction, batch.diverged)
 
 
-def pid_budget(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> np.ndarray:
+def pid_budget(config: TuneConfig, gains: PIDGains | None = None) -> np.ndarray:
     """Peak |tau_i| (3,) of PID (default: thesis Table 5.1 gains) on the same experiment."""
     ctrl = PIDController() if gains is None else PIDController(**gains)
     kw = config.experiment()
@@ -290,7 +291,7 @@ class TuneMPCResult:
         return doc
 
 
-def tune(config: TuneConfig, gains: dict[str, Sequence[float]] | None = None) -> TuneMPCResult:
+def tune(config: TuneConfig, gains: PIDGains | None = None) -> TuneMPCResult:
     """Sweep, bound and edge search (see the module documentation).
 
     Parameters

@@ -94,7 +94,8 @@ def table_4_1_comparison(
     batch = simulate_batch([MPCController(o, xi) for o in om], plant=plant, seconds=seconds, dt=dt, record=True)
     entries = []
     for k, o in enumerate(om):
-        rec = batch.recordings[k]  # type: ignore[index]
+        assert batch.recordings is not None  # record=True
+        rec = batch.recordings[k]
         par = mpc_parameters(o, xi)
         tau0, tau0p = _start_torques(plant, par.alpha)
         for j in range(3):
@@ -110,7 +111,7 @@ def table_4_1_comparison(
                 else:
                     where, exact = "transient", None
                 printed = TABLE_4_1[o][j][e]
-                entry = {
+                entry: dict[str, Any] = {
                     "omega0": o,
                     "alpha": par.alpha,
                     "beta": par.beta,

@@ -83,7 +83,7 @@ def tune(
     *,
     progress: ProgressCallback | None = None,
     workers: int | None = None,
-    objective: PIDObjective | None = None,
+    objective: PIDObjective | RobustPIDObjective | None = None,
     executor: Any = None,
 ) -> TunePIDResult:
     """Tune the nine PID gains with pygad (see the module documentation).

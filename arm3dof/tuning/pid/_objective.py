@@ -69,7 +69,7 @@ Q0 = np.zeros(3)
 def genes_to_gains(genes) -> dict[str, tuple[float, float, float]]:
     """``{"kp", "ki", "kd"}`` of one gene vector (Kp1..3, Ki1..3, Kd1..3, then any design genes)."""
     g = [float(v) for v in np.asarray(genes, dtype=np.float64).reshape(-1)[:9]]
-    return {"kp": tuple(g[0:3]), "ki": tuple(g[3:6]), "kd": tuple(g[6:9])}  # type: ignore[dict-item]
+    return {"kp": (g[0], g[1], g[2]), "ki": (g[3], g[4], g[5]), "kd": (g[6], g[7], g[8])}
 
 
 def genes_to_design(config: TunePIDConfig, genes) -> dict[str, float]:
@@ -110,7 +110,8 @@ class PIDObjective:
         self.reference = make_reference(config.reference)
         self.disturbance = make_disturbance(config.disturbance)
         self.seeds = config.noise_seed if self.disturbance.is_random else None
-        n = int(round(config.horizon / config.dt))  # type: ignore[operator]
+        assert config.horizon is not None  # set in TunePIDConfig.__post_init__
+        n = int(round(config.horizon / config.dt))
         table = self.reference.table(config.dt, n)
         r = table[::2, :3]  # r at the samples t_k = k dt
         self.t = np.arange(n + 1) * config.dt
@@ -135,12 +136,13 @@ class PIDObjective:
         genes = np.asarray(genes, dtype=np.float64).reshape(-1, self.config.n_genes)
         controllers = [candidate_controller(self.config, g) for g in genes]
         self.simulations += len(controllers)
+        assert self.config.horizon is not None  # set in TunePIDConfig.__post_init__
         return simulate_batch(
             controllers,
             plant=self.model,
             reference=self.reference,
             disturbance=self.disturbance,
-            seconds=self.config.horizon,  # type: ignore[arg-type]
+            seconds=self.config.horizon,
             dt=self.config.dt,
             q0=Q0,
             seeds=self.seeds,
@@ -210,7 +212,7 @@ class RobustPIDObjective(RobustObjective):
     """
 
     def __init__(self, config: TunePIDConfig, executor: Any = None, chunk_size: int = DEFAULT_CHUNK) -> None:
-        if not config.robust:
+        if config.plants is None:  # not config.robust
             raise ValueError("RobustPIDObjective needs a configuration with plants set")
         super().__init__(config, executor=executor, chunk_size=chunk_size)
 
@@ -223,6 +225,7 @@ class RobustPIDObjective(RobustObjective):
         """Run the nominal experiment of the candidates (thesis plant, step, no disturbance, 10 s), for the report."""
         ctrls = self.controllers(genes)
         self.simulations += len(ctrls)
+        assert self.config.horizon is not None  # set in TunePIDConfig.__post_init__
         return simulate_batch(ctrls, plant=self.model, seconds=self.config.horizon, dt=self.config.dt)
 
     def violation(self, res: BatchResult) -> np.ndarray:
