@@ -38,7 +38,8 @@ NOT_REGENERATED = {
     "robust-tuning/result.json": "the shipped `tune-pid --plants` run (its GA: about 15 minutes), read by robust-tuning",
     "robust-tuning/ablation.json": "tools/robust_ablation.py (four GA runs), read by section robust-tuning",
     "robust-tuning/*.png": "the figures of the shipped `tune-pid --plants` run",
-    "robust-tuning-mpc/*": "the shipped `tune-mpc --plants` run (its GA: about 25 minutes), by the command it records",
+    "robust-tuning-mpc/*": "the shipped `tune-mpc --plants` run at the tournament's equal budget, by the command it records",
+    "robust-tuning-pid-budget/*": "`tune-pid --plants` at the tournament's equal budget, by the command it records",
 }
 
 FIGURE_SUFFIXES = (".png",)  # regenerated with their section, not compared (renderer-dependent bytes)
