@@ -88,3 +88,12 @@ def test_a_fresh_tune_mpc_report_renders():
     text = report(tune(TuneConfig()))["report.md"].decode()
     assert "|" in text
     assert table_problems(text, "tune-mpc/report.md") == []
+
+
+def test_a_fresh_tournament_report_renders(tmp_path):
+    from arm3dof.reports import build
+
+    build.build(tmp_path, ["tournament"], committed=REPO / "reports", n_plants=2, quiet=True)
+    text = (tmp_path / "tournament" / "README.md").read_text()
+    assert "peak \\|tau\\|" in text  # the one header cell with pipes, escaped
+    assert table_problems(text, "tournament/README.md") == []

@@ -66,3 +66,61 @@ def test_partial_run_keeps_the_other_sections_timings(tmp_path):
     build.write_reports(out, ["index"], quiet=True)
     timing = json.loads((out / "provenance.json").read_text())["timing"]
     assert timing["tune-pid"] == 1.5 and "index" in timing and "nonsense" not in timing
+
+
+# --------------------------------------------------------------------------- the tournament section
+
+
+@pytest.fixture(scope="module")
+def tournament(tmp_path_factory):
+    """The tournament section on 3 held-out plants (every reference, both injection points)."""
+    out = tmp_path_factory.mktemp("tournament")
+    build.build(out, ["tournament"], committed=REPORTS, n_plants=3, quiet=True)
+    return out
+
+
+@needs_reports
+def test_tournament_section_has_every_row_with_intervals(tournament):
+    from arm3dof.reports.tournament import HELD_OUT_SEED, SPECS
+
+    folder = tournament / "tournament"
+    for name in ("README.md", "results.json", "pass_rate_vs_iae.png", "sensitivity.png"):
+        assert (folder / name).is_file(), name
+    doc = json.loads((folder / "results.json").read_text())
+    assert HELD_OUT_SEED not in (1, 7, 2022)  # tuning, robust-tuning and robustness seeds
+    assert doc["config"]["plants"]["thesis step"] == 3 and len(doc["config"]["plants"]) == 7
+    text = (folder / "README.md").read_text()
+    expected = {"MPC 7.5 (thesis)", "PIDGA (Table 5.1)", "cmpc (defaults)", "nominal PID (tune-pid)"}
+    expected |= {"robust MPC (tune-mpc --plants)", "robust cmpc (tune-mpc --controller cmpc --plants)"}
+    expected |= {"robust PID (tune-pid --plants)", "RL nominal (PPO)", "RL randomized (PPO)", "RL randomized (SAC)"}
+    assert expected <= set(doc["rows"])
+    for label, row in doc["rows"].items():
+        assert f"| {label} |" in text
+        if row["missing"]:
+            assert row["members"] == {} and row["missing"] in text
+            continue
+        for m in row["members"].values():
+            for at in ("torque", "chi"):
+                for s in SPECS:
+                    r = m["all_references"][at][s]
+                    assert r["rate"] == r["passed"] / r["n"] and r["ci"][0] <= r["rate"] <= r["ci"][1]
+                    # passing on every reference is passing on each: never more plants than any one reference
+                    assert all(r["passed"] <= ref[at][s]["passed"] for ref in m["per_reference"].values())
+                v2 = m["all_references"][at]["v2"]["passed"]
+                assert v2 <= min(m["all_references"][at][s]["passed"] for s in ("tracking", "rejection"))
+                assert len(m["sensitivity"][at]["recovery"]) == len(doc["config"]["recovery_grid"])
+    assert "Not reached" in text or "Reached" in text
+
+
+@needs_reports
+def test_tournament_section_is_reproduced_and_checked(tournament, tmp_path):
+    again = tmp_path / "again"
+    build.build(again, ["tournament"], committed=REPORTS, n_plants=3, quiet=True)
+    assert build.compare_trees(again, tournament, ["tournament"]) == []
+    path = tournament / "tournament" / "results.json"
+    doc = json.loads(path.read_text())
+    cell = doc["rows"]["cmpc (defaults)"]["members"][""]["all_references"]["chi"]["v2"]
+    cell["passed"] += 1
+    path.write_text(json.dumps(doc))
+    diffs = build.compare_trees(again, tournament, ["tournament"])
+    assert any("cmpc (defaults)" in d and "passed" in d for d in diffs)

@@ -60,6 +60,11 @@ def test_the_stale_mappings_are_gone():
     assert Path("robust-tuning-evaluation/README.md") in compared_files(REPORTS, "robust-tuning")
 
 
+def test_the_tournament_is_compared():
+    files = compared_files(REPORTS, "tournament")
+    assert Path("tournament/README.md") in files and Path("tournament/results.json") in files
+
+
 def test_a_committed_file_that_the_section_does_not_rebuild_is_a_difference(tmp_path):
     from arm3dof.reports.check import compare_trees
 

@@ -14,6 +14,9 @@ Sections (``--only NAME``, repeatable):
 * ``robust-tuning`` the shipped ``tune-pid --plants`` design (``robust-tuning/``) beside nominal PID, MPC and RL
   on held-out plants -> ``robust-tuning-evaluation/``, and the shipped run's ``robust-tuning/report.md``
   re-rendered from its ``result.json`` (the GA is not rerun; its cost on the tuning plants is recomputed)
+* ``tournament`` every design (the thesis's MPC and PIDGA, the edge, robust and constrained MPC, nominal and
+  robust PID, RL nominal and randomized) on held-out plants and several references, spec v1 and v2 at both
+  injection points with intervals, their threshold sensitivity and the ablations -> ``tournament/``
 * ``index``      ``README.md`` with the headline table
 
 ``--check`` regenerates into a temporary folder and compares every number of every JSON and
@@ -48,7 +51,17 @@ from arm3dof.reports.controllers import (
 )
 from arm3dof.reports.inputs import DEFAULT_OUT, _ga_result, _mpc_result, read_ga_result, read_mpc_result
 
-SECTIONS = ("tune-pid", "tune-mpc", "thesis", "comparison", "rl", "robustness", "robust-tuning", "index")
+SECTIONS = (
+    "tune-pid",
+    "tune-mpc",
+    "thesis",
+    "comparison",
+    "rl",
+    "robustness",
+    "robust-tuning",
+    "tournament",
+    "index",
+)
 
 
 # --------------------------------------------------------------------------- sections
@@ -90,7 +103,7 @@ def check_inputs(committed: Path, only: list[str]) -> None:
         if name != "index" and (committed / SECTION_DIRS.get(name, name)).is_symlink():
             sub = committed / SECTION_DIRS.get(name, name)
             raise ValueError(f"--out section folder {str(sub)!r} is a symbolic link; replace it with a folder")
-    readers = {"thesis", "comparison", "robustness", "index"} & set(only)
+    readers = {"thesis", "comparison", "robustness", "tournament", "index"} & set(only)
     if readers and "tune-pid" not in only:
         path = committed / "tune-pid" / "result.json"
         if not path.exists():
@@ -190,6 +203,12 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
     )
 
 
+def section_tournament(out: Path, ctx: dict) -> dict:
+    from arm3dof.reports.tournament import build_tournament
+
+    return build_tournament(out, ctx, n_plants=ctx.get("n_plants", 1000))
+
+
 def section_index(out: Path, ctx: dict) -> dict:
     root = out.parent if out.name == "_index" else out
     comp = ctx.get("comparison")
@@ -234,6 +253,11 @@ def section_index(out: Path, ctx: dict) -> dict:
                     "the shipped `tune-pid --plants` design (robust GA) and its evaluation on held-out plants, "
                     "with the ablation of its design variables",
                 ],
+                [
+                    "[tournament/](tournament/README.md)",
+                    "which controller for the uncertain arm: every design on held-out plants and several references, "
+                    "spec v1 and v2 with intervals, threshold sensitivity, ablations",
+                ],
             ],
         )
         + "\n",
@@ -266,6 +290,7 @@ RUNNERS = {
     "rl": section_rl,
     "robustness": section_robustness,
     "robust-tuning": section_robust_tuning,
+    "tournament": section_tournament,
     "index": section_index,
 }
 

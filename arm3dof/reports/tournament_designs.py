@@ -1,0 +1,231 @@
+"""The tournament's rows: every design, where it comes from, what it cost, and its ablations.
+
+A row is one design (the thesis's MPC at omega0 = 7.5 and its PIDGA gains, the edge MPC of
+``tune-mpc``, the constrained MPC's defaults, the nominal and robust PID of ``tune-pid``, the
+robust MPC and cmpc of ``tune-mpc --plants`` and the RL policies), each read from the file its
+tuner or trainer wrote. A design whose file is not there is listed with the reason and never
+made up. An RL row holds one policy per training seed; every other row one design.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from arm3dof.reports.inputs import DEFAULT_OUT, _ga_result, _mpc_result
+
+__all__ = ["RL_ROWS", "Row", "rows"]
+
+#: the RL rows: label -> (policy folder pattern under reports/rl/tournament/, seeds)
+RL_ROWS = {
+    "RL nominal (PPO)": ("ppo_nominal_seed{}", (0, 1, 2)),
+    "RL randomized (PPO)": ("ppo_plants_seed{}", (0, 1, 2)),
+    "RL randomized (SAC)": ("sac_plants_seed{}", (0,)),
+}
+#: the shipped policy that stands in for "RL nominal" while the tournament's policies are not trained
+RL_FALLBACK = "ppo_fl"
+#: the robust tuners' results (``tune-mpc --plants``, ``tune-mpc --controller cmpc --plants``)
+ROBUST_MPC = "robust-tuning-mpc/result.json"
+ROBUST_CMPC = "robust-tuning-cmpc/result.json"
+
+
+@dataclass
+class Row:
+    """One design of the table: its controllers (one per seed), cost and ablations."""
+
+    label: str
+    kind: str  #: "mpc", "pid", "cmpc" or "rl"
+    members: dict[str, Any] = field(default_factory=dict)  #: seed label -> controller
+    cost: dict[str, Any] = field(default_factory=dict)  #: {"text", "simulations", "seconds"}
+    source: str = ""
+    note: str = ""
+    missing: str = ""  #: why the design is absent (empty: present)
+    ablations: dict[str, Any] = field(default_factory=dict)  #: ablation name -> controller
+
+    @property
+    def tuned(self) -> bool:
+        return bool(self.ablations)
+
+
+def _shipped(ctx: dict, rel: str) -> Path:
+    path = ctx["committed"] / rel
+    return path if path.exists() else DEFAULT_OUT / rel
+
+
+def _timing(doc: dict) -> dict[str, Any]:
+    t = doc.get("timing") if isinstance(doc.get("timing"), dict) else {}
+    seconds = next((t[k] for k in ("ga_seconds", "tune_seconds", "total_seconds", "seconds") if k in t), None)
+    sims = t.get("simulations")
+    return {"simulations": sims, "seconds": seconds}
+
+
+def _cost_text(cost: dict[str, Any], what: str) -> str:
+    parts = [what]
+    if cost.get("simulations") is not None:
+        parts.append(f"{int(cost['simulations'])} simulations")
+    if cost.get("seconds") is not None:
+        parts.append(f"{float(cost['seconds']):.0f} s")
+    return ", ".join(parts)
+
+
+def _pid_rows(ctx: dict) -> list[Row]:
+    from arm3dof._io import read_json
+    from arm3dof.control import PIDController, load_pid_design, pid_from_design
+
+    out = [
+        Row(
+            "PIDGA (Table 5.1)",
+            "pid",
+            {"": PIDController()},
+            {"text": "the thesis's GA (cost not stated)"},
+            source="thesis Table 5.1",
+        )
+    ]
+    ga = _ga_result(ctx)
+    cost = _timing(ga)
+    out.append(
+        Row(
+            "nominal PID (tune-pid)",
+            "pid",
+            {"": pid_from_design(dict(ga["gains"]))},
+            {**cost, "text": _cost_text(cost, "tune-pid defaults, nominal plant")},
+            source="reports/tune-pid/result.json",
+            note="our GA's nominal gains (the thesis's Table 5.1 gains are their own row)",
+        )
+    )
+    path = _shipped(ctx, "robust-tuning/result.json")
+    if not path.exists():
+        out.append(Row("robust PID (tune-pid --plants)", "pid", missing=f"not yet tuned (file missing: {path})"))
+        return out
+    doc = read_json(path)
+    design = load_pid_design(path)
+    cost = _timing(doc)
+    row = Row(
+        "robust PID (tune-pid --plants)",
+        "pid",
+        {"": pid_from_design(design)},
+        {**cost, "text": _cost_text(cost, f"{doc['robust']['plants']} tuning plants")},
+        source="reports/robust-tuning/result.json",
+    )
+    row.ablations["friction fraction 1 (full cancellation)"] = pid_from_design({**design, "friction_fraction": 1.0})
+    row.ablations["no integrator clamp"] = pid_from_design({**design, "integrator_limit": math.inf})
+    ablation = path.parent / "ablation.json"
+    if ablation.exists():  # the GA runs of tools/robust_ablation.py: the same small budget, thesis vs wide bounds
+        runs = {r["name"]: r for r in read_json(ablation)["runs"]}
+        for name, label in (
+            ("+ integrator clamp", "narrow (thesis) gain bounds, small GA"),
+            ("+ wider gain bounds", "widened gain bounds, small GA"),
+        ):
+            if name in runs:
+                r = runs[name]
+                lim = r["design"]["integrator_limit"]
+                d = {**r["gains"], "friction_fraction": r["design"]["friction_fraction"]}
+                d["integrator_limit"] = math.inf if lim is None else lim
+                row.ablations[label] = pid_from_design(d)
+    out.append(row)
+    return out
+
+
+def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
+    """A ``tune-mpc --plants`` design through its loader, with its ablations; absent: the reason."""
+    from arm3dof._io import read_json
+    from arm3dof.tuning import mpc as tuning_mpc
+
+    path = _shipped(ctx, rel)
+    if not path.exists():
+        return Row(label, kind, missing=f"not yet tuned (file missing: reports/{rel})")
+    load = getattr(tuning_mpc, "controller_from_design", None)
+    if load is None:
+        return Row(label, kind, missing=f"reports/{rel} is there but arm3dof.tuning.mpc.controller_from_design is not")
+    doc = read_json(path)
+    cost = _timing(doc)
+    plants = (doc.get("robust") or {}).get("plants", "?")
+    row = Row(
+        label,
+        kind,
+        {"": load(doc)},
+        {**cost, "text": _cost_text(cost, f"{plants} tuning plants")},
+        source=f"reports/{rel}",
+    )
+    changes = {"friction fraction 1 (full cancellation)": {"friction_fraction": 1.0}}
+    if kind == "cmpc":
+        changes["observer gain 0"] = {"observer_gain": 0.0}
+    for name, change in changes.items():
+        variant = copy.deepcopy(doc)
+        variant["design"].update(change)
+        try:
+            row.ablations[name] = load(variant)
+        except ValueError as exc:  # an ablation the loader refuses is reported, not hidden
+            row.ablations[name] = f"refused by the loader: {exc}"
+    return row
+
+
+def _rl_rows(ctx: dict) -> list[Row]:
+    from arm3dof._io import read_json
+    from arm3dof.agents.policy import load_policy
+
+    out = []
+    for label, (pattern, seeds) in RL_ROWS.items():
+        row = Row(label, "rl", source="reports/rl/tournament/")
+        seconds, episodes = [], []
+        for seed in seeds:
+            sub = pattern.format(seed)
+            path = _shipped(ctx, f"rl/tournament/{sub}")
+            if (path / "policy.npz").exists():
+                row.members[f"seed {seed}"] = load_policy(path)
+                if (path / "training.json").exists():
+                    t = read_json(path / "training.json")
+                    seconds.append(float(t["wall_seconds"]))
+                    episodes.append(int(t.get("episodes", 0)))
+        if not row.members and label == "RL nominal (PPO)":
+            path = _shipped(ctx, f"rl/{RL_FALLBACK}")
+            row.members["seed 0"] = load_policy(path)
+            t = read_json(path / "training.json")
+            seconds, episodes = [float(t["wall_seconds"])], [int(t.get("episodes", 0))]
+            row.source = f"reports/rl/{RL_FALLBACK}"
+            row.note = (
+                f"fallback: the tournament's nominal policies (rl/tournament/{pattern.format('N')}) are not trained "
+                f"yet, so this row is the shipped `{RL_FALLBACK}` (one seed, PPO via feedback linearization, 5 s "
+                "episodes on the nominal plant that never see the payload pulse)"
+            )
+        if not row.members:
+            row.missing = f"not yet trained (policies missing: reports/rl/tournament/{pattern.format('N')})"
+        else:
+            row.cost = {
+                "simulations": sum(episodes),
+                "seconds": sum(seconds),
+                "text": f"{len(seconds)} training run(s): {sum(episodes)} episodes, {sum(seconds):.0f} s",
+            }
+        out.append(row)
+    return out
+
+
+def rows(ctx: dict) -> list[Row]:
+    """Every row of the table, in its order (absent designs included, with the reason)."""
+    from arm3dof.control import ConstrainedMPC, MPCController
+
+    out = [Row("MPC 7.5 (thesis)", "mpc", {"": MPCController(7.5, 0.74)}, {"text": "hand-set (thesis)"})]
+    mpc = _mpc_result(ctx)
+    if mpc and mpc.get("omega0"):
+        out.append(
+            Row(
+                f"edge MPC (omega0 = {mpc['omega0']:.3f})",
+                "mpc",
+                {"": MPCController(float(mpc["omega0"]), 0.74)},
+                {"text": f"tune-mpc: {len(mpc['sweep'])}-point sweep + bracketing search (count not recorded)"},
+                source="reports/tune-mpc/result.json",
+            )
+        )
+    else:
+        out.append(Row("edge MPC", "mpc", missing="tune-mpc found no edge or its result is missing"))
+    out.append(_tuned_mpc(ctx, ROBUST_MPC, "robust MPC (tune-mpc --plants)", "mpc"))
+    out.append(Row("cmpc (defaults)", "cmpc", {"": ConstrainedMPC()}, {"text": "hand-set defaults"}))
+    out.append(_tuned_mpc(ctx, ROBUST_CMPC, "robust cmpc (tune-mpc --controller cmpc --plants)", "cmpc"))
+    pid = _pid_rows(ctx)
+    out.insert(1, pid[0])
+    out += pid[1:]
+    out += _rl_rows(ctx)
+    return out

@@ -1,0 +1,412 @@
+"""The tournament's ``README.md``: the tables, the sensitivity and ablation tables, and the computed answer.
+
+Every number in it is read from the section's results (:func:`arm3dof.reports.tournament.build_tournament`);
+the sentences that compare designs are computed from them, none is written by hand.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from arm3dof._io import atomic_write_text
+from arm3dof.reports.common import fmt, md_table
+from arm3dof.reports.tournament_designs import Row
+from arm3dof.robust.plants import SPEC_TEXT
+from arm3dof.robust.spec_v2 import SPEC_V2_TEXT
+from arm3dof.robust.stats import pass_rate_interval
+
+__all__ = ["write_text"]
+
+_SCOPE_HEAD = [
+    "spec v1, torque",
+    "spec v1, chi",
+    "v2 tracking, torque",
+    "v2 rejection, torque",
+    "v2 tracking, chi",
+    "v2 rejection, chi",
+]
+_SCOPE_PATHS = [
+    ("torque", "v1"),
+    ("chi", "v1"),
+    ("torque", "tracking"),
+    ("torque", "rejection"),
+    ("chi", "tracking"),
+    ("chi", "rejection"),
+]
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.1f}"
+
+
+def _main_rows(table: list[Row], results: dict) -> list[list[str]]:
+    from arm3dof.reports.tournament import _num_cell, _rate_cell
+
+    out = []
+    for row in table:
+        e = results["rows"][row.label]
+        if row.missing:
+            out.append([row.label, row.missing] + ["-"] * (len(_SCOPE_HEAD) + 4))
+            continue
+        m = e["members"]
+        out.append(
+            [
+                row.label,
+                _num_cell(m, ("nominal", "iae")),
+                _num_cell(m, ("nominal", "ramp_iae")),
+                _num_cell(m, ("nominal", "sine_iae")),
+                f"{_num_cell(m, ('nominal', 'peak_command'))} / {_num_cell(m, ('nominal', 'peak_command_larger_step'))}",
+                *(_rate_cell(m, ("all_references", at, s)) for at, s in _SCOPE_PATHS),
+                e["cost"].get("text", "-"),
+            ]
+        )
+    return out
+
+
+def _scope_rows(table: list[Row], results: dict, scope: tuple) -> list[list[str]]:
+    from arm3dof.reports.tournament import _rate_cell
+
+    out = []
+    for row in table:
+        if row.missing:
+            continue
+        m = results["rows"][row.label]["members"]
+        out.append([row.label, *(_rate_cell(m, (*scope, at, s)) for at, s in [*_SCOPE_PATHS, ("chi", "v2")])])
+    return out
+
+
+def _per_reference_rows(table: list[Row], results: dict, names: list[str]) -> list[list[str]]:
+    import numpy as np
+
+    out = []
+    for row in table:
+        if row.missing:
+            continue
+        m = results["rows"][row.label]["members"]
+        cells = []
+        for r in names:
+            t = np.median([x["per_reference"][r]["torque"]["v1"]["rate"] for x in m.values()])
+            c = np.median([x["per_reference"][r]["chi"]["v1"]["rate"] for x in m.values()])
+            cells.append(f"{_pct(t)} / {_pct(c)}")
+        out.append([row.label, *cells])
+    return out
+
+
+def _curve_rows(table: list[Row], results: dict, curve: str, grid: tuple, shown: tuple) -> list[list[str]]:
+    import numpy as np
+
+    out = []
+    for row in table:
+        if row.missing:
+            continue
+        m = results["rows"][row.label]["members"]
+        cells = []
+        for x in shown:
+            i = grid.index(x)
+            t = np.median([s["sensitivity"]["torque"][curve][i] for s in m.values()])
+            c = np.median([s["sensitivity"]["chi"][curve][i] for s in m.values()])
+            cells.append(f"{_pct(t)} / {_pct(c)}")
+        out.append([row.label, *cells])
+    return out
+
+
+def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
+    from arm3dof.reports.tournament import _rate_cell
+
+    out = []
+    for row in table:
+        if row.missing or not row.ablations:
+            continue
+        base = results["rows"][row.label]["members"]
+        variants = [("as tuned", base)] + [(a, {"": results["ablations"][f"{row.label} | {a}"]}) for a in row.ablations]
+        for name, m in variants:
+            doc = next(iter(m.values()))
+            if "refused" in doc:
+                out.append([row.label, name, doc["refused"], "-", "-", "-", "-"])
+                continue
+            out.append(
+                [
+                    row.label,
+                    name,
+                    _rate_cell(m, ("all_references", "torque", "v1")),
+                    _rate_cell(m, ("all_references", "chi", "v1")),
+                    _rate_cell(m, ("all_references", "chi", "v2")),
+                    _rate_cell(m, ("per_reference", "thesis step", "torque", "v1")),
+                    fmt(doc["nominal"]["iae"]),
+                ]
+            )
+    return out
+
+
+def _headline_value(m: dict, path: tuple) -> float:
+    from arm3dof.reports.tournament import _headline
+
+    return _headline(m, path)[0]
+
+
+def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> str:
+    """The computed paragraph: the best design per criterion, where no design meets a spec and why, and
+    whether the acceptance target is reached."""
+    import numpy as np
+
+    from arm3dof.reports.tournament import TARGET, _headline
+
+    present = [r for r in table if not r.missing]
+    lines = []
+
+    def best(path: tuple, which: list[Row]) -> tuple[Row, tuple]:
+        return max(which, key=lambda r: _headline(results["rows"][r.label]["members"], path)[1])
+
+    for at in ("torque", "chi"):
+        for spec, what in (("v1", "spec v1"), ("v2", "spec v2 (both parts)")):
+            path = ("all_references", at, spec)
+            b = best(path, present)
+            v, lo, hi = _headline(results["rows"][b.label]["members"], path)
+            lines.append(
+                f"- {what} at {at}, on all references: the highest lower bound is {b.label}'s, {_pct(v)} % "
+                f"[{_pct(lo)}, {_pct(hi)}]."
+            )
+    # where no design meets spec v1 (95 % of plants) on a reference, and how many failures saturated
+    for at in ("torque", "chi"):
+        for r in names:
+            rates = {
+                row.label: float(
+                    np.median(
+                        [
+                            m["per_reference"][r][at]["v1"]["rate"]
+                            for m in results["rows"][row.label]["members"].values()
+                        ]
+                    )
+                )
+                for row in present
+            }
+            if max(rates.values()) >= 0.95:
+                continue
+            sat = [
+                results["rows"][row.label]["members"][k]["failures_saturating"][r][at]
+                for row in present
+                for k in results["rows"][row.label]["members"]
+            ]
+            s, f = sum(x[0] for x in sat), sum(x[1] for x in sat)
+            lines.append(
+                f"- No design passes spec v1 on {r!r} at {at} on 95 % of the plants (best "
+                f"{max(rates, key=rates.get)}, {_pct(max(rates.values()))} %); of all designs' failing plants there, "
+                f"{s} of {f} commanded more than 40 N m at some sample, which spec v1 fails."
+            )
+    # where no design reaches 95 % on all references, with the physics of the injection point
+    for at in ("torque", "chi"):
+        for spec, what in (("tracking", "spec v2's tracking"), ("rejection", "spec v2's rejection")):
+            path = ("all_references", at, spec)
+            b = best(path, present)
+            v = _headline(results["rows"][b.label]["members"], path)[0]
+            if v >= 0.95:
+                continue
+            line = f"- No design passes {what} at {at} on 95 % of the plants on all references (best {b.label}, {_pct(v)} %)"
+            if spec == "rejection" and at == "torque":
+                from arm3dof.reports.spec_v2 import joint_pulse_response
+
+                a = joint_pulse_response()["accel_from_torque"]
+                line += (
+                    ": an 8 N m pulse at the joints accelerates the arm, at the thesis target, by M^-1 (8, 8, 8) = "
+                    f"({', '.join(fmt(x) for x in a)}) rad/s^2, against 8 rad/s^2 per joint at chi; the light wrist is "
+                    "thrown past the 0.2 rad deflection bound unless the loop is stiff or the plan anticipates it"
+                )
+            lines.append(line + ".")
+    edge = [
+        (
+            row.label,
+            float(
+                np.median(
+                    [m["nominal"]["peak_command_larger_step"] for m in results["rows"][row.label]["members"].values()]
+                )
+            ),
+        )
+        for row in present
+        if row.kind in ("mpc", "pid")
+    ]
+    over = [f"{label} {fmt(p)} N m" for label, p in edge if p > 40.0]
+    if over:
+        lines.append(
+            "- Why the larger step fails the linear laws (MPC, PID under feedback linearization): they have no "
+            "online torque constraint, and their commanded torque grows with the step. On the nominal arm, with no "
+            f"disturbance, the step x1.1 commands a peak |tau| of {', '.join(over)}, beyond the 40 N m limit, "
+            "before any plant error or pulse; the constrained MPC plans within the limit and the RL policies' "
+            "actions are bounded by their action box."
+        )
+    # the acceptance target
+    verdicts = []
+    for row in present:
+        if row.kind == "rl":
+            continue
+        m = results["rows"][row.label]["members"]
+        lo = _headline(m, ("all_references", "torque", "v1"))[1]
+        v2 = _headline_value(m, ("all_references", "chi", "v2"))
+        iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
+        ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
+        verdicts.append((row.label, ok, lo, v2, iae))
+    reached = [v for v in verdicts if v[1]]
+    thesis_only = []
+    for row in present:
+        if row.kind == "rl":
+            continue
+        m = results["rows"][row.label]["members"]
+        lo = _headline(m, ("per_reference", names[0], "torque", "v1"))[1]
+        v2 = _headline_value(m, ("per_reference", names[0], "chi", "v2"))
+        iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
+        if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
+            thesis_only.append(row.label)
+    ceiling = pass_rate_interval(n_all, n_all)[0]
+    text = (
+        "## Which controller for the uncertain arm\n\n"
+        "Computed from the tables above (rates on all references are over the "
+        f"{n_all} plants that ran every reference):\n\n" + "\n".join(lines) + "\n\n"
+        f"**Target** (issue 30's acceptance): a non-RL design whose spec v1 95 % lower bound on all references is "
+        f">= {_pct(TARGET['v1_lower_bound'])} % (at the torque, spec v1's own injection point), whose spec v2 (both "
+        f"parts, at chi, all references) passes >= {_pct(TARGET['v2_chi'])} %, and whose nominal IAE is <= "
+        f"{fmt(TARGET['nominal_iae'])}. "
+    )
+    if reached:
+        text += "**Reached** by " + ", ".join(v[0] for v in reached) + ".\n\n"
+    else:
+        text += "**Not reached** by any design.\n\n"
+    text += md_table(
+        [
+            "design",
+            "spec v1 lower bound, torque, all references",
+            "spec v2 at chi, all references",
+            "nominal IAE",
+            "meets the target",
+        ],
+        [
+            [label, f"{_pct(lo)} %", f"{_pct(v2)} %", fmt(iae), "yes" if ok else "no"]
+            for label, ok, lo, v2, iae in verdicts
+        ],
+    )
+    each = {
+        "spec v1 lower bound": [v[0] for v in verdicts if v[2] >= TARGET["v1_lower_bound"]],
+        "spec v2 at chi": [v[0] for v in verdicts if v[3] >= TARGET["v2_chi"]],
+        "nominal IAE": [v[0] for v in verdicts if v[4] <= TARGET["nominal_iae"]],
+    }
+    text += "\nCriterion by criterion: " + "; ".join(
+        f"{k}: {', '.join(v) if v else 'no design'}" for k, v in each.items()
+    )
+    text += (
+        f". On the thesis step alone ({counts0(results)} plants, the same three criteria): "
+        + (("reached by " + ", ".join(thesis_only)) if thesis_only else "not reached by any design")
+        + ".\n"
+    )
+    text += (
+        f"\nWith {n_all} plants on every reference the exact lower bound cannot exceed {_pct(ceiling)} % even when "
+        f"all pass; a {_pct(TARGET['v1_lower_bound'])} % bound needs at least "
+        f"{_needed(TARGET['v1_lower_bound'])} plants on every reference with none failing.\n"
+    )
+    return text
+
+
+def counts0(results: dict) -> int:
+    """The thesis step's plant count."""
+    return int(next(iter(results["config"]["plants"].values())))
+
+
+def _needed(bound: float) -> int:
+    n = 1
+    while pass_rate_interval(n, n)[0] < bound:
+        n *= 2
+    lo, hi = n // 2, n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if pass_rate_interval(mid, mid)[0] < bound else (lo, mid)
+    return hi
+
+
+def write_text(out: Path, table: list[Row], results: dict[str, Any], names: list[str], counts: list[int]) -> None:
+    """``README.md`` and the figures of the section (``results`` as :func:`build_tournament` fills it)."""
+    from arm3dof.reports.tournament import DEFLECTION_GRID, DEFLECTION_TABLE, RECOVERY_GRID, RECOVERY_TABLE, figures
+
+    cfg = results["config"]
+    n_all = cfg["plants_on_all_references"]
+    figures(out, table, results, names)
+    refs = "; ".join(f"{r} ({', '.join(f'{x:.3f}' for x in t)})" for r, t in cfg["references"].items())
+    notes = [f"- {row.label}: {row.note}" for row in table if row.note]
+    text = (
+        "# Which controller for the uncertain arm: the tournament (beyond the thesis)\n\n"
+        f"Every design below runs on the same held-out plants, drawn from seed {cfg['held_out_seed']}, which no tuner "
+        "(they use plant seed 1), no training run and no other report (robustness: 2022, robust-tuning: 7) uses: link "
+        "masses and payload pulse x U(0.7, 1.3), viscous and Coulomb friction x U(0.5, 1.5), pulse + noise on. "
+        f"References, all from rest at 0 (`arm3dof.robust.references.reference_set({cfg['reference_seed']})`, the "
+        f"random targets from the environment's target box): {refs} [rad]. The thesis step runs on {counts[0]} "
+        f"plants, every other reference on the first {counts[1]} of them; a plant passes a spec on all references "
+        f"when it passes on each, so that rate is over those {n_all} plants, and the thesis step's own rate over "
+        f"{counts[0]}.\n\n"
+        f"Spec v1: {SPEC_TEXT}. Spec v2: {SPEC_V2_TEXT}. Both are judged with the disturbance at the joint torques "
+        "('torque') and at the synthetic control ('chi'). On a random target a joint whose step is below "
+        f"{fmt(cfg['step_floor_rad'])} rad (pi/6, the thesis step's smallest) has its overshoot and settling band "
+        "taken against that floor rather than its own step (`arm3dof.robust.tournament`); on the thesis step and "
+        "its x1.1 the specs are exactly those of the robustness report.\n\n"
+        "Every pass rate is given with its exact (Clopper-Pearson) 95 % interval; a row with several training seeds "
+        "gives the interquartile mean with its percentile bootstrap interval (seed "
+        f"{cfg['iqm_seed']}), the median and the range over the seeds (`arm3dof.robust.stats`). 'Nominal IAE', "
+        "ramp and sine IAE are the nominal plant without disturbance; peak |tau| is the largest commanded torque "
+        "on the nominal thesis step / its x1.1 (N m); cost is what the design's tuner or trainer recorded.\n\n"
+        + ("\n".join(notes) + "\n\n" if notes else "")
+        + f"## All references ({n_all} plants)\n\n"
+        + md_table(
+            [
+                "design",
+                "nominal IAE",
+                "ramp IAE",
+                "sine IAE",
+                "peak \\|tau\\| [N m]",
+                *_SCOPE_HEAD,
+                "tuning / training cost",
+            ],
+            _main_rows(table, results),
+        )
+        + f"\n## Thesis step only ({counts[0]} plants)\n\n"
+        + md_table(
+            ["design", *_SCOPE_HEAD, "v2 both parts, chi"], _scope_rows(table, results, ("per_reference", names[0]))
+        )
+        + "\n## Spec v1 per reference (torque / chi, % of plants)\n\n"
+        + md_table(
+            ["design", *(f"{r} ({k})" for r, k in zip(names, counts))], _per_reference_rows(table, results, names)
+        )
+        + "\n![Held-out pass rate against nominal IAE](pass_rate_vs_iae.png)\n\n"
+        "## Sensitivity of spec v2 to its thresholds\n\n"
+        "Spec v2 (both parts) on all references, torque / chi (%), against the recovery time limit (the deflection "
+        "bound kept at 0.2 rad) and against the peak deflection bound (the recovery limit kept at 1 s); no new "
+        "simulation, the recorded per-plant metrics re-thresholded.\n\n"
+        + md_table(
+            ["design", *(f"recovery <= {x:g} s" for x in RECOVERY_TABLE)],
+            _curve_rows(table, results, "recovery", RECOVERY_GRID, RECOVERY_TABLE),
+        )
+        + "\n"
+        + md_table(
+            ["design", *(f"deflection <= {x:g} rad" for x in DEFLECTION_TABLE)],
+            _curve_rows(table, results, "deflection", DEFLECTION_GRID, DEFLECTION_TABLE),
+        )
+        + "\n![Spec v2 against its thresholds](sensitivity.png)\n\n"
+        "## Ablations by evaluation (the same plants and references)\n\n"
+        "Each tuned design with one of its freedoms taken away: the friction fraction set to 1 (the feedback "
+        "linearization cancels all the nominal viscous friction), the integrator clamp removed (PID) or the "
+        "disturbance observer's gain set to 0 (cmpc), and, where the tuner's results give them, GA runs with the "
+        "thesis's narrow gain bounds and with widened ones at the same small budget "
+        "(`reports/robust-tuning/ablation.json`, `tools/robust_ablation.py`). Not re-tuned: the tuned design's other "
+        "values are kept.\n\n"
+        + md_table(
+            [
+                "design",
+                "variant",
+                "spec v1, torque, all refs",
+                "spec v1, chi, all refs",
+                "spec v2, chi, all refs",
+                "spec v1, torque, thesis step",
+                "nominal IAE",
+            ],
+            _ablation_rows(table, results),
+        )
+        + "\n"
+        + _answer(table, results, names, n_all)
+        + "\nRegenerate with `arm3dof report --only tournament`.\n"
+    )
+    atomic_write_text(out / "README.md", text)
