@@ -228,11 +228,11 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     over = [f"{label} {fmt(p)} N m" for label, p in edge if p > 40.0]
     if over:
         lines.append(
-            "- Why the larger step fails the linear laws (MPC, PID under feedback linearization): they have no "
-            "online torque constraint, and their commanded torque grows with the step. On the nominal arm, with no "
-            f"disturbance, the step x1.1 commands a peak |tau| of {', '.join(over)}, beyond the 40 N m limit, "
-            "before any plant error or pulse; the constrained MPC plans within the limit and the RL policies' "
-            "actions are bounded by their action box."
+            "- Why the larger step fails the designs at the torque edge: the analytic laws (MPC, and PID under "
+            "feedback linearization) have no online torque constraint, and their commanded torque grows with the "
+            "step. On the nominal arm, with no disturbance, the step x1.1 commands a peak |tau| of "
+            f"{', '.join(over)}: beyond the 40 N m limit before any plant error or pulse, which spec v1 fails. The "
+            "constrained MPC plans its torques within the limit."
         )
     # the acceptance target
     verdicts = []
@@ -306,7 +306,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
 
 def counts0(results: dict) -> int:
     """The thesis step's plant count."""
-    return int(next(iter(results["config"]["plants"].values())))
+    return int(results["config"]["plants"]["thesis step"])
 
 
 def _needed(bound: float) -> int:
@@ -327,7 +327,7 @@ def write_text(out: Path, table: list[Row], results: dict[str, Any], names: list
     cfg = results["config"]
     n_all = cfg["plants_on_all_references"]
     figures(out, table, results, names)
-    refs = "; ".join(f"{r} ({', '.join(f'{x:.3f}' for x in t)})" for r, t in cfg["references"].items())
+    refs = "; ".join(f"{r} ({', '.join(f'{x:.3f}' for x in cfg['references'][r])})" for r in names)
     notes = [f"- {row.label}: {row.note}" for row in table if row.note]
     text = (
         "# Which controller for the uncertain arm: the tournament (beyond the thesis)\n\n"
