@@ -165,3 +165,19 @@ def test_a_missing_design_is_listed_not_made_up(tmp_path):
     assert robust.members[""].integrator_limit == design["integrator_limit"]
     assert robust.ablations["no integrator clamp"].integrator_limit == np.inf
     assert robust.ablations["friction fraction 1 (full cancellation)"].model is None
+
+
+def test_several_seeds_give_median_range_and_iqm():
+    from arm3dof.reports.tournament import IQM_SEED, _aggregate, _headline, _rate_cell
+    from arm3dof.robust.stats import iqm_interval
+
+    members = {
+        f"seed {i}": {"all_references": {"chi": {"v2": {"passed": k, "n": 200, "rate": k / 200, "ci": [0.0, 1.0]}}}}
+        for i, k in enumerate((150, 190, 170))
+    }
+    a = _aggregate(members, ("all_references", "chi", "v2", "rate"))
+    assert (a["median"], a["min"], a["max"], a["n"]) == (0.85, 0.75, 0.95, 3)
+    assert a["iqm"] == iqm_interval([0.75, 0.95, 0.85], IQM_SEED)
+    cell = _rate_cell(members, ("all_references", "chi", "v2"))
+    assert cell.startswith(f"IQM {100 * a['iqm']['iqm']:.1f} %") and "median 85.0 % (75.0-95.0, 3 seeds)" in cell
+    assert _headline(members, ("all_references", "chi", "v2")) == (a["iqm"]["iqm"], *a["iqm"]["ci"])
