@@ -56,8 +56,11 @@ def _all(o: Outcome, refs: list[str], at: str, key: str, n: int) -> np.ndarray:
 
 
 def _summary(o: Outcome, refs: list[str], n_all: int) -> dict[str, Any]:
-    """One design's rates: per reference, on all references (the first n_all plants), the sensitivity
-    curves, and the share of spec v1 failures that commanded beyond the torque limit."""
+    """Summarise one design's rates.
+
+    Per reference, on all references (the first n_all plants), the sensitivity curves, and the
+    share of spec v1 failures that commanded beyond the torque limit.
+    """
     doc: dict[str, Any] = {"per_reference": {}, "all_references": {}, "sensitivity": {}, "failures_saturating": {}}
     for r in refs:
         doc["per_reference"][r] = {at: {s: _rate(o.runs[(r, at)][s]) for s in SPECS} for at in POINTS}
@@ -92,8 +95,11 @@ def _summary(o: Outcome, refs: list[str], n_all: int) -> dict[str, Any]:
 
 
 def _nominal(ctrl: Any, larger: tuple[float, float, float]) -> dict[str, float]:
-    """The nominal plant, no disturbance: the thesis step, ramp and sine IAE; peak commanded |tau| on the
-    step and on the step x1.1."""
+    """Run the nominal plant without disturbance.
+
+    Returns the thesis step, ramp and sine IAE, and the peak commanded |tau| on the step and on
+    the step x1.1.
+    """
     from arm3dof.experiments import run_experiment
     from arm3dof.metrics import compute_metrics
 
@@ -227,8 +233,11 @@ def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, An
 
 
 def figures(out: Path, table: list[Row], results: dict, names: list[str]) -> None:
-    """``pass_rate_vs_iae.png`` (one point per design, interval bars) and ``sensitivity.png`` (spec v2 against
-    the recovery limit and the deflection bound)."""
+    """Draw ``pass_rate_vs_iae.png`` and ``sensitivity.png``.
+
+    The first has one point per design with interval bars; the second spec v2 against the
+    recovery limit and the deflection bound.
+    """
     plt = plt_agg()
     present = [r for r in table if not r.missing]
     fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))

@@ -28,6 +28,7 @@ RL_ROWS = {
 #: the shipped policy that stands in for "RL nominal" while the tournament's policies are not trained
 RL_FALLBACK = "ppo_fl"
 #: the robust tuners' results (``tune-mpc --plants``, ``tune-mpc --controller cmpc --plants``)
+ROBUST_PID = "robust-tuning-pid-budget/result.json"
 ROBUST_MPC = "robust-tuning-mpc/result.json"
 ROBUST_CMPC = "robust-tuning-cmpc/result.json"
 
@@ -47,6 +48,7 @@ class Row:
 
     @property
     def tuned(self) -> bool:
+        """Tell whether the row is a tuned design (it has ablations)."""
         return bool(self.ablations)
 
 
@@ -72,8 +74,7 @@ def _cost_text(cost: dict[str, Any], what: str) -> str:
 
 
 def _pid_rows(ctx: dict) -> list[Row]:
-    from arm3dof._io import read_json
-    from arm3dof.control import PIDController, load_pid_design, pid_from_design
+    from arm3dof.control import PIDController, pid_from_design
 
     out = [
         Row(
@@ -96,26 +97,35 @@ def _pid_rows(ctx: dict) -> list[Row]:
             note="our GA's nominal gains (the thesis's Table 5.1 gains are their own row)",
         )
     )
-    path = _shipped(ctx, "robust-tuning/result.json")
+    out.append(_robust_pid(ctx, ROBUST_PID, "robust PID (tune-pid --plants)", with_ga_ablations=False))
+    out.append(_robust_pid(ctx, "robust-tuning/result.json", "robust PID, full budget", with_ga_ablations=True))
+    return out
+
+
+def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool) -> Row:
+    """Build a ``tune-pid --plants`` design's row with its ablations; absent: the reason."""
+    from arm3dof._io import read_json
+    from arm3dof.control import load_pid_design, pid_from_design
+
+    path = _shipped(ctx, rel)
     if not path.exists():
-        out.append(Row("robust PID (tune-pid --plants)", "pid", missing=f"not yet tuned (file missing: {path})"))
-        return out
+        return Row(label, "pid", missing=f"not yet tuned (file missing: reports/{rel})")
     doc = read_json(path)
     design = load_pid_design(path)
     cost = _timing(doc)
     row = Row(
-        "robust PID (tune-pid --plants)",
+        label,
         "pid",
         {"": pid_from_design(design)},
         {**cost, "text": _cost_text(cost, f"{doc['robust']['plants']} tuning plants")},
-        source="reports/robust-tuning/result.json",
+        source=f"reports/{rel}",
     )
     row.ablations["friction fraction 1 (full cancellation)"] = pid_from_design({**design, "friction_fraction": 1.0})
     row.ablations["no integrator clamp"] = pid_from_design({**design, "integrator_limit": math.inf})
     ablation = path.parent / "ablation.json"
-    if ablation.exists():  # the GA runs of tools/robust_ablation.py: the same small budget, thesis vs wide bounds
+    if with_ga_ablations and ablation.exists():  # tools/robust_ablation.py's GA runs: thesis vs wide bounds
         runs = {r["name"]: r for r in read_json(ablation)["runs"]}
-        for name, label in (
+        for name, ablation_label in (
             ("+ integrator clamp", "narrow (thesis) gain bounds, small GA"),
             ("+ wider gain bounds", "widened gain bounds, small GA"),
         ):
@@ -124,13 +134,12 @@ def _pid_rows(ctx: dict) -> list[Row]:
                 lim = r["design"]["integrator_limit"]
                 d = {**r["gains"], "friction_fraction": r["design"]["friction_fraction"]}
                 d["integrator_limit"] = math.inf if lim is None else lim
-                row.ablations[label] = pid_from_design(d)
-    out.append(row)
-    return out
+                row.ablations[ablation_label] = pid_from_design(d)
+    return row
 
 
 def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
-    """A ``tune-mpc --plants`` design through its loader, with its ablations; absent: the reason."""
+    """Build a ``tune-mpc --plants`` design through its loader, with its ablations; absent: the reason."""
     from arm3dof._io import read_json
     from arm3dof.tuning import mpc as tuning_mpc
 

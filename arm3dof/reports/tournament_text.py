@@ -145,9 +145,12 @@ def _headline_value(m: dict, path: tuple) -> float:
     return _headline(m, path)[0]
 
 
-def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> str:
-    """The computed paragraph: the best design per criterion, where no design meets a spec and why, and
-    whether the acceptance target is reached."""
+def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> str:  # noqa: C901  one paragraph in reading order
+    """Write the computed paragraph.
+
+    It names the best design per criterion, where no design meets a spec and why, and whether
+    the acceptance target is reached.
+    """
     import numpy as np
 
     from arm3dof.reports.tournament import TARGET, _headline
@@ -305,7 +308,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
 
 
 def counts0(results: dict) -> int:
-    """The thesis step's plant count."""
+    """Return the thesis step's plant count."""
     return int(results["config"]["plants"]["thesis step"])
 
 

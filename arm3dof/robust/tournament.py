@@ -110,8 +110,10 @@ def tracking_metrics(q: np.ndarray, target: Sequence[float], dt: float = DT, ban
 def _recorded_q(
     ctrls, plants, tables, q0, seconds: float, at: str, target: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The recorded angles (m, n + 1, 3) and divergence (m,) of the runs towards ``target`` (only the angles
-    are stacked: the verdicts read nothing else of the recordings)."""
+    """Record the runs towards ``target``: angles (m, n + 1, 3) and divergence (m,).
+
+    Only the angles are stacked: the verdicts read nothing else of the recordings.
+    """
     from arm3dof.model.reference import StepReference
     from arm3dof.simulation import simulate_batch
 
@@ -146,9 +148,12 @@ def _v1(raw: dict[str, np.ndarray], target: np.ndarray) -> dict[str, np.ndarray]
 
 
 def run_tournament_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -> dict[str, np.ndarray]:
-    """Task function: spec v1 and both spec v2 experiments of the chunk's runs (law, parameter rows and
-    nominal models of :func:`arm3dof.robust.evaluate.kernel_chunks`) on plants ``chunk["plant"]`` of
-    ``shared``, towards ``chunk["target"]``, with the tables at ``chunk["disturbance_at"]``."""
+    """Run spec v1 and both spec v2 experiments of the chunk's runs (a task function).
+
+    The runs are the law, parameter rows and nominal models of
+    :func:`arm3dof.robust.evaluate.kernel_chunks`, on plants ``chunk["plant"]`` of ``shared``,
+    towards ``chunk["target"]``, with the tables at ``chunk["disturbance_at"]``.
+    """
     from arm3dof.model.reference import StepReference
     from arm3dof.robust.evaluate import _models, bound_controllers
     from arm3dof.simulation import simulate_batch
@@ -211,8 +216,11 @@ def run_tournament_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -
 def spec_v2_pass(
     o: dict[str, np.ndarray], recovery_max: float | None = None, deflection_max: float | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(tracking, rejection) verdicts (N,) of one :class:`Outcome` entry, with the recovery limit [s] and
-    deflection bound [rad] given (None: :data:`~arm3dof.robust.spec_v2.SPEC_V2`'s)."""
+    """Return the (tracking, rejection) verdicts (N,) of one :class:`Outcome` entry.
+
+    The recovery limit [s] and deflection bound [rad] are given (None:
+    :data:`~arm3dof.robust.spec_v2.SPEC_V2`'s).
+    """
     rj = SPEC_V2["rejection"]
     r = rj["recovery_max"] if recovery_max is None else recovery_max
     d = rj["peak_deflection_max"] if deflection_max is None else deflection_max
@@ -222,8 +230,11 @@ def spec_v2_pass(
 
 @dataclass
 class Outcome:
-    """Per-plant arrays of one design: ``runs[(reference name, point)]`` -> the keys of
-    :func:`run_tournament_chunk`, plus ``"v2"`` (both parts) and ``"rejection"``."""
+    """Hold the per-plant arrays of one design.
+
+    ``runs[(reference name, point)]`` maps to the keys of :func:`run_tournament_chunk`, plus
+    ``"v2"`` (both parts) and ``"rejection"``.
+    """
 
     name: str
     runs: dict[tuple[str, str], dict[str, np.ndarray]]
