@@ -39,6 +39,7 @@ NOT_REGENERATED = {
     "robust-tuning/ablation.json": "tools/robust_ablation.py (four GA runs), read by section robust-tuning",
     "robust-tuning/*.png": "the figures of the shipped `tune-pid --plants` run",
     "robust-tuning-mpc/*": "the shipped `tune-mpc --plants` run at the tournament's equal budget, by the command it records",
+    "robust-tuning-cmpc/*": "the shipped `tune-mpc --controller cmpc --plants` run (equal budget), by its command",
     "robust-tuning-pid-budget/*": "`tune-pid --plants` at the tournament's equal budget, by the command it records",
 }
 
