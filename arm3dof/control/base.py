@@ -202,16 +202,16 @@ def describe_controller(controller: object) -> dict[str, Any]:
     """Describe a controller as JSON-ready data (its kind and parameters)."""
     model = getattr(controller, "model", None)
     nominal = None if model is None else getattr(model, "name", type(model).__name__)
-    if isinstance(controller, MPCController) and controller.parameters is None:  # one omega0 per joint
-        joints = controller.joint_parameters
-        return {
-            "kind": "mpc",
-            "model": nominal,
-            **{key: [getattr(p, key) for p in joints] for key in ("omega0", "c", "p", "w", "alpha", "beta")},
-            "xi": controller.xi,
-        }
     if isinstance(controller, MPCController):
         p = controller.parameters
+        if p is None:  # one omega0 per joint
+            joints = controller.joint_parameters
+            return {
+                "kind": "mpc",
+                "model": nominal,
+                **{key: [getattr(j, key) for j in joints] for key in ("omega0", "c", "p", "w", "alpha", "beta")},
+                "xi": controller.xi,
+            }
         return {
             "kind": "mpc",
             "model": nominal,

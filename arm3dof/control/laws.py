@@ -271,8 +271,11 @@ class MPCController(_FLController):
     joint_parameters: tuple[MPCParameters, MPCParameters, MPCParameters] = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if isinstance(self.omega0, str) or np.ndim(self.omega0) == 0:
-            par = mpc_parameters(self.omega0, self.xi)
+        omega0 = self.omega0
+        # a tuple is never one number (ndim >= 1, or a ragged one makes np.ndim raise): testing it first
+        # narrows omega0 to a float for mypy and sends a ragged tuple to the per-joint path's error
+        if not isinstance(omega0, tuple) and (isinstance(omega0, str) or np.ndim(omega0) == 0):
+            par = mpc_parameters(omega0, self.xi)
             object.__setattr__(self, "parameters", par)
             object.__setattr__(self, "joint_parameters", (par, par, par))
             return

@@ -91,11 +91,20 @@ GA_SETTINGS: dict[str, Any] = {
 
 
 class GAShape(Protocol):
-    """What :func:`run_ga` reads of a tuner's configuration."""
+    """What :func:`run_ga` reads of a tuner's configuration.
 
-    population: int
-    generations: int
-    seed: int
+    Every member is read-only (a property), so that a frozen dataclass, whose fields cannot be
+    assigned, satisfies the protocol.
+    """
+
+    @property
+    def population(self) -> int: ...
+
+    @property
+    def generations(self) -> int: ...
+
+    @property
+    def seed(self) -> int: ...
 
     @property
     def lower(self) -> np.ndarray: ...
@@ -116,7 +125,8 @@ def check_workers(workers: int | None) -> int | None:
 
     if workers is None:
         return None
-    limit = numba.config.NUMBA_NUM_THREADS
+    # (ignore: numba sets its config attributes at run time, where mypy cannot see them)
+    limit: int = numba.config.NUMBA_NUM_THREADS  # type: ignore[attr-defined]
     if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= limit:
         raise ValueError(f"workers must be an integer in [1, {limit}] (cores numba may use), got {workers!r}")
     return int(workers)

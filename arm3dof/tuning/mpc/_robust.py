@@ -37,7 +37,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeGuard
 
 import numpy as np
 
@@ -279,7 +279,8 @@ def build_controller(controller: str, design: dict[str, Any], nominal=None):
 # --------------------------------------------------------------------------- the design document
 
 
-def _json_number(value: Any) -> bool:
+def _json_number(value: object) -> TypeGuard[float]:
+    """Whether ``value`` is a finite JSON number (an int or a float, not a bool)."""
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
@@ -313,8 +314,7 @@ def controller_from_design(doc: dict, *, source: str = "design document") -> MPC
     def number(key: str) -> float:
         lowest, highest, open_low = _RANGES[key]
         value = design.get(key)
-        low_ok = _json_number(value) and (value > lowest if open_low else value >= lowest)
-        if not low_ok or value > highest:
+        if not (_json_number(value) and (value > lowest if open_low else value >= lowest) and not value > highest):
             interval = f"{'(' if open_low else '['}{lowest:g}, {highest:g}]"
             raise ValueError(f"{where}: design.{key} must be a number in {interval}, got {value!r}")
         return float(value)
@@ -322,12 +322,11 @@ def controller_from_design(doc: dict, *, source: str = "design document") -> MPC
     def three(key: str) -> list[float]:
         lowest, highest, _ = _RANGES[key]
         value = design.get(key)
-        ok = (
+        if not (
             isinstance(value, list)
             and len(value) == 3
             and all(_json_number(v) and lowest < v <= highest for v in value)
-        )
-        if not ok:
+        ):
             raise ValueError(
                 f"{where}: design.{key} takes three numbers (one per joint) in ({lowest:g}, {highest:g}], got {value!r}"
             )

@@ -33,7 +33,7 @@ ROBUST_OUTPUT_FILES = ("fitness.png", "report.md", "result.json")
 NOMINAL_SECONDS = 5.0
 
 
-def baseline_controller(result: RobustMPCResult):
+def baseline_controller(result: RobustMPCResult) -> MPCController | ConstrainedMPC:
     """Return the untuned design of the same law, with the full nominal friction.
 
     That is the thesis's MPC (omega0 7.5, xi 0.74), or cmpc's default weights at the run's
@@ -42,7 +42,9 @@ def baseline_controller(result: RobustMPCResult):
     cfg = result.config
     if cfg.controller == "mpc":
         return MPCController(7.5, 0.74, model=ThesisModel())
-    return ConstrainedMPC(cfg.horizon_steps, cfg.control_period)  # type: ignore[arg-type]
+    steps, period = cfg.horizon_steps, cfg.control_period
+    assert steps is not None and period is not None  # RobustMPCConfig fills both for cmpc
+    return ConstrainedMPC(steps, period)
 
 
 def robust_result_document(
@@ -86,7 +88,7 @@ def _design_rows(result: RobustMPCResult) -> list[list[str]]:
             ["xi", f"{d['xi']:.4f}", "0.74"],
             ["friction fraction (viscous cancelled)", f"{d['friction_fraction']:.4f}", "1"],
         ]
-    default = ConstrainedMPC.__init__.__kwdefaults__  # type: ignore[attr-defined]
+    default = ConstrainedMPC.__init__.__kwdefaults__
     rows = [
         [f"{w.replace('_', ' ')} (joints 1, 2, 3)", ", ".join(f"{v:.4g}" for v in d[w]), f"{default[w]:g} each"]
         for w in ("position_weight", "velocity_weight", "move_weight")
