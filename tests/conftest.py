@@ -8,6 +8,6 @@ def rng() -> np.random.Generator:
 
 
 def pytest_collection_modifyitems(config, items):
-    """Run the longest test, the full ``report --check``, first (xdist hands out files in collection order)."""
-    first = [item for item in items if item.nodeid.startswith("tests/test_report_check.py")]
+    """Run the longest tests, the two halves of ``report --check``, first (xdist hands out files in order)."""
+    first = [item for item in items if item.nodeid.startswith("tests/test_report_check")]
     items[:] = first + [item for item in items if item not in first]
