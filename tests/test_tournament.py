@@ -160,7 +160,7 @@ def test_a_missing_design_is_listed_not_made_up(tmp_path):
             continue
         assert rows[label].missing.startswith("not yet") and not rows[label].members
     robust = rows["robust PID (tune-pid --plants)"]
-    design = load_pid_design(REPORTS / "robust-tuning" / "result.json")
+    design = load_pid_design(REPORTS / tournament_designs.ROBUST_PID)  # the file the row reads
     assert robust.members[""].kp == pid_from_design(design).kp
     assert robust.members[""].integrator_limit == design["integrator_limit"]
     assert robust.ablations["no integrator clamp"].integrator_limit == np.inf
@@ -168,16 +168,16 @@ def test_a_missing_design_is_listed_not_made_up(tmp_path):
 
 
 def test_several_seeds_give_median_range_and_iqm():
-    from arm3dof.reports.tournament import IQM_SEED, _aggregate, _headline, _rate_cell
+    from arm3dof.reports.tournament_common import IQM_SEED, aggregate, headline, rate_cell
     from arm3dof.robust.stats import iqm_interval
 
     members = {
         f"seed {i}": {"all_references": {"chi": {"v2": {"passed": k, "n": 200, "rate": k / 200, "ci": [0.0, 1.0]}}}}
         for i, k in enumerate((150, 190, 170))
     }
-    a = _aggregate(members, ("all_references", "chi", "v2", "rate"))
+    a = aggregate(members, ("all_references", "chi", "v2", "rate"))
     assert (a["median"], a["min"], a["max"], a["n"]) == (0.85, 0.75, 0.95, 3)
     assert a["iqm"] == iqm_interval([0.75, 0.95, 0.85], IQM_SEED)
-    cell = _rate_cell(members, ("all_references", "chi", "v2"))
+    cell = rate_cell(members, ("all_references", "chi", "v2"))
     assert cell.startswith(f"IQM {100 * a['iqm']['iqm']:.1f} %") and "median 85.0 % (75.0-95.0, 3 seeds)" in cell
-    assert _headline(members, ("all_references", "chi", "v2")) == (a["iqm"]["iqm"], *a["iqm"]["ci"])
+    assert headline(members, ("all_references", "chi", "v2")) == (a["iqm"]["iqm"], *a["iqm"]["ci"])

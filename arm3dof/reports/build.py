@@ -228,6 +228,7 @@ def section_robust_tuning(out: Path, ctx: dict) -> dict:
 
 def section_tournament(out: Path, ctx: dict) -> dict:
     """Build section tournament: every design on held-out plants and seven references."""
+    # lazy: a section's modules load when it runs: report --help and its checks load no numba
     from arm3dof.reports.tournament import build_tournament
 
     return build_tournament(out, ctx, n_plants=ctx.get("n_plants", 1000))

@@ -22,24 +22,22 @@ from typing import Any
 import numpy as np
 
 from arm3dof._io import write_json
-from arm3dof.reports.common import fmt, plt_agg, save_figure
-from arm3dof.reports.tournament_designs import Row, rows
-from arm3dof.robust.stats import iqm_interval, pass_rate_interval, seed_spread
+from arm3dof.experiments import run_experiment
+from arm3dof.metrics import compute_metrics
+from arm3dof.reports.tournament_common import DEFLECTION_GRID, IQM_SEED, RECOVERY_GRID, TARGET, aggregate
+from arm3dof.reports.tournament_designs import rows
+from arm3dof.reports.tournament_text import write_text
+from arm3dof.robust import draw_plants
+from arm3dof.robust.references import reference_set
+from arm3dof.robust.stats import pass_rate_interval
 from arm3dof.robust.tournament import POINTS, STEP_FLOOR, Outcome, evaluate_designs, spec_v2_pass
 
-__all__ = ["HELD_OUT_SEED", "N_EXTRA", "REFERENCE_SEED", "build_tournament", "figures"]
+__all__ = ["HELD_OUT_SEED", "N_EXTRA", "REFERENCE_SEED", "SPECS", "build_tournament"]
 
 HELD_OUT_SEED = 2026  #: the held-out plants' seed (no tuner, no training run and no other report uses it)
 REFERENCE_SEED = 2026  #: the random targets' seed (its own generator, :func:`reference_set`)
 N_EXTRA = 200  #: plants per reference other than the thesis step
-IQM_SEED = 0  #: the bootstrap's seed of every IQM interval
-SPECS = ("v1", "tracking", "rejection", "v2")
-RECOVERY_GRID = tuple(round(0.5 + 0.05 * i, 10) for i in range(31))  #: [s] 0.5 .. 2
-DEFLECTION_GRID = tuple(round(0.05 + 0.025 * i, 10) for i in range(39))  #: [rad] 0.05 .. 1
-RECOVERY_TABLE = (0.5, 0.75, 1.0, 1.25, 1.5, 2.0)
-DEFLECTION_TABLE = (0.05, 0.1, 0.2, 0.3, 0.5, 1.0)
-#: the acceptance target of issue 30: spec v1 lower bound (torque, all references), spec v2 at chi, nominal IAE
-TARGET = {"v1_lower_bound": 0.99, "v2_chi": 0.95, "nominal_iae": 0.45}
+SPECS = ("v1", "tracking", "rejection", "v2")  #: the verdicts of every pass rate, in report order
 
 
 def _rate(b: np.ndarray) -> dict[str, Any]:
@@ -100,9 +98,6 @@ def _nominal(ctrl: Any, larger: tuple[float, float, float]) -> dict[str, float]:
     Returns the thesis step, ramp and sine IAE, and the peak commanded |tau| on the step and on
     the step x1.1.
     """
-    from arm3dof.experiments import run_experiment
-    from arm3dof.metrics import compute_metrics
-
     step = run_experiment(ctrl, "step")
     big = run_experiment(ctrl, "custom", target=larger)
     return {
@@ -114,57 +109,8 @@ def _nominal(ctrl: Any, larger: tuple[float, float, float]) -> dict[str, float]:
     }
 
 
-def _get(doc: dict, path: tuple) -> Any:
-    for k in path:
-        doc = doc[k]
-    return doc
-
-
-def _aggregate(members: dict[str, dict], path: tuple) -> dict[str, Any]:
-    """One figure across a row's seeds: the value itself for one seed; median, range and IQM for several."""
-    values = [float(_get(m, path)) for m in members.values()]
-    if len(values) == 1:
-        return {"value": values[0]}
-    return {**seed_spread(values), "iqm": iqm_interval(values, IQM_SEED)}
-
-
-def _pct(x: float) -> str:
-    return f"{100 * x:.1f}"
-
-
-def _rate_cell(members: dict[str, dict], path: tuple) -> str:
-    if len(members) == 1:
-        r = _get(next(iter(members.values())), path)
-        return f"{_pct(r['rate'])} % [{_pct(r['ci'][0])}, {_pct(r['ci'][1])}]"
-    a = _aggregate(members, (*path, "rate"))
-    q = a["iqm"]
-    return (
-        f"IQM {_pct(q['iqm'])} % [{_pct(q['ci'][0])}, {_pct(q['ci'][1])}]; median {_pct(a['median'])} % "
-        f"({_pct(a['min'])}-{_pct(a['max'])}, {a['n']} seeds)"
-    )
-
-
-def _num_cell(members: dict[str, dict], path: tuple) -> str:
-    a = _aggregate(members, path)
-    if "value" in a:
-        return fmt(a["value"])
-    return f"{fmt(a['median'])} ({fmt(a['min'])}-{fmt(a['max'])})"
-
-
-def _headline(members: dict[str, dict], path: tuple) -> tuple[float, float, float]:
-    """(value, low, high) of a rate for the figure: the rate and its interval, or the IQM and its interval."""
-    if len(members) == 1:
-        r = _get(next(iter(members.values())), path)
-        return r["rate"], r["ci"][0], r["ci"][1]
-    q = _aggregate(members, (*path, "rate"))["iqm"]
-    return q["iqm"], q["ci"][0], q["ci"][1]
-
-
 def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, Any]:
     """Evaluate every row and ablation, write ``README.md``, ``results.json`` and the figures into ``out``."""
-    from arm3dof.robust import draw_plants
-    from arm3dof.robust.references import reference_set
-
     t0 = time.perf_counter()
     out.mkdir(parents=True, exist_ok=True)
     table = rows(ctx)
@@ -215,7 +161,7 @@ def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, An
         }
         if len(members) > 1:
             entry["across_seeds"] = {
-                f"{scope}/{at}/{s}": _aggregate(members, (scope, at, s, "rate"))
+                f"{scope}/{at}/{s}": aggregate(members, (scope, at, s, "rate"))
                 for scope in ("all_references",)
                 for at in POINTS
                 for s in SPECS
@@ -224,65 +170,7 @@ def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, An
         for a, c in row.ablations.items():
             key = f"{row.label} | {a}"
             results["ablations"][key] = {"refused": c} if isinstance(c, str) else summaries[key]
-    from arm3dof.reports.tournament_text import write_text
-
     write_text(out, table, results, names, counts)
     results["timing"] = {"evaluation_seconds": seconds_eval, "section_seconds": time.perf_counter() - t0}
     write_json(out / "results.json", results)
     return results
-
-
-def figures(out: Path, table: list[Row], results: dict, names: list[str]) -> None:
-    """Draw ``pass_rate_vs_iae.png`` and ``sensitivity.png``.
-
-    The first has one point per design with interval bars; the second spec v2 against the
-    recovery limit and the deflection bound.
-    """
-    plt = plt_agg()
-    present = [r for r in table if not r.missing]
-    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
-    for ax, (at, spec, title) in zip(
-        axes, (("torque", "v1", "spec v1 at the torque"), ("chi", "v2", "spec v2 (both parts) at chi"))
-    ):
-        for i, row in enumerate(present):
-            members = results["rows"][row.label]["members"]
-            iae = float(np.median([m["nominal"]["iae"] for m in members.values()]))
-            y, lo, hi = _headline(members, ("all_references", at, spec))
-            ax.errorbar(
-                [iae],
-                [100 * y],
-                yerr=[[100 * (y - lo)], [100 * (hi - y)]],
-                fmt="o",
-                capsize=3,
-                label=row.label,
-                color=f"C{i % 10}",
-            )
-        ax.set_xscale("log")
-        ax.set_xlabel("nominal IAE, thesis step [rad s] (log)")
-        ax.set_ylabel("held-out pass rate on all references [%]")
-        ax.set_title(title)
-        ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7, loc="best")
-    fig.tight_layout()
-    save_figure(fig, out / "pass_rate_vs_iae.png")
-    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharey=True)
-    for j, at in enumerate(POINTS):
-        for i, (curve, grid, label) in enumerate(
-            (
-                ("recovery", RECOVERY_GRID, "recovery time limit [s]"),
-                ("deflection", DEFLECTION_GRID, "peak deflection bound [rad]"),
-            )
-        ):
-            ax = axes[i, j]
-            for k, row in enumerate(present):
-                members = results["rows"][row.label]["members"]
-                y = np.median([m["sensitivity"][at][curve] for m in members.values()], axis=0)
-                ax.plot(grid, 100 * y, label=row.label, color=f"C{k % 10}")
-            ax.set_xlabel(label)
-            ax.set_title(f"spec v2 on all references, disturbance at {at}")
-            ax.grid(alpha=0.3)
-        axes[0, j].set_ylabel("pass rate [%]")
-        axes[1, j].set_ylabel("pass rate [%]")
-    axes[0, 0].legend(fontsize=7)
-    fig.tight_layout()
-    save_figure(fig, out / "sensitivity.png")

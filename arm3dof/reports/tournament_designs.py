@@ -15,7 +15,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from arm3dof._io import read_json
+from arm3dof.agents.policy import load_policy
+from arm3dof.control import ConstrainedMPC, MPCController, PIDController, load_pid_design, pid_from_design
 from arm3dof.reports.inputs import DEFAULT_OUT, _ga_result, _mpc_result
+from arm3dof.tuning import mpc as tuning_mpc
 
 __all__ = ["RL_ROWS", "Row", "rows"]
 
@@ -58,7 +62,9 @@ def _shipped(ctx: dict, rel: str) -> Path:
 
 
 def _timing(doc: dict) -> dict[str, Any]:
-    t = doc.get("timing") if isinstance(doc.get("timing"), dict) else {}
+    t = doc.get("timing")
+    if not isinstance(t, dict):
+        t = {}
     seconds = next((t[k] for k in ("ga_seconds", "tune_seconds", "total_seconds", "seconds") if k in t), None)
     sims = t.get("simulations")
     return {"simulations": sims, "seconds": seconds}
@@ -74,8 +80,6 @@ def _cost_text(cost: dict[str, Any], what: str) -> str:
 
 
 def _pid_rows(ctx: dict) -> list[Row]:
-    from arm3dof.control import PIDController, pid_from_design
-
     out = [
         Row(
             "PIDGA (Table 5.1)",
@@ -104,9 +108,6 @@ def _pid_rows(ctx: dict) -> list[Row]:
 
 def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool) -> Row:
     """Build a ``tune-pid --plants`` design's row with its ablations; absent: the reason."""
-    from arm3dof._io import read_json
-    from arm3dof.control import load_pid_design, pid_from_design
-
     path = _shipped(ctx, rel)
     if not path.exists():
         return Row(label, "pid", missing=f"not yet tuned (file missing: reports/{rel})")
@@ -140,9 +141,6 @@ def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool) -> 
 
 def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
     """Build a ``tune-mpc --plants`` design through its loader, with its ablations; absent: the reason."""
-    from arm3dof._io import read_json
-    from arm3dof.tuning import mpc as tuning_mpc
-
     path = _shipped(ctx, rel)
     if not path.exists():
         return Row(label, kind, missing=f"not yet tuned (file missing: reports/{rel})")
@@ -173,9 +171,6 @@ def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
 
 
 def _rl_rows(ctx: dict) -> list[Row]:
-    from arm3dof._io import read_json
-    from arm3dof.agents.policy import load_policy
-
     out = []
     for label, (pattern, seeds) in RL_ROWS.items():
         row = Row(label, "rl", source="reports/rl/tournament/")
@@ -214,8 +209,6 @@ def _rl_rows(ctx: dict) -> list[Row]:
 
 def rows(ctx: dict) -> list[Row]:
     """Every row of the table, in its order (absent designs included, with the reason)."""
-    from arm3dof.control import ConstrainedMPC, MPCController
-
     out = [Row("MPC 7.5 (thesis)", "mpc", {"": MPCController(7.5, 0.74)}, {"text": "hand-set (thesis)"})]
     mpc = _mpc_result(ctx)
     if mpc and mpc.get("omega0"):

@@ -9,14 +9,29 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from arm3dof._io import atomic_write_text
-from arm3dof.reports.common import fmt, md_table
+from arm3dof.reports.common import fmt, md_table, plt_agg, save_figure
+from arm3dof.reports.spec_v2 import joint_pulse_response
+from arm3dof.reports.tournament_common import (
+    DEFLECTION_GRID,
+    DEFLECTION_TABLE,
+    RECOVERY_GRID,
+    RECOVERY_TABLE,
+    TARGET,
+    headline,
+    num_cell,
+    pct,
+    rate_cell,
+)
 from arm3dof.reports.tournament_designs import Row
 from arm3dof.robust.plants import SPEC_TEXT
 from arm3dof.robust.spec_v2 import SPEC_V2_TEXT
 from arm3dof.robust.stats import pass_rate_interval
+from arm3dof.robust.tournament import POINTS
 
-__all__ = ["write_text"]
+__all__ = ["figures", "write_text"]
 
 _SCOPE_HEAD = [
     "spec v1, torque",
@@ -36,13 +51,7 @@ _SCOPE_PATHS = [
 ]
 
 
-def _pct(x: float) -> str:
-    return f"{100 * x:.1f}"
-
-
 def _main_rows(table: list[Row], results: dict) -> list[list[str]]:
-    from arm3dof.reports.tournament import _num_cell, _rate_cell
-
     out = []
     for row in table:
         e = results["rows"][row.label]
@@ -53,11 +62,11 @@ def _main_rows(table: list[Row], results: dict) -> list[list[str]]:
         out.append(
             [
                 row.label,
-                _num_cell(m, ("nominal", "iae")),
-                _num_cell(m, ("nominal", "ramp_iae")),
-                _num_cell(m, ("nominal", "sine_iae")),
-                f"{_num_cell(m, ('nominal', 'peak_command'))} / {_num_cell(m, ('nominal', 'peak_command_larger_step'))}",
-                *(_rate_cell(m, ("all_references", at, s)) for at, s in _SCOPE_PATHS),
+                num_cell(m, ("nominal", "iae")),
+                num_cell(m, ("nominal", "ramp_iae")),
+                num_cell(m, ("nominal", "sine_iae")),
+                f"{num_cell(m, ('nominal', 'peak_command'))} / {num_cell(m, ('nominal', 'peak_command_larger_step'))}",
+                *(rate_cell(m, ("all_references", at, s)) for at, s in _SCOPE_PATHS),
                 e["cost"].get("text", "-"),
             ]
         )
@@ -65,20 +74,16 @@ def _main_rows(table: list[Row], results: dict) -> list[list[str]]:
 
 
 def _scope_rows(table: list[Row], results: dict, scope: tuple) -> list[list[str]]:
-    from arm3dof.reports.tournament import _rate_cell
-
     out = []
     for row in table:
         if row.missing:
             continue
         m = results["rows"][row.label]["members"]
-        out.append([row.label, *(_rate_cell(m, (*scope, at, s)) for at, s in [*_SCOPE_PATHS, ("chi", "v2")])])
+        out.append([row.label, *(rate_cell(m, (*scope, at, s)) for at, s in [*_SCOPE_PATHS, ("chi", "v2")])])
     return out
 
 
 def _per_reference_rows(table: list[Row], results: dict, names: list[str]) -> list[list[str]]:
-    import numpy as np
-
     out = []
     for row in table:
         if row.missing:
@@ -88,14 +93,12 @@ def _per_reference_rows(table: list[Row], results: dict, names: list[str]) -> li
         for r in names:
             t = np.median([x["per_reference"][r]["torque"]["v1"]["rate"] for x in m.values()])
             c = np.median([x["per_reference"][r]["chi"]["v1"]["rate"] for x in m.values()])
-            cells.append(f"{_pct(t)} / {_pct(c)}")
+            cells.append(f"{pct(t)} / {pct(c)}")
         out.append([row.label, *cells])
     return out
 
 
 def _curve_rows(table: list[Row], results: dict, curve: str, grid: tuple, shown: tuple) -> list[list[str]]:
-    import numpy as np
-
     out = []
     for row in table:
         if row.missing:
@@ -106,14 +109,12 @@ def _curve_rows(table: list[Row], results: dict, curve: str, grid: tuple, shown:
             i = grid.index(x)
             t = np.median([s["sensitivity"]["torque"][curve][i] for s in m.values()])
             c = np.median([s["sensitivity"]["chi"][curve][i] for s in m.values()])
-            cells.append(f"{_pct(t)} / {_pct(c)}")
+            cells.append(f"{pct(t)} / {pct(c)}")
         out.append([row.label, *cells])
     return out
 
 
 def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
-    from arm3dof.reports.tournament import _rate_cell
-
     out = []
     for row in table:
         if row.missing or not row.ablations:
@@ -129,10 +130,10 @@ def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
                 [
                     row.label,
                     name,
-                    _rate_cell(m, ("all_references", "torque", "v1")),
-                    _rate_cell(m, ("all_references", "chi", "v1")),
-                    _rate_cell(m, ("all_references", "chi", "v2")),
-                    _rate_cell(m, ("per_reference", "thesis step", "torque", "v1")),
+                    rate_cell(m, ("all_references", "torque", "v1")),
+                    rate_cell(m, ("all_references", "chi", "v1")),
+                    rate_cell(m, ("all_references", "chi", "v2")),
+                    rate_cell(m, ("per_reference", "thesis step", "torque", "v1")),
                     fmt(doc["nominal"]["iae"]),
                 ]
             )
@@ -140,9 +141,7 @@ def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
 
 
 def _headline_value(m: dict, path: tuple) -> float:
-    from arm3dof.reports.tournament import _headline
-
-    return _headline(m, path)[0]
+    return headline(m, path)[0]
 
 
 def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> str:  # noqa: C901  one paragraph in reading order
@@ -151,24 +150,20 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     It names the best design per criterion, where no design meets a spec and why, and whether
     the acceptance target is reached.
     """
-    import numpy as np
-
-    from arm3dof.reports.tournament import TARGET, _headline
-
     present = [r for r in table if not r.missing]
     lines = []
 
-    def best(path: tuple, which: list[Row]) -> tuple[Row, tuple]:
-        return max(which, key=lambda r: _headline(results["rows"][r.label]["members"], path)[1])
+    def best(path: tuple, which: list[Row]) -> Row:
+        return max(which, key=lambda r: headline(results["rows"][r.label]["members"], path)[1])
 
     for at in ("torque", "chi"):
         for spec, what in (("v1", "spec v1"), ("v2", "spec v2 (both parts)")):
             path = ("all_references", at, spec)
             b = best(path, present)
-            v, lo, hi = _headline(results["rows"][b.label]["members"], path)
+            v, lo, hi = headline(results["rows"][b.label]["members"], path)
             lines.append(
-                f"- {what} at {at}, on all references: the highest lower bound is {b.label}'s, {_pct(v)} % "
-                f"[{_pct(lo)}, {_pct(hi)}]."
+                f"- {what} at {at}, on all references: the highest lower bound is {b.label}'s, {pct(v)} % "
+                f"[{pct(lo)}, {pct(hi)}]."
             )
     # where no design meets spec v1 (95 % of plants) on a reference, and how many failures saturated
     for at in ("torque", "chi"):
@@ -194,7 +189,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
             s, f = sum(x[0] for x in sat), sum(x[1] for x in sat)
             lines.append(
                 f"- No design passes spec v1 on {r!r} at {at} on 95 % of the plants (best "
-                f"{max(rates, key=rates.get)}, {_pct(max(rates.values()))} %); of all designs' failing plants there, "
+                f"{max(rates, key=rates.__getitem__)}, {pct(max(rates.values()))} %); of all designs' failing plants there, "
                 f"{s} of {f} commanded more than 40 N m at some sample, which spec v1 fails."
             )
     # where no design reaches 95 % on all references, with the physics of the injection point
@@ -202,13 +197,11 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
         for spec, what in (("tracking", "spec v2's tracking"), ("rejection", "spec v2's rejection")):
             path = ("all_references", at, spec)
             b = best(path, present)
-            v = _headline(results["rows"][b.label]["members"], path)[0]
+            v = headline(results["rows"][b.label]["members"], path)[0]
             if v >= 0.95:
                 continue
-            line = f"- No design passes {what} at {at} on 95 % of the plants on all references (best {b.label}, {_pct(v)} %)"
+            line = f"- No design passes {what} at {at} on 95 % of the plants on all references (best {b.label}, {pct(v)} %)"
             if spec == "rejection" and at == "torque":
-                from arm3dof.reports.spec_v2 import joint_pulse_response
-
                 a = joint_pulse_response()["accel_from_torque"]
                 line += (
                     ": an 8 N m pulse at the joints accelerates the arm, at the thesis target, by M^-1 (8, 8, 8) = "
@@ -243,7 +236,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
         if row.kind == "rl":
             continue
         m = results["rows"][row.label]["members"]
-        lo = _headline(m, ("all_references", "torque", "v1"))[1]
+        lo = headline(m, ("all_references", "torque", "v1"))[1]
         v2 = _headline_value(m, ("all_references", "chi", "v2"))
         iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
         ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
@@ -254,7 +247,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
         if row.kind == "rl":
             continue
         m = results["rows"][row.label]["members"]
-        lo = _headline(m, ("per_reference", names[0], "torque", "v1"))[1]
+        lo = headline(m, ("per_reference", names[0], "torque", "v1"))[1]
         v2 = _headline_value(m, ("per_reference", names[0], "chi", "v2"))
         iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
         if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
@@ -265,8 +258,8 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
         "Computed from the tables above (rates on all references are over the "
         f"{n_all} plants that ran every reference):\n\n" + "\n".join(lines) + "\n\n"
         f"**Target** (issue 30's acceptance): a non-RL design whose spec v1 95 % lower bound on all references is "
-        f">= {_pct(TARGET['v1_lower_bound'])} % (at the torque, spec v1's own injection point), whose spec v2 (both "
-        f"parts, at chi, all references) passes >= {_pct(TARGET['v2_chi'])} %, and whose nominal IAE is <= "
+        f">= {pct(TARGET['v1_lower_bound'])} % (at the torque, spec v1's own injection point), whose spec v2 (both "
+        f"parts, at chi, all references) passes >= {pct(TARGET['v2_chi'])} %, and whose nominal IAE is <= "
         f"{fmt(TARGET['nominal_iae'])}. "
     )
     if reached:
@@ -282,7 +275,7 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
             "meets the target",
         ],
         [
-            [label, f"{_pct(lo)} %", f"{_pct(v2)} %", fmt(iae), "yes" if ok else "no"]
+            [label, f"{pct(lo)} %", f"{pct(v2)} %", fmt(iae), "yes" if ok else "no"]
             for label, ok, lo, v2, iae in verdicts
         ],
     )
@@ -300,8 +293,8 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
         + ".\n"
     )
     text += (
-        f"\nWith {n_all} plants on every reference the exact lower bound cannot exceed {_pct(ceiling)} % even when "
-        f"all pass; a {_pct(TARGET['v1_lower_bound'])} % bound needs at least "
+        f"\nWith {n_all} plants on every reference the exact lower bound cannot exceed {pct(ceiling)} % even when "
+        f"all pass; a {pct(TARGET['v1_lower_bound'])} % bound needs at least "
         f"{_needed(TARGET['v1_lower_bound'])} plants on every reference with none failing.\n"
     )
     return text
@@ -325,8 +318,6 @@ def _needed(bound: float) -> int:
 
 def write_text(out: Path, table: list[Row], results: dict[str, Any], names: list[str], counts: list[int]) -> None:
     """``README.md`` and the figures of the section (``results`` as :func:`build_tournament` fills it)."""
-    from arm3dof.reports.tournament import DEFLECTION_GRID, DEFLECTION_TABLE, RECOVERY_GRID, RECOVERY_TABLE, figures
-
     cfg = results["config"]
     n_all = cfg["plants_on_all_references"]
     figures(out, table, results, names)
@@ -413,3 +404,59 @@ def write_text(out: Path, table: list[Row], results: dict[str, Any], names: list
         + "\nRegenerate with `arm3dof report --only tournament`.\n"
     )
     atomic_write_text(out / "README.md", text)
+
+
+def figures(out: Path, table: list[Row], results: dict, names: list[str]) -> None:
+    """Draw ``pass_rate_vs_iae.png`` and ``sensitivity.png``.
+
+    The first has one point per design with interval bars; the second spec v2 against the
+    recovery limit and the deflection bound.
+    """
+    plt = plt_agg()
+    present = [r for r in table if not r.missing]
+    fig, axes = plt.subplots(1, 2, figsize=(13, 4.8))
+    for ax, (at, spec, title) in zip(
+        axes, (("torque", "v1", "spec v1 at the torque"), ("chi", "v2", "spec v2 (both parts) at chi"))
+    ):
+        for i, row in enumerate(present):
+            members = results["rows"][row.label]["members"]
+            iae = float(np.median([m["nominal"]["iae"] for m in members.values()]))
+            y, lo, hi = headline(members, ("all_references", at, spec))
+            ax.errorbar(
+                [iae],
+                [100 * y],
+                yerr=[[100 * (y - lo)], [100 * (hi - y)]],
+                fmt="o",
+                capsize=3,
+                label=row.label,
+                color=f"C{i % 10}",
+            )
+        ax.set_xscale("log")
+        ax.set_xlabel("nominal IAE, thesis step [rad s] (log)")
+        ax.set_ylabel("held-out pass rate on all references [%]")
+        ax.set_title(title)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, loc="best")
+    fig.tight_layout()
+    save_figure(fig, out / "pass_rate_vs_iae.png")
+    fig, axes = plt.subplots(2, 2, figsize=(13, 8), sharey=True)
+    for j, at in enumerate(POINTS):
+        for i, (curve, grid, label) in enumerate(
+            (
+                ("recovery", RECOVERY_GRID, "recovery time limit [s]"),
+                ("deflection", DEFLECTION_GRID, "peak deflection bound [rad]"),
+            )
+        ):
+            ax = axes[i, j]
+            for k, row in enumerate(present):
+                members = results["rows"][row.label]["members"]
+                ys = np.median([m["sensitivity"][at][curve] for m in members.values()], axis=0)
+                ax.plot(grid, 100 * ys, label=row.label, color=f"C{k % 10}")
+            ax.set_xlabel(label)
+            ax.set_title(f"spec v2 on all references, disturbance at {at}")
+            ax.grid(alpha=0.3)
+        axes[0, j].set_ylabel("pass rate [%]")
+        axes[1, j].set_ylabel("pass rate [%]")
+    axes[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    save_figure(fig, out / "sensitivity.png")

@@ -41,9 +41,13 @@ from typing import Any
 
 import numpy as np
 
+from arm3dof.distributed import LocalExecutor
+from arm3dof.model.reference import StepReference
+from arm3dof.robust.evaluate import _models, _with_nominal, bound_controllers, gather, kernel_chunks, shared_plants
 from arm3dof.robust.plants import DT, SECONDS, SPEC_V1, PlantSample
 from arm3dof.robust.references import ReferenceCase
 from arm3dof.robust.spec_v2 import SPEC_V2, rejection_metrics, worst_joint
+from arm3dof.simulation import simulate_batch
 
 __all__ = [
     "POINTS",
@@ -69,7 +73,7 @@ def _norm(target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return step, step < STEP_FLOOR
 
 
-def tracking_metrics(q: np.ndarray, target: Sequence[float], dt: float = DT, band: float = 0.02) -> dict:
+def tracking_metrics(q: np.ndarray, target: Sequence[float] | np.ndarray, dt: float = DT, band: float = 0.02) -> dict:
     """Overshoot [%], settling time [s] and final error [rad] per joint, (m, 3), of steps ``q`` (m, n + 1, 3).
 
     python-control's ``step_info`` arithmetic about each joint's own final value yf = q(T),
@@ -114,9 +118,6 @@ def _recorded_q(
 
     Only the angles are stacked: the verdicts read nothing else of the recordings.
     """
-    from arm3dof.model.reference import StepReference
-    from arm3dof.simulation import simulate_batch
-
     b = simulate_batch(
         list(ctrls),
         plant=list(plants),
@@ -128,6 +129,7 @@ def _recorded_q(
         record=True,
         disturbance_at=at,
     )
+    assert b.recordings is not None  # record=True
     return np.stack([r.q for r in b.recordings]), np.asarray(b.diverged, dtype=bool)
 
 
@@ -154,10 +156,6 @@ def run_tournament_chunk(shared: dict[str, np.ndarray], chunk: dict[str, Any]) -
     :func:`arm3dof.robust.evaluate.kernel_chunks`, on plants ``chunk["plant"]`` of ``shared``,
     towards ``chunk["target"]``, with the tables at ``chunk["disturbance_at"]``.
     """
-    from arm3dof.model.reference import StepReference
-    from arm3dof.robust.evaluate import _models, bound_controllers
-    from arm3dof.simulation import simulate_batch
-
     idx = np.asarray(chunk["plant"], dtype=np.int64)
     plants = _models(np.asarray(shared["params"])[idx])
     tables = np.asarray(shared["tables"])[idx]
@@ -271,9 +269,6 @@ def evaluate_designs(
     executor
         An executor of :mod:`arm3dof.distributed` (None: this process).
     """
-    from arm3dof.distributed import LocalExecutor
-    from arm3dof.robust.evaluate import _with_nominal, gather, kernel_chunks, shared_plants
-
     if len(counts) != len(references):
         raise ValueError(f"need one plant count per reference, got {len(counts)} for {len(references)}")
     n = len(sample.plants)
