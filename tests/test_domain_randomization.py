@@ -187,6 +187,43 @@ def test_train_rl_plants_end_to_end(tmp_path, capsys):
     assert rebuilt.plants and rebuilt.mass_spread == 0.2 and rebuilt.friction_spread == 0.5
 
 
+@pytest.mark.parametrize("algo", ["ppo", "sac"])
+def test_train_rl_plants_native_vec_env_trains_the_same_agent_as_dummy(tmp_path, algo):
+    """--plants --vec-env native: each row steps its own drawn arm, so the agent is DummyVecEnv's bit for bit.
+
+    The shipped randomized runs trained with ``--vec-env native``; ``argv_from_config`` (``report
+    --retrain``) rebuilds them without it. 0.4 s episodes (noise only: the pulse needs 5.5 s) make
+    the tiny runs cross several resets, each drawing a new arm per sub-environment.
+    """
+    from arm3dof.commands.train_rl import main
+
+    (tmp_path / "tiny.yml").write_text(
+        "Arm3DOF-v0:\n  policy: 'MlpPolicy'\n  normalize: \"{'norm_obs': True, 'norm_reward': False}\"\n"
+        + ("  n_steps: 64\n  batch_size: 64\n  n_epochs: 1\n" if algo == "ppo" else "  learning_starts: 50\n")
+        + '  policy_kwargs: "dict(net_arch=[8])"\n'
+    )
+    argv = ["--algo", algo, "--plants", "--disturbance", "noise", "--episode-seconds", "0.4", "--action", "fl"]
+    argv += ["--timesteps", "256", "--n-envs", "2", "--eval-episodes", "0", "--seed", "5", "--quiet"]
+    argv += ["--config", str(tmp_path / "tiny.yml")]
+
+    def run(name: str, *extra: str) -> tuple[dict, str]:
+        assert main([*argv, *extra, "--out", str(tmp_path / name)]) == 0
+        record = json.loads((tmp_path / name / "training.json").read_text())
+        return record, (tmp_path / name / "training_curve.csv").read_text()
+
+    (dummy, dummy_curve), (native, native_curve) = run("dummy"), run("native", "--vec-env", "native")
+    assert native["parameters_sha256"] == dummy["parameters_sha256"]
+    assert native["normalization_sha256"] == dummy["normalization_sha256"]
+    assert len(dummy_curve.split()) > 5 and native_curve == dummy_curve  # several episodes, several arms
+    # and the arms were drawn: the same seed on the nominal arm trains another agent
+    nominal = ["--disturbance", "noise", "--episode-seconds", "0.4", "--action", "fl", "--algo", algo]
+    nominal += ["--timesteps", "256", "--n-envs", "2", "--eval-episodes", "0", "--seed", "5", "--quiet"]
+    nominal += ["--config", str(tmp_path / "tiny.yml"), "--vec-env", "native", "--out", str(tmp_path / "nominal")]
+    assert main(nominal) == 0
+    other = json.loads((tmp_path / "nominal" / "training.json").read_text())
+    assert other["parameters_sha256"] != native["parameters_sha256"]
+
+
 @pytest.mark.parametrize(
     ("argv", "match"),
     [
