@@ -25,6 +25,10 @@ nav:
       - Robustness: reports/robustness/README.md
       - Robust tuning: reports/robust-tuning/report.md
       - Robust tuning, evaluation: reports/robust-tuning-evaluation/README.md
+      - Robust MPC tuning: reports/robust-tuning-mpc/report.md
+      - Robust constrained-MPC tuning: reports/robust-tuning-cmpc/report.md
+      - Robust PID, equal budget: reports/robust-tuning-pid-budget/report.md
+      - Tournament: reports/tournament/README.md
       - RL policies: reports/rl/README.md
       - RL evaluation: reports/rl-evaluation/README.md
   - API reference: api.md

@@ -131,8 +131,11 @@ def test_a_tuned_design_comes_from_its_file_through_the_loader(tmp_path, monkeyp
     (committed / "robust-tuning-mpc").mkdir()
     (committed / "robust-tuning-mpc" / "result.json").write_text(json.dumps(doc))
     seen = []
+    real = tuning_mpc.controller_from_design
 
     def load(d):
+        if "omega0" not in d["design"]:  # another tuned file (the shipped robust cmpc): the real loader
+            return real(d)
         seen.append(d["design"]["friction_fraction"])
         return MPCController(float(d["design"]["omega0"][0]), float(d["design"]["xi"]))
 
