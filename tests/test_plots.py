@@ -152,7 +152,7 @@ def test_tune_pid_figures_fixed_margins_hold_every_label(config, kp):
 )
 def test_tune_pid_panels_drawn_into_one_figure_are_those_of_new_figures(config):
     """render() draws the three response panels into one figure in turn; no pixel may differ from a new figure's."""
-    from arm3dof.tuning.pid._report import FIGURE_NAMES, _png, render, response_runs
+    from arm3dof.tuning.pid._report import FIGURE_NAMES, png_bytes, render, response_runs
 
     kp = config.kp_bounds[1]
     runs = response_runs(config, {"kp": [kp] * 3, "ki": [0.5] * 3, "kd": [10.0] * 3})
@@ -160,5 +160,5 @@ def test_tune_pid_panels_drawn_into_one_figure_are_those_of_new_figures(config):
     images = render(spec, arrays)
     assert tuple(images) == FIGURE_NAMES
     for name in PANELS:
-        assert images[name] == _png(response_figure(spec, arrays, name)), name
-    assert images["fitness.png"] == _png(fitness_figure(spec, arrays))
+        assert images[name] == png_bytes(response_figure(spec, arrays, name)), name
+    assert images["fitness.png"] == png_bytes(fitness_figure(spec, arrays))
