@@ -308,7 +308,7 @@ def test_train_rl_outputs_are_one_set(tmp_path, monkeypatch):
             buf.write(b"new model")
 
     monkeypatch.setattr(outputs, "network_from_sb3", lambda m, n: type("N", (), {"save": lambda s, p: None})())
-    monkeypatch.setattr("arm3dof._io.write_json", fail_config)
+    monkeypatch.setattr(outputs, "write_json", fail_config)
     monkeypatch.setattr(outputs, "plot_training", lambda record, title: b"png")
     record = {
         "episodes": [],
