@@ -27,3 +27,29 @@ def _default_signal_dispositions():
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     yield
+
+
+@pytest.fixture(autouse=True)
+def _numba_cache_dir_unchanged():
+    """Fail a test that leaves numba's cache folder changed in its worker.
+
+    numba picks a new kernel's cache folder from ``NUMBA_CACHE_DIR`` (read into its config):
+    a test that leaves the variable set (monkeypatch restores only what it recorded) makes
+    every later kernel of its worker cache into the test's temporary folder, so every later
+    test of that worker compiles every kernel afresh (minutes of the suite).
+    """
+    import os
+    import sys
+
+    def numba_env() -> dict[str, str]:
+        return {k: v for k, v in os.environ.items() if k.startswith("NUMBA_")}
+
+    before = numba_env()
+    yield
+    after = numba_env()
+    assert after == before, f"numba's variables were left at {after!r} (they were {before!r})"
+    config = sys.modules.get("numba.core.config")
+    if config is not None:
+        cache_dir = config.CACHE_DIR
+        config.reload_config()
+        assert config.CACHE_DIR == cache_dir, f"numba's cache folder was left at {cache_dir!r}"

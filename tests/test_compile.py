@@ -64,15 +64,23 @@ def test_notice_only_when_the_cache_is_cold(tmp_path, capsys, monkeypatch):
 
 
 def test_configure_cache_only_for_a_read_only_package(tmp_path, monkeypatch):
-    monkeypatch.delenv("NUMBA_CACHE_DIR", raising=False)
-    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
-    assert _jit.configure_cache(tmp_path) is None  # writable: numba's __pycache__
-    monkeypatch.setattr(_jit.os, "access", lambda path, mode: False)
-    monkeypatch.setattr(sys, "modules", {k: v for k, v in sys.modules.items() if k != "numba"})
-    assert _jit.configure_cache(tmp_path) == str(tmp_path / "xdg" / "arm3dof" / "numba")
-    assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "xdg" / "arm3dof" / "numba")
-    monkeypatch.setenv("NUMBA_CACHE_DIR", "/somewhere/else")
-    assert _jit.configure_cache(tmp_path) is None  # the user's choice wins
+    from numba.core import config
+
+    with monkeypatch.context() as mp:
+        # set, then deleted: monkeypatch puts back what was there (deleting an absent variable records nothing,
+        # and configure_cache sets it below)
+        mp.setenv("NUMBA_CACHE_DIR", "")
+        mp.delenv("NUMBA_CACHE_DIR")
+        mp.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+        assert _jit.configure_cache(tmp_path) is None  # writable: numba's __pycache__
+        mp.setattr(_jit.os, "access", lambda path, mode: False)
+        mp.setattr(sys, "modules", {k: v for k, v in sys.modules.items() if k != "numba"})
+        assert _jit.configure_cache(tmp_path) == str(tmp_path / "xdg" / "arm3dof" / "numba")
+        assert os.environ["NUMBA_CACHE_DIR"] == str(tmp_path / "xdg" / "arm3dof" / "numba")
+        mp.setenv("NUMBA_CACHE_DIR", "/somewhere/else")
+        assert _jit.configure_cache(tmp_path) is None  # the user's choice wins
+    # numba may have read the variable meanwhile: the rest of this worker must cache where it did before
+    config.reload_config()
 
 
 def test_read_only_non_editable_install_caches_in_the_user_folder(tmp_path):
