@@ -28,6 +28,12 @@ nav:
       - Robust MPC tuning: reports/robust-tuning-mpc/report.md
       - Robust constrained-MPC tuning: reports/robust-tuning-cmpc/report.md
       - Robust PID, equal budget: reports/robust-tuning-pid-budget/report.md
+      - Robust MPC tuning, GA seed 1: reports/robust-tuning-seeds/mpc-seed1/report.md
+      - Robust MPC tuning, GA seed 2: reports/robust-tuning-seeds/mpc-seed2/report.md
+      - Robust constrained-MPC tuning, GA seed 1: reports/robust-tuning-seeds/cmpc-seed1/report.md
+      - Robust constrained-MPC tuning, GA seed 2: reports/robust-tuning-seeds/cmpc-seed2/report.md
+      - Robust PID, equal budget, GA seed 1: reports/robust-tuning-seeds/pid-seed1/report.md
+      - Robust PID, equal budget, GA seed 2: reports/robust-tuning-seeds/pid-seed2/report.md
       - Tournament: reports/tournament/README.md
       - RL policies: reports/rl/README.md
       - RL evaluation: reports/rl-evaluation/README.md

@@ -213,7 +213,9 @@ class BatchResult:
     ``peak_excursion`` (N, 3): largest (q - q0) in the direction of the final reference;
     ``last_outside_band`` (N, 3): last sample time with |q - r(T)| > 2 % of |r(T) - q0|;
     ``final_error`` (N, 3); ``diverged`` (N,) bool; ``recordings``: list of
-    :class:`SimulationResult` when recorded.
+    :class:`SimulationResult` when recorded, and ``recorded`` the one array (N, 7, n + 1, 3)
+    whose slices they are (channels in :class:`SimulationResult`'s order: q, qd, reference,
+    disturbance, chi, tau_command, tau), for batch post-processing without stacking.
     """
 
     t: np.ndarray
@@ -229,6 +231,7 @@ class BatchResult:
     diverged: np.ndarray
     recordings: list[SimulationResult] | None = None
     info: list[dict[str, Any]] = field(default_factory=list)  #: per run, what its law reports (cmpc: qp_failures)
+    recorded: np.ndarray | None = None  #: (N, 7, n + 1, 3) when recorded: the recordings' arrays, stacked
 
     @property
     def tau_peak_abs(self) -> np.ndarray:
@@ -421,6 +424,7 @@ def simulate_batch(
         diverged=met[:, L.MET_DIVERGED] != 0,
         recordings=recordings,
         info=info,
+        recorded=rec if record else None,
     )
 
 

@@ -42,7 +42,6 @@ could depend on the CPU), so it is the same bit for bit on every machine of this
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,6 +71,7 @@ __all__ = [
     "rejection_metrics",
     "run_spec_v2_chunk",
     "spec_v2_chunks",
+    "step_info_arrays",
     "tracking_metrics",
     "verdicts",
     "worst_joint",
@@ -132,14 +132,9 @@ def _run_kernel(ctrls, plants, tables, q0, seconds, disturbance_at) -> _Recorded
         record=True,
         disturbance_at=disturbance_at,
     )
-    recs = b.recordings
-    assert recs is not None  # record=True
-    return _Recorded(
-        np.stack([r.q for r in recs]),
-        np.stack([r.tau_command for r in recs]),
-        np.stack([r.tau for r in recs]),
-        np.asarray(b.diverged, dtype=bool),
-    )
+    rec = b.recorded
+    assert rec is not None  # record=True
+    return _Recorded(rec[:, 0], rec[:, 5], rec[:, 6], np.asarray(b.diverged, dtype=bool))
 
 
 def _any_joint(b: np.ndarray) -> np.ndarray:
@@ -164,31 +159,56 @@ def worst_joint(values: np.ndarray) -> np.ndarray:
     return np.where(np.isnan(v).any(axis=1), np.inf, np.max(np.nan_to_num(v, nan=0.0, posinf=np.inf), axis=1))
 
 
+def step_info_arrays(
+    q: np.ndarray, target: np.ndarray, floored: np.ndarray, floor: float, dt: float = DT, band: float = 0.02
+) -> dict[str, np.ndarray]:
+    """python-control's ``step_info`` overshoot and settling time of every run and joint at once, (m, 3).
+
+    Its arithmetic about each joint's own final value yf = q(T), over whole arrays: the
+    overshoot |100 (max(sign(yf) y) - |yf|) / yf| when positive, else 0; the settling time
+    the sample after the last with |y / yf - 1| >= band. A joint ``floored`` (3,) bool has its
+    excess and band taken against ``floor`` [rad] instead: overshoot 100 excess / floor,
+    outside the band when |y - yf| >= band floor. NaN where step_info gives none (a
+    non-finite response, yf = 0, never settled). Also the error left at T against ``target``.
+    """
+    n1 = q.shape[1]
+    t = np.arange(n1) * dt
+    yf = q[:, -1, :]  # (m, 3)
+    valid = np.all(np.isfinite(q), axis=1) & (yf != 0.0)
+    safe = np.where(valid, yf, 1.0)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        rel = np.abs(q / safe[:, None, :] - 1.0) >= band
+        if floored.any():
+            absolute = np.abs(q - safe[:, None, :]) >= band * floor
+            outside = np.where(floored[None, None, :], absolute, rel)
+        else:
+            outside = rel
+        any_out = outside.any(axis=1)
+        last = n1 - 1 - np.argmax(outside[:, ::-1, :], axis=1)
+        settled = np.where(any_out, last + 1, 0)
+        settling = np.where(settled < n1, t[np.minimum(settled, n1 - 1)], np.nan)
+        sgn = np.sign(safe)
+        y_os = (sgn[:, None, :] * q).max(axis=1)
+        dy = np.abs(y_os) - np.abs(safe)
+        denom = np.where(floored[None, :], floor, safe)
+        overshoot = np.where(dy > 0, np.abs(100.0 * dy / denom), 0.0)
+    return {
+        "overshoot": np.where(valid, overshoot, np.nan),
+        "settling_time": np.where(valid, settling, np.nan),
+        "tracking_error": target - q[:, -1, :],
+    }
+
+
 def tracking_metrics(q: np.ndarray, dt: float = DT, band: float = 0.02) -> dict[str, np.ndarray]:
     """Overshoot [%], settling time [s] and final error [rad] per joint, (m, 3), of steps ``q`` (m, n + 1, 3) from 0.
 
     Overshoot and settling time are :func:`control.step_info`'s of each joint's response
-    with its own final value q(T) (MATLAB's ``stepinfo(y, t)``, as the thesis calls it);
-    the error left at T, against the target, is returned apart. NaN where step_info has
-    none (a response that never settles) or the run diverged.
+    with its own final value q(T) (MATLAB's ``stepinfo(y, t)``, as the thesis calls it),
+    computed over whole arrays (:func:`step_info_arrays`; the tests compare it with
+    step_info itself); the error left at T, against the target, is returned apart. NaN where
+    step_info has none (a response that never settles) or the run diverged.
     """
-    import control
-
-    m, n1, _ = q.shape
-    t = np.arange(n1) * dt
-    overshoot = np.full((m, 3), np.nan)
-    settling = np.full((m, 3), np.nan)
-    for i in range(m):
-        for j in range(3):
-            y = q[i, :, j]
-            if not np.all(np.isfinite(y)) or y[-1] == 0.0:
-                continue
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                info = control.step_info(y, t, SettlingTimeThreshold=band)
-            overshoot[i, j] = float(info["Overshoot"])
-            settling[i, j] = float(info["SettlingTime"])
-    return {"overshoot": overshoot, "settling_time": settling, "tracking_error": _TARGET - q[:, -1, :]}
+    return step_info_arrays(q, _TARGET, np.zeros(3, dtype=bool), 1.0, dt, band)
 
 
 def rejection_metrics(

@@ -46,7 +46,7 @@ from arm3dof.model.reference import StepReference
 from arm3dof.robust.evaluate import _models, _with_nominal, bound_controllers, gather, kernel_chunks, shared_plants
 from arm3dof.robust.plants import DT, SECONDS, SPEC_V1, PlantSample
 from arm3dof.robust.references import ReferenceCase
-from arm3dof.robust.spec_v2 import SPEC_V2, rejection_metrics, worst_joint
+from arm3dof.robust.spec_v2 import SPEC_V2, rejection_metrics, step_info_arrays, worst_joint
 from arm3dof.simulation import simulate_batch
 
 __all__ = [
@@ -86,29 +86,7 @@ def tracking_metrics(q: np.ndarray, target: Sequence[float] | np.ndarray, dt: fl
     """
     target = np.asarray(target, dtype=np.float64)
     _, floored = _norm(target)
-    n1 = q.shape[1]
-    t = np.arange(n1) * dt
-    yf = q[:, -1, :]  # (m, 3)
-    valid = np.all(np.isfinite(q), axis=1) & (yf != 0.0)
-    safe = np.where(valid, yf, 1.0)
-    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        rel = np.abs(q / safe[:, None, :] - 1.0) >= band
-        absolute = np.abs(q - safe[:, None, :]) >= band * STEP_FLOOR
-        outside = np.where(floored[None, None, :], absolute, rel)
-        any_out = outside.any(axis=1)
-        last = n1 - 1 - np.argmax(outside[:, ::-1, :], axis=1)
-        settled = np.where(any_out, last + 1, 0)
-        settling = np.where(settled < n1, t[np.minimum(settled, n1 - 1)], np.nan)
-        sgn = np.sign(safe)
-        y_os = (sgn[:, None, :] * q).max(axis=1)
-        dy = np.abs(y_os) - np.abs(safe)
-        denom = np.where(floored[None, :], STEP_FLOOR, safe)
-        overshoot = np.where(dy > 0, np.abs(100.0 * dy / denom), 0.0)
-    return {
-        "overshoot": np.where(valid, overshoot, np.nan),
-        "settling_time": np.where(valid, settling, np.nan),
-        "tracking_error": target - q[:, -1, :],
-    }
+    return step_info_arrays(q, target, floored, STEP_FLOOR, dt, band)
 
 
 def _recorded_q(
@@ -129,8 +107,8 @@ def _recorded_q(
         record=True,
         disturbance_at=at,
     )
-    assert b.recordings is not None  # record=True
-    return np.stack([r.q for r in b.recordings]), np.asarray(b.diverged, dtype=bool)
+    assert b.recorded is not None  # record=True
+    return b.recorded[:, 0], np.asarray(b.diverged, dtype=bool)
 
 
 def _v1(raw: dict[str, np.ndarray], target: np.ndarray) -> dict[str, np.ndarray]:
