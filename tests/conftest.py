@@ -7,10 +7,19 @@ def rng() -> np.random.Generator:
     return np.random.default_rng(12345)
 
 
+#: the longest files, longest first: ``report --check`` (minutes), then the generic-CPU build (it
+#: compiles every kernel afresh); xdist hands out files in this order, so the two start at once on
+#: the two workers of a 2-core machine and the rest of the suite fills in behind them
+FIRST = ("tests/test_report_check.py", "tests/test_reproducibility.py")
+
+
 def pytest_collection_modifyitems(config, items):
-    """Run the longest tests, the two halves of ``report --check``, first (xdist hands out files in order)."""
-    first = [item for item in items if item.nodeid.startswith("tests/test_report_check")]
-    items[:] = first + [item for item in items if item not in first]
+    """Run the longest files first (:data:`FIRST`), in that order, then the rest in collection order."""
+    rank = {name: i for i, name in enumerate(FIRST)}
+    first = sorted(
+        (it for it in items if it.nodeid.split("::")[0] in rank), key=lambda it: rank[it.nodeid.split("::")[0]]
+    )
+    items[:] = first + [item for item in items if item.nodeid.split("::")[0] not in rank]
 
 
 @pytest.fixture(autouse=True)

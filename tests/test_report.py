@@ -124,3 +124,70 @@ def test_tournament_section_is_reproduced_and_checked(tournament, tmp_path):
     path.write_text(json.dumps(doc))
     diffs = build.compare_trees(again, tournament, ["tournament"])
     assert any("cmpc (defaults)" in d and "passed" in d for d in diffs)
+
+
+def _committed_with(tournament: Path, tmp_path: Path) -> Path:
+    """A copy of reports/ (no figures or pickles) whose tournament section is the 3-plant one."""
+    committed = tmp_path / "committed"
+    shutil.copytree(REPORTS, committed, ignore=shutil.ignore_patterns("*.png", "*.zip", "*.pkl", "*.csv"))
+    shutil.rmtree(committed / "tournament")
+    shutil.copytree(tournament / "tournament", committed / "tournament")
+    return committed
+
+
+@needs_reports
+def test_tournament_spot_check_reruns_a_few_plants_and_rebuilds_the_text(tournament, tmp_path):
+    committed = _committed_with(tournament, tmp_path)
+    again, diffs = tmp_path / "again", []
+    build.build(again, ["tournament"], committed=committed, n_plants=3, quiet=True, spot=2, diffs=diffs)
+    assert diffs == [] and build.compare_trees(again, committed, ["tournament"]) == []
+
+
+@needs_reports
+def test_tournament_spot_check_finds_an_outcome_its_plants_contradict(tournament):
+    import numpy as np
+
+    from arm3dof.reports import tournament as T
+    from arm3dof.reports.tournament_designs import rows
+    from arm3dof.robust import draw_plants
+    from arm3dof.robust.references import reference_set
+
+    table = {r.label: r for r in rows({"committed": REPORTS})}
+    designs = {
+        "cmpc (defaults) []": table["cmpc (defaults)"].members[""],
+        "MPC 7.5 (thesis) []": table["MPC 7.5 (thesis)"].members[""],
+    }
+    refs = reference_set(T.REFERENCE_SEED)
+    names, counts = [r.name for r in refs], [3] * len(refs)
+    committed = T.read_outcomes(tournament / "tournament" / T.OUTCOMES, list(designs), names, counts, every=False)
+    sample = draw_plants(3, T.HELD_OUT_SEED)
+    spot = T.spot_plants(3, 2)
+    diffs, plants = T.spot_check(committed, designs, sample, refs, 2)
+    assert diffs == [] and plants == list(spot)
+    run = committed["cmpc (defaults) []"].runs[(names[0], "chi")]
+    run["iae"] = run["iae"].copy()
+    run["iae"][spot[1]] += 1e-12  # one re-run plant, by the last bit or so
+    off = next(i for i in range(3) if i not in spot)
+    run["v1"] = run["v1"].copy()
+    run["v1"][off] = ~run["v1"][off]  # a plant the spot check does not re-run: the rebuilt tables show it
+    diffs, _ = T.spot_check(committed, designs, sample, refs, 2)
+    assert diffs == [
+        f"tournament/{T.OUTCOMES}: cmpc (defaults) [] / {names[0]} / chi / iae: plants [{spot[1]}] re-run differ from the committed"
+    ]
+    assert np.sum(run["v1"]) != np.sum(
+        T.read_outcomes(tournament / "tournament" / T.OUTCOMES, list(designs), names, counts, every=False)[
+            "cmpc (defaults) []"
+        ].runs[(names[0], "chi")]["v1"]
+    )
+
+
+@needs_reports
+def test_tournament_spot_check_refuses_outcomes_of_another_configuration(tournament, tmp_path):
+    from arm3dof.reports.tournament import OUTCOMES
+
+    committed = _committed_with(tournament, tmp_path)
+    with pytest.raises(ValueError, match=f"{OUTCOMES}: .* is missing or not 4 numbers"):
+        build.build(tmp_path / "again", ["tournament"], committed=committed, n_plants=4, quiet=True, spot=2)
+    (committed / "tournament" / OUTCOMES).write_bytes(b"not an npz")
+    with pytest.raises(ValueError, match=f"{OUTCOMES}: cannot read"):
+        build.build(tmp_path / "again2", ["tournament"], committed=committed, n_plants=3, quiet=True, spot=2)

@@ -24,11 +24,11 @@ REPO = Path(__file__).resolve().parents[1]
 SEPARATE = ("tournament",)
 
 
-def check_sections(sections) -> subprocess.CompletedProcess:
-    """Run ``arm3dof report --check --quiet --only S ...`` for ``sections`` from the repository root."""
+def check_sections(sections, *extra: str) -> subprocess.CompletedProcess:
+    """Run ``arm3dof report --check --quiet --only S ... EXTRA`` for ``sections`` from the repository root."""
     only = [arg for name in sections for arg in ("--only", name)]
     return subprocess.run(
-        [sys.executable, "-m", "arm3dof.cli", "report", "--check", "--quiet", *only],
+        [sys.executable, "-m", "arm3dof.cli", "report", "--check", "--quiet", *only, *extra],
         cwd=REPO,
         capture_output=True,
         text=True,

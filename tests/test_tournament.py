@@ -12,6 +12,7 @@ import json
 import shutil
 from pathlib import Path
 
+import control
 import numpy as np
 import pytest
 
@@ -77,10 +78,21 @@ def test_tracking_metrics_are_step_info_on_the_thesis_step(sample):
         record=True,
     )
     q = np.stack([r.q for r in b.recordings])
+    assert np.array_equal(q, b.recorded[:, 0])  # the recordings are the slices of one array
     ours = tracking_metrics(q, spec_v2._TARGET)
-    theirs = spec_v2.tracking_metrics(q)
+    again = spec_v2.tracking_metrics(q)
+    # python-control's step_info itself, run by run and joint by joint (MATLAB's stepinfo(y, t))
+    t = np.arange(q.shape[1]) * 1e-3
+    theirs = {"overshoot": np.full((len(q), 3), np.nan), "settling_time": np.full((len(q), 3), np.nan)}
+    for i in range(len(q)):
+        for j in range(3):
+            info = control.step_info(q[i, :, j], t, SettlingTimeThreshold=0.02)
+            theirs["overshoot"][i, j] = float(info["Overshoot"])
+            theirs["settling_time"][i, j] = float(info["SettlingTime"])
+    theirs["tracking_error"] = spec_v2._TARGET - q[:, -1, :]
     for key in ("overshoot", "settling_time", "tracking_error"):
         assert np.array_equal(ours[key], theirs[key], equal_nan=True), key
+        assert np.array_equal(again[key], theirs[key], equal_nan=True), key
 
 
 def test_a_small_joint_step_is_judged_against_the_floor():
@@ -164,8 +176,15 @@ def test_a_missing_design_is_listed_not_made_up(tmp_path):
         assert rows[label].missing.startswith("not yet") and not rows[label].members
     robust = rows["robust PID (tune-pid --plants)"]
     design = load_pid_design(REPORTS / tournament_designs.ROBUST_PID)  # the file the row reads
-    assert robust.members[""].kp == pid_from_design(design).kp
-    assert robust.members[""].integrator_limit == design["integrator_limit"]
+    seeds = sorted(p.parent.name for p in (REPORTS / "robust-tuning-seeds").glob("pid-seed*/result.json"))
+    # the shipped run alone, or as seed 0 beside the further GA seeds of the same command
+    first = robust.members["seed 0" if seeds else ""]
+    assert len(robust.members) == 1 + len(seeds)
+    assert first.kp == pid_from_design(design).kp
+    assert first.integrator_limit == design["integrator_limit"]
+    for name in seeds:
+        other = load_pid_design(REPORTS / "robust-tuning-seeds" / name / "result.json")
+        assert robust.members[f"seed {name[-1]}"].kp == pid_from_design(other).kp
     assert robust.ablations["no integrator clamp"].integrator_limit == np.inf
     assert robust.ablations["friction fraction 1 (full cancellation)"].model is None
 

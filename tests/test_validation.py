@@ -124,6 +124,9 @@ CASES = {
     "evaluate-env-kwargs-list": (evaluate, lambda t: ["--policy", _policy_env_kwargs(t)], ["env_kwargs", "list"]),
     "report-out-too-long": (report, lambda t: ["--out", str(t / LONG), "--only", "tune-pid"], ["--out", "longer"]),
     "report-out-proc": (report, lambda t: ["--out", "/proc/x", "--only", "tune-pid"], ["--out", "/proc"]),
+    "report-spot-0": (report, lambda t: ["--check", "--spot", "0", "--only", "tournament"], ["--spot", "got 0"]),
+    "report-spot-no-check": (report, lambda t: ["--spot", "3", "--out", str(t / "n")], ["--spot", "--check"]),
+    "report-spot-n-plants": (report, lambda t: ["--check", "--spot", "3", "--n-plants", "10"], ["--spot", "got 10"]),
     "report-n-plants-1e9": (report, lambda t: ["--out", str(t / "r"), "--n-plants", "1000000000"], ["--n-plants"]),
     "report-gains-1": (report, lambda t: ["--out", _reports_with_bad_gains(t), "--only", "thesis"], ["gains", "1"]),
     "report-symlinked-section": (

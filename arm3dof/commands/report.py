@@ -42,6 +42,14 @@ def _parser() -> ArgumentParser:
     p.add_argument("--only", action="append", choices=SECTIONS, help="regenerate only this section (repeatable)")
     p.add_argument("--out", help="reports folder (default: the source checkout's reports/; needed outside a checkout)")
     p.add_argument("--check", action="store_true", help="regenerate into a temporary folder and compare with --out")
+    p.add_argument(
+        "--spot",
+        type=int,
+        metavar="K",
+        help="with --check: the tournament re-runs K seeded plants per reference (instead of all 2200, about 15 CPU "
+        "minutes) and compares them bit for bit with its committed outcomes.npz, from which its tables are rebuilt "
+        "and compared in full",
+    )
     p.add_argument("--retrain", action="store_true", help="retrain the shipped RL policy first (minutes)")
     p.add_argument("--n-plants", type=int, default=1000, help="Monte Carlo plants per controller (default 1000)")
     p.add_argument(
@@ -102,6 +110,15 @@ def _run(argv: list[str] | None) -> int:
     args = _parser().parse_args(argv)
     if not 1 <= args.n_plants <= MAX_PLANTS:
         raise CommandError(f"--n-plants must be between 1 and {MAX_PLANTS}, got {args.n_plants}")
+    if args.spot is not None:
+        if not args.check:
+            raise CommandError("--spot is a mode of --check: add --check")
+        if not 1 <= args.spot <= 200:
+            raise CommandError(f"--spot must be between 1 and 200 (the plants every reference runs), got {args.spot}")
+        if args.n_plants != 1000:
+            raise CommandError(
+                f"--spot checks the committed 1000-plant outcomes: leave --n-plants at 1000, got {args.n_plants}"
+            )
     only = list(dict.fromkeys(args.only or SECTIONS))
     out = _out(args.out)
     if args.check and not out.exists():
@@ -118,7 +135,7 @@ def _run(argv: list[str] | None) -> int:
         if rc:
             return rc
     if args.check:
-        diffs = check_reports(out, only, n_plants=args.n_plants, quiet=args.quiet)
+        diffs = check_reports(out, only, n_plants=args.n_plants, quiet=args.quiet, spot=args.spot)
         for d in diffs:
             print(d)
         print(f"report --check: {len(diffs)} difference(s) in {', '.join(only)}")

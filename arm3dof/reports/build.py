@@ -330,9 +330,24 @@ def _stamp(target: Path, name: str) -> None:
             write_json(path, doc)
 
 
-def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, quiet: bool = False) -> dict[str, float]:
-    """Regenerate ``only`` sections into ``out``; return the seconds each took."""
+def build(
+    out: Path,
+    only: list[str],
+    committed: Path,
+    n_plants: int = 1000,
+    quiet: bool = False,
+    spot: int | None = None,
+    diffs: list[str] | None = None,
+) -> dict[str, float]:
+    """Regenerate ``only`` sections into ``out``; return the seconds each took.
+
+    ``spot`` (a check only): the tournament re-runs that many seeded plants per reference and
+    rebuilds its text from the committed per-plant outcomes; what the re-run finds different
+    is appended to ``diffs``.
+    """
     ctx: dict[str, Any] = {"committed": committed, "n_plants": n_plants}
+    if spot is not None:
+        ctx["spot"] = spot
     timing: dict[str, float] = {}
     for name in SECTIONS:
         if name not in only:
@@ -346,19 +361,27 @@ def build(out: Path, only: list[str], committed: Path, n_plants: int = 1000, qui
         timing[name] = time.perf_counter() - t0
         if not quiet:
             print(f"report: {name} done in {timing[name]:.1f} s", file=sys.stderr)
+    if diffs is not None:
+        diffs.extend(ctx.get("diffs", []))
     return timing
 
 
 # --------------------------------------------------------------------------- check and write
 
 
-def check_reports(out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False) -> list[str]:
-    """Regenerate ``only`` into a temporary folder and compare it with ``out``; the differences."""
+def check_reports(
+    out: Path, only: list[str], n_plants: int = 1000, quiet: bool = False, spot: int | None = None
+) -> list[str]:
+    """Regenerate ``only`` into a temporary folder and compare it with ``out``; the differences.
+
+    ``spot``: the tournament's spot check (:func:`build`) instead of its full re-run.
+    """
     if not out.exists():
         raise ValueError(f"--out {str(out)!r} does not exist: nothing to check against")
+    diffs: list[str] = []
     with tempfile.TemporaryDirectory(prefix="arm3dof-report-") as tmp:
-        build(Path(tmp), only, committed=out, n_plants=n_plants, quiet=quiet)
-        return compare_trees(Path(tmp), out, only)
+        build(Path(tmp), only, committed=out, n_plants=n_plants, quiet=quiet, spot=spot, diffs=diffs)
+        return diffs + compare_trees(Path(tmp), out, only)
 
 
 def write_reports(

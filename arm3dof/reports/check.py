@@ -1,6 +1,7 @@
 """``arm3dof report --check``: compare a regenerated reports tree with the committed one, number by number.
 
-Every number of every JSON and Markdown file must agree to a relative 1e-9 (``REL_TOL``);
+Every number of every JSON and Markdown file must agree to a relative 1e-9 (``REL_TOL``), and
+every array of an ``.npz`` file (the tournament's per-plant outcomes) bit for bit;
 provenance entries (``SKIP_KEYS``: timing, versions, commit) are skipped. Markdown lines
 must be identical once their numbers are masked, and then agree number by number.
 """
@@ -12,6 +13,8 @@ import math
 import re
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 SKIP_KEYS = {"timing", "versions", "commit", "elapsed", "wall_s", "seconds_wall", "duration"}
 REL_TOL = 1e-9
@@ -42,6 +45,7 @@ NOT_REGENERATED = {
     "robust-tuning-mpc/*": "the shipped `tune-mpc --plants` run at the tournament's equal budget, by the command it records",
     "robust-tuning-cmpc/*": "the shipped `tune-mpc --controller cmpc --plants` run (equal budget), by its command",
     "robust-tuning-pid-budget/*": "`tune-pid --plants` at the tournament's equal budget, by the command it records",
+    "robust-tuning-seeds/*/*": "the robust tuners' GA seeds 1 and 2 at the equal budget, by the commands they record",
 }
 
 FIGURE_SUFFIXES = (".png",)  # regenerated with their section, not compared (renderer-dependent bytes)
@@ -84,6 +88,18 @@ def _compare_md(new: str, old: str, path: str, diffs: list[str]) -> None:
             diffs.append(f"{path}:{i + 1}: text differs: {b!r} -> {a!r}")
 
 
+def _compare_npz(new: Path, old: Path, path: str, diffs: list[str]) -> None:
+    """Arrays of our own compiled float64 code (and their verdicts): equal bit for bit, key by key."""
+    with np.load(new, allow_pickle=False) as a, np.load(old, allow_pickle=False) as b:
+        for k in sorted(set(a.files) | set(b.files)):
+            if k not in a.files or k not in b.files:
+                diffs.append(f"{path}: array {k} present in only one of the two")
+                continue
+            x, y = a[k], b[k]
+            if x.dtype != y.dtype or x.shape != y.shape or x.tobytes() != y.tobytes():
+                diffs.append(f"{path}: array {k} differs")
+
+
 def section_dir(name: str) -> str:
     """Return the folder of reports/ that section ``name`` builds (``"."`` for the index: ``README.md`` only)."""
     return SECTION_DIRS.get(name, name)
@@ -94,7 +110,7 @@ def compared_files(root: Path, name: str) -> list[Path]:
     if name == "index":
         files = [root / "README.md"]
     else:
-        files = [p for p in (root / section_dir(name)).rglob("*") if p.suffix in (".json", ".md")]
+        files = [p for p in (root / section_dir(name)).rglob("*") if p.suffix in (".json", ".md", ".npz")]
     for pattern in EXTRA_FILES.get(name, ()):
         files += root.glob(pattern)
     return sorted({p.relative_to(root) for p in files if p.is_file()})
@@ -113,7 +129,9 @@ def compare_trees(new_root: Path, old_root: Path, only: list[str]) -> list[str]:
             if not old_p.exists():
                 diffs.append(f"{rel}: not committed")
                 continue
-            if rel.suffix == ".json":
+            if rel.suffix == ".npz":
+                _compare_npz(new_p, old_p, str(rel), diffs)
+            elif rel.suffix == ".json":
                 _compare_json(json.loads(new_p.read_text()), json.loads(old_p.read_text()), str(rel), diffs)
             else:
                 _compare_md(new_p.read_text(), old_p.read_text(), str(rel), diffs)

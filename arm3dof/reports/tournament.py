@@ -9,7 +9,7 @@ from :data:`REFERENCE_SEED`) on the first ``min(n_plants, N_EXTRA)`` of them; sp
 spec v2 at the joint torques and at chi (:func:`arm3dof.robust.tournament.evaluate_designs`).
 A plant passes "on all references" when it passes on each of them, so that rate is over the
 plants that ran every reference. Every rate has its Clopper-Pearson interval; a row with
-several training seeds gives the median, the range and the interquartile mean with its
+several seeds (RL training seeds, the robust tuners' GA seeds) gives the median, the range and the interquartile mean with its
 bootstrap interval (:mod:`arm3dof.robust.stats`).
 """
 
@@ -28,16 +28,121 @@ from arm3dof.reports.tournament_common import DEFLECTION_GRID, IQM_SEED, RECOVER
 from arm3dof.reports.tournament_designs import rows
 from arm3dof.reports.tournament_text import write_text
 from arm3dof.robust import draw_plants
+from arm3dof.robust.plants import PlantSample
 from arm3dof.robust.references import reference_set
 from arm3dof.robust.stats import pass_rate_interval
 from arm3dof.robust.tournament import POINTS, STEP_FLOOR, Outcome, evaluate_designs, spec_v2_pass
 
-__all__ = ["HELD_OUT_SEED", "N_EXTRA", "REFERENCE_SEED", "SPECS", "build_tournament"]
+__all__ = [
+    "FIELDS",
+    "HELD_OUT_SEED",
+    "N_EXTRA",
+    "OUTCOMES",
+    "REFERENCE_SEED",
+    "SPECS",
+    "SPOT_SEED",
+    "build_tournament",
+    "read_outcomes",
+    "spot_check",
+    "spot_plants",
+]
 
 HELD_OUT_SEED = 2026  #: the held-out plants' seed (no tuner, no training run and no other report uses it)
 REFERENCE_SEED = 2026  #: the random targets' seed (its own generator, :func:`reference_set`)
 N_EXTRA = 200  #: plants per reference other than the thesis step
 SPECS = ("v1", "tracking", "rejection", "v2")  #: the verdicts of every pass rate, in report order
+OUTCOMES = "outcomes.npz"  #: the per-plant outcomes of every design, reference and injection point
+#: the per-plant arrays of :func:`arm3dof.robust.tournament.run_tournament_chunk` kept in :data:`OUTCOMES`
+FIELDS = ("v1", "iae", "peak_torque", "saturated", "tracking", "rejection_rest", "deflection", "recovery")
+SPOT_SEED = 20261  #: which plants a spot check re-runs (its own generator)
+
+
+def _key(i: int, j: int, at: str, field: str) -> str:
+    return f"d{i}_r{j}_{at}_{field}"
+
+
+def write_outcomes(path: Path, outcomes: dict[str, Outcome], names: list[str]) -> None:
+    """Write every design's per-plant arrays: compiled float64 and bool results, compared exactly by a check."""
+    arrays: dict[str, Any] = {"designs": np.array(list(outcomes)), "references": np.array(names)}
+    for i, o in enumerate(outcomes.values()):
+        for j, r in enumerate(names):
+            for at in POINTS:
+                for f in FIELDS:
+                    arrays[_key(i, j, at, f)] = np.asarray(o.runs[(r, at)][f])
+    with open(path, "wb") as fh:  # a staging folder: the section is swapped in whole later
+        np.savez_compressed(fh, **arrays)
+
+
+def _with_verdicts(part: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    tracking, rejection = spec_v2_pass(part)
+    return {**part, "rejection": rejection, "v2": tracking & rejection}
+
+
+def read_outcomes(
+    path: Path, designs: list[str], names: list[str], counts: list[int], every: bool = True
+) -> dict[str, Outcome]:
+    """Read :data:`OUTCOMES` as :func:`evaluate_designs` returns it; ValueError naming the file if it does not fit.
+
+    The file is data (``allow_pickle=False``): its references and array lengths must be those
+    of this section's configuration, and its designs ``designs`` (``every``: exactly those,
+    in that order; else at least those).
+    """
+    where = str(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{where}: cannot read the tournament's outcomes ({exc})") from exc
+    stored = [str(d) for d in data.get("designs", [])]
+    fits = stored == designs if every else set(designs) <= set(stored)
+    if not fits or [str(r) for r in data.get("references", [])] != names:
+        raise ValueError(f"{where}: its designs or references are not this section's (regenerate the section)")
+    out = {}
+    for d in designs:
+        i = stored.index(d)
+        runs = {}
+        for j, (r, k) in enumerate(zip(names, counts)):
+            for at in POINTS:
+                part = {}
+                for f in FIELDS:
+                    a = data.get(_key(i, j, at, f))
+                    if a is None or a.shape != (k,) or a.dtype.kind not in "bf":
+                        raise ValueError(f"{where}: {_key(i, j, at, f)} is missing or not {k} numbers")
+                    part[f] = a
+                runs[(r, at)] = _with_verdicts(part)
+        out[d] = Outcome(d, runs)
+    return out
+
+
+def spot_plants(n_plants: int, k: int) -> np.ndarray:
+    """Pick the ``k`` plants (sorted indices) a spot check re-runs: seeded, among those that ran every reference."""
+    n_all = min(n_plants, N_EXTRA)
+    return np.sort(np.random.default_rng(SPOT_SEED).choice(n_all, size=min(k, n_all), replace=False))
+
+
+def spot_check(
+    committed: dict[str, Outcome], designs: dict[str, Any], sample: Any, refs: list, k: int
+) -> tuple[list[str], list[int]]:
+    """Re-run ``k`` seeded plants of every reference and compare them bit for bit with ``committed``.
+
+    The plants are drawn from :data:`SPOT_SEED` among those that ran every reference; each
+    re-run's per-plant arrays must equal the committed ones at those plants exactly (a run's
+    result does not depend on its batch). Returns the differences and the plants re-run.
+    """
+    idx = spot_plants(len(sample.plants), k)
+    sub = PlantSample([sample.plants[i] for i in idx], sample.tables[idx], sample.draws[idx])
+    again = evaluate_designs(designs, sub, refs, [idx.size] * len(refs))
+    diffs = []
+    for d, o in again.items():
+        for (r, at), part in o.runs.items():
+            for f in FIELDS:
+                new, old = np.asarray(part[f]), np.asarray(committed[d].runs[(r, at)][f])[idx]
+                if new.dtype != old.dtype or new.tobytes() != old.tobytes():
+                    bad = [int(p) for p, a, b in zip(idx, new, old) if a.tobytes() != b.tobytes()]
+                    diffs.append(
+                        f"tournament/{OUTCOMES}: {d} / {r} / {at} / {f}: plants {bad} re-run differ from the committed"
+                    )
+    return diffs, [int(i) for i in idx]
 
 
 def _rate(b: np.ndarray) -> dict[str, Any]:
@@ -127,8 +232,16 @@ def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, An
                 designs[f"{row.label} | {a}"] = c
     sample = draw_plants(n_plants, HELD_OUT_SEED)
     t1 = time.perf_counter()
-    outcomes = evaluate_designs(designs, sample, refs, counts)
+    spot = ctx.get("spot")
+    if spot is None:
+        outcomes = evaluate_designs(designs, sample, refs, counts)
+    else:  # the committed outcomes, checked on a seeded few plants; the text is rebuilt from them in full
+        outcomes = read_outcomes(ctx["committed"] / "tournament" / OUTCOMES, list(designs), names, counts)
+        diffs, plants = spot_check(outcomes, designs, sample, refs, int(spot))
+        ctx.setdefault("diffs", []).extend(diffs)
+        ctx["spot_plants"] = plants
     seconds_eval = time.perf_counter() - t1
+    write_outcomes(out / OUTCOMES, outcomes, names)
     larger = refs[1].target
     summaries = {
         k: {**_summary(o, names, n_extra), "nominal": _nominal(designs[k], larger)} for k, o in outcomes.items()

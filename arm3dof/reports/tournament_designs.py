@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,10 @@ RL_FALLBACK = "ppo_fl"
 ROBUST_PID = "robust-tuning-pid-budget/result.json"
 ROBUST_MPC = "robust-tuning-mpc/result.json"
 ROBUST_CMPC = "robust-tuning-cmpc/result.json"
+#: the robust tuners' further GA seeds: the shipped run's command with ``--seed N`` (the same tuning
+#: plants and budget), under reports/robust-tuning-seeds/; the shipped run is seed 0
+GA_SEEDS = (1, 2)
+SEED_RUN = "robust-tuning-seeds/{tuner}-seed{seed}/result.json"
 
 
 @dataclass
@@ -79,6 +84,42 @@ def _cost_text(cost: dict[str, Any], what: str) -> str:
     return ", ".join(parts)
 
 
+def _seed_runs(shipped: Path, tuner: str) -> dict[int, Path]:
+    """Find the further GA seeds' ``result.json`` of ``tuner`` beside the shipped run ``shipped``, by seed.
+
+    They are read from the reports folder that holds the shipped run (seed 0), never mixed
+    with another folder's.
+    """
+    root = shipped.parents[1]
+    paths = {s: root / SEED_RUN.format(tuner=tuner, seed=s) for s in GA_SEEDS}
+    return {s: p for s, p in paths.items() if p.exists()}
+
+
+def _with_seeds(row: Row, runs: dict[int, Path], load: Callable[[Path], Any]) -> Row:
+    """Make ``row`` (the shipped run, seed 0) a row of several GA seeds: a member per seed, costs summed.
+
+    ``runs`` maps a further seed to its ``result.json``; ``load`` makes its controller. The
+    ablations stay those of seed 0, the shipped design.
+    """
+    if not runs:
+        return row
+    row.members = {"seed 0": row.members[""]}
+    costs = [row.cost]
+    for seed, path in sorted(runs.items()):
+        row.members[f"seed {seed}"] = load(path)
+        costs.append(_timing(read_json(path)))
+    total: dict[str, Any] = {}
+    for key in ("simulations", "seconds"):
+        values = [c.get(key) for c in costs]
+        total[key] = None if None in values else sum(values)
+    plants = row.cost["text"].split(" tuning plants")[0]
+    row.cost = {**total, "text": _cost_text(total, f"{len(costs)} GA seeds x {plants} tuning plants, in all")}
+    row.source += (
+        f" (seed 0) + reports/{SEED_RUN.format(tuner=row.kind, seed='N')} (seeds {', '.join(map(str, sorted(runs)))})"
+    )
+    return row
+
+
 def _pid_rows(ctx: dict) -> list[Row]:
     out = [
         Row(
@@ -101,7 +142,11 @@ def _pid_rows(ctx: dict) -> list[Row]:
             note="our GA's nominal gains (the thesis's Table 5.1 gains are their own row)",
         )
     )
-    out.append(_robust_pid(ctx, ROBUST_PID, "robust PID (tune-pid --plants)", with_ga_ablations=False))
+    budget = _robust_pid(ctx, ROBUST_PID, "robust PID (tune-pid --plants)", with_ga_ablations=False)
+    if not budget.missing:
+        runs = _seed_runs(_shipped(ctx, ROBUST_PID), "pid")
+        budget = _with_seeds(budget, runs, lambda p: pid_from_design(load_pid_design(p)))
+    out.append(budget)
     out.append(_robust_pid(ctx, "robust-tuning/result.json", "robust PID, full budget", with_ga_ablations=True))
     return out
 
@@ -157,6 +202,7 @@ def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
         {**cost, "text": _cost_text(cost, f"{plants} tuning plants")},
         source=f"reports/{rel}",
     )
+    row = _with_seeds(row, _seed_runs(path, kind), lambda p: load(read_json(p)))
     changes = {"friction fraction 1 (full cancellation)": {"friction_fraction": 1.0}}
     if kind == "cmpc":
         changes["observer gain 0"] = {"observer_gain": 0.0}

@@ -21,6 +21,7 @@ from arm3dof.reports.tournament_common import (
     RECOVERY_TABLE,
     TARGET,
     headline,
+    lookup,
     num_cell,
     pct,
     rate_cell,
@@ -120,7 +121,11 @@ def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
         if row.missing or not row.ablations:
             continue
         base = results["rows"][row.label]["members"]
-        variants = [("as tuned", base)] + [(a, {"": results["ablations"][f"{row.label} | {a}"]}) for a in row.ablations]
+        if "seed 0" in base:  # the ablations are of the shipped design, seed 0: so is the row they are compared with
+            base = {"seed 0": base["seed 0"]}
+        variants = [("as tuned" if len(results["rows"][row.label]["members"]) == 1 else "as tuned (seed 0)", base)] + [
+            (a, {"": results["ablations"][f"{row.label} | {a}"]}) for a in row.ablations
+        ]
         for name, m in variants:
             doc = next(iter(m.values()))
             if "refused" in doc:
@@ -140,10 +145,6 @@ def _ablation_rows(table: list[Row], results: dict) -> list[list[str]]:
     return out
 
 
-def _headline_value(m: dict, path: tuple) -> float:
-    return headline(m, path)[0]
-
-
 def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> str:  # noqa: C901  one paragraph in reading order
     """Write the computed paragraph.
 
@@ -153,17 +154,30 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     present = [r for r in table if not r.missing]
     lines = []
 
-    def best(path: tuple, which: list[Row]) -> Row:
-        return max(which, key=lambda r: headline(results["rows"][r.label]["members"], path)[1])
+    def designs() -> list[tuple[str, dict]]:
+        """List every design on its own: a row of several seeds gives one design per seed (its own exact interval)."""
+        out = []
+        for row in present:
+            members = results["rows"][row.label]["members"]
+            for key, m in members.items():
+                out.append((f"{row.label} [{key}]" if len(members) > 1 else row.label, m))
+        return out
+
+    def best(path: tuple) -> tuple[str, dict]:
+        """Pick the design with the highest exact lower bound at ``path`` (ties: the higher rate, then table order)."""
+        scored = [
+            (lookup(m, path)["ci"][0], lookup(m, path)["rate"], -i, label, lookup(m, path))
+            for i, (label, m) in enumerate(designs())
+        ]
+        top = max(scored, key=lambda x: x[:3])
+        return top[3], top[4]
 
     for at in ("torque", "chi"):
         for spec, what in (("v1", "spec v1"), ("v2", "spec v2 (both parts)")):
-            path = ("all_references", at, spec)
-            b = best(path, present)
-            v, lo, hi = headline(results["rows"][b.label]["members"], path)
+            label, top = best(("all_references", at, spec))
             lines.append(
-                f"- {what} at {at}, on all references: the highest lower bound is {b.label}'s, {pct(v)} % "
-                f"[{pct(lo)}, {pct(hi)}]."
+                f"- {what} at {at}, on all references: the highest lower bound is {label}'s, {pct(top['rate'])} % "
+                f"[{pct(top['ci'][0])}, {pct(top['ci'][1])}]."
             )
     # where no design meets spec v1 (95 % of plants) on a reference, and how many failures saturated
     for at in ("torque", "chi"):
@@ -195,12 +209,13 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     # where no design reaches 95 % on all references, with the physics of the injection point
     for at in ("torque", "chi"):
         for spec, what in (("tracking", "spec v2's tracking"), ("rejection", "spec v2's rejection")):
-            path = ("all_references", at, spec)
-            b = best(path, present)
-            v = headline(results["rows"][b.label]["members"], path)[0]
+            label, top = best(("all_references", at, spec))
+            v = top["rate"]
             if v >= 0.95:
                 continue
-            line = f"- No design passes {what} at {at} on 95 % of the plants on all references (best {b.label}, {pct(v)} %)"
+            line = (
+                f"- No design passes {what} at {at} on 95 % of the plants on all references (best {label}, {pct(v)} %)"
+            )
             if spec == "rejection" and at == "torque":
                 a = joint_pulse_response()["accel_from_torque"]
                 line += (
@@ -231,27 +246,26 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
             "constrained MPC plans its torques within the limit."
         )
     # the acceptance target
+    # judged design by design: each GA seed of a row is a design of its own (its exact interval, not
+    # the seeds' spread, is what a user shipping those gains gets)
     verdicts = []
-    for row in present:
-        if row.kind == "rl":
-            continue
-        m = results["rows"][row.label]["members"]
-        lo = headline(m, ("all_references", "torque", "v1"))[1]
-        v2 = _headline_value(m, ("all_references", "chi", "v2"))
-        iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
-        ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
-        verdicts.append((row.label, ok, lo, v2, iae))
-    reached = [v for v in verdicts if v[1]]
     thesis_only = []
     for row in present:
         if row.kind == "rl":
             continue
-        m = results["rows"][row.label]["members"]
-        lo = headline(m, ("per_reference", names[0], "torque", "v1"))[1]
-        v2 = _headline_value(m, ("per_reference", names[0], "chi", "v2"))
-        iae = float(np.median([x["nominal"]["iae"] for x in m.values()]))
-        if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
-            thesis_only.append(row.label)
+        members = results["rows"][row.label]["members"]
+        for key, x in members.items():
+            label = f"{row.label} [{key}]" if len(members) > 1 else row.label
+            iae = float(x["nominal"]["iae"])
+            lo = x["all_references"]["torque"]["v1"]["ci"][0]
+            v2 = x["all_references"]["chi"]["v2"]["rate"]
+            ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
+            verdicts.append((label, ok, lo, v2, iae))
+            lo = x["per_reference"][names[0]]["torque"]["v1"]["ci"][0]
+            v2 = x["per_reference"][names[0]]["chi"]["v2"]["rate"]
+            if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
+                thesis_only.append(label)
+    reached = [v for v in verdicts if v[1]]
     ceiling = pass_rate_interval(n_all, n_all)[0]
     text = (
         "## Which controller for the uncertain arm\n\n"
@@ -338,11 +352,15 @@ def write_text(out: Path, table: list[Row], results: dict[str, Any], names: list
         f"{fmt(cfg['step_floor_rad'])} rad (pi/6, the thesis step's smallest) has its overshoot and settling band "
         "taken against that floor rather than its own step (`arm3dof.robust.tournament`); on the thesis step and "
         "its x1.1 the specs are exactly those of the robustness report.\n\n"
-        "Every pass rate is given with its exact (Clopper-Pearson) 95 % interval; a row with several training seeds "
-        "gives the interquartile mean with its percentile bootstrap interval (seed "
-        f"{cfg['iqm_seed']}), the median and the range over the seeds (`arm3dof.robust.stats`). 'Nominal IAE', "
-        "ramp and sine IAE are the nominal plant without disturbance; peak |tau| is the largest commanded torque "
-        "on the nominal thesis step / its x1.1 (N m); cost is what the design's tuner or trainer recorded.\n\n"
+        "Every pass rate is given with its exact (Clopper-Pearson) 95 % interval; a row with several seeds (RL "
+        "training seeds; the robust tuners' GA seeds, seed 0 the shipped run, seeds 1 and 2 the same command with "
+        "`--seed 1` and `--seed 2`, the same tuning plants and budget) gives the interquartile mean with its "
+        f"percentile bootstrap interval (seed {cfg['iqm_seed']}), the median and the range over the seeds "
+        "(`arm3dof.robust.stats`); the target below is judged seed by seed, each seed's gains being a design of "
+        "its own, and the ablations are of seed 0. 'Nominal IAE', ramp and sine IAE are the nominal plant "
+        "without disturbance; peak |tau| is the largest commanded torque on the nominal thesis step / its x1.1 "
+        "(N m); cost is what the design's tuner or trainer recorded (a GA row: all its seeds, each timed on a "
+        "machine shared with other work).\n\n"
         + ("\n".join(notes) + "\n\n" if notes else "")
         + f"## All references ({n_all} plants)\n\n"
         + md_table(
