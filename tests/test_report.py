@@ -117,12 +117,14 @@ def test_tournament_section_is_reproduced_and_checked(tournament, tmp_path):
     again = tmp_path / "again"
     build.build(again, ["tournament"], committed=REPORTS, n_plants=3, quiet=True)
     assert build.compare_trees(again, tournament, ["tournament"]) == []
-    path = tournament / "tournament" / "results.json"
+    tampered = tmp_path / "tampered"  # a copy: the module's fixture stays as built for the other tests
+    shutil.copytree(tournament, tampered)
+    path = tampered / "tournament" / "results.json"
     doc = json.loads(path.read_text())
     cell = doc["rows"]["cmpc (defaults)"]["members"][""]["all_references"]["chi"]["v2"]
     cell["passed"] += 1
     path.write_text(json.dumps(doc))
-    diffs = build.compare_trees(again, tournament, ["tournament"])
+    diffs = build.compare_trees(again, tampered, ["tournament"])
     assert any("cmpc (defaults)" in d and "passed" in d for d in diffs)
 
 
