@@ -237,9 +237,8 @@ def build_tournament(out: Path, ctx: dict, n_plants: int = 1000) -> dict[str, An
         outcomes = evaluate_designs(designs, sample, refs, counts)
     else:  # the committed outcomes, checked on a seeded few plants; the text is rebuilt from them in full
         outcomes = read_outcomes(ctx["committed"] / "tournament" / OUTCOMES, list(designs), names, counts)
-        diffs, plants = spot_check(outcomes, designs, sample, refs, int(spot))
+        diffs, _ = spot_check(outcomes, designs, sample, refs, int(spot))
         ctx.setdefault("diffs", []).extend(diffs)
-        ctx["spot_plants"] = plants
     seconds_eval = time.perf_counter() - t1
     write_outcomes(out / OUTCOMES, outcomes, names)
     larger = refs[1].target

@@ -95,11 +95,12 @@ def _seed_runs(shipped: Path, tuner: str) -> dict[int, Path]:
     return {s: p for s, p in paths.items() if p.exists()}
 
 
-def _with_seeds(row: Row, runs: dict[int, Path], load: Callable[[Path], Any]) -> Row:
+def _with_seeds(row: Row, runs: dict[int, Path], load: Callable[[Path], Any], plants: Any) -> Row:
     """Make ``row`` (the shipped run, seed 0) a row of several GA seeds: a member per seed, costs summed.
 
-    ``runs`` maps a further seed to its ``result.json``; ``load`` makes its controller. The
-    ablations stay those of seed 0, the shipped design.
+    ``runs`` maps a further seed to its ``result.json``; ``load`` makes its controller;
+    ``plants`` is the tuning plant count, for the cost's text. The ablations stay those of
+    seed 0, the shipped design.
     """
     if not runs:
         return row
@@ -112,7 +113,6 @@ def _with_seeds(row: Row, runs: dict[int, Path], load: Callable[[Path], Any]) ->
     for key in ("simulations", "seconds"):
         values = [c.get(key) for c in costs]
         total[key] = None if None in values else sum(values)
-    plants = row.cost["text"].split(" tuning plants")[0]
     row.cost = {**total, "text": _cost_text(total, f"{len(costs)} GA seeds x {plants} tuning plants, in all")}
     row.source += (
         f" (seed 0) + reports/{SEED_RUN.format(tuner=row.kind, seed='N')} (seeds {', '.join(map(str, sorted(runs)))})"
@@ -142,17 +142,17 @@ def _pid_rows(ctx: dict) -> list[Row]:
             note="our GA's nominal gains (the thesis's Table 5.1 gains are their own row)",
         )
     )
-    budget = _robust_pid(ctx, ROBUST_PID, "robust PID (tune-pid --plants)", with_ga_ablations=False)
-    if not budget.missing:
-        runs = _seed_runs(_shipped(ctx, ROBUST_PID), "pid")
-        budget = _with_seeds(budget, runs, lambda p: pid_from_design(load_pid_design(p)))
-    out.append(budget)
-    out.append(_robust_pid(ctx, "robust-tuning/result.json", "robust PID, full budget", with_ga_ablations=True))
+    out.append(_robust_pid(ctx, ROBUST_PID, "robust PID (tune-pid --plants)", with_ga_ablations=False, with_seeds=True))
+    out.append(
+        _robust_pid(
+            ctx, "robust-tuning/result.json", "robust PID, full budget", with_ga_ablations=True, with_seeds=False
+        )
+    )
     return out
 
 
-def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool) -> Row:
-    """Build a ``tune-pid --plants`` design's row with its ablations; absent: the reason."""
+def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool, with_seeds: bool) -> Row:
+    """Build a ``tune-pid --plants`` design's row with its ablations (and its GA seeds); absent: the reason."""
     path = _shipped(ctx, rel)
     if not path.exists():
         return Row(label, "pid", missing=f"not yet tuned (file missing: reports/{rel})")
@@ -166,6 +166,10 @@ def _robust_pid(ctx: dict, rel: str, label: str, *, with_ga_ablations: bool) -> 
         {**cost, "text": _cost_text(cost, f"{doc['robust']['plants']} tuning plants")},
         source=f"reports/{rel}",
     )
+    if with_seeds:
+        row = _with_seeds(
+            row, _seed_runs(path, "pid"), lambda p: pid_from_design(load_pid_design(p)), doc["robust"]["plants"]
+        )
     row.ablations["friction fraction 1 (full cancellation)"] = pid_from_design({**design, "friction_fraction": 1.0})
     row.ablations["no integrator clamp"] = pid_from_design({**design, "integrator_limit": math.inf})
     ablation = path.parent / "ablation.json"
@@ -202,7 +206,7 @@ def _tuned_mpc(ctx: dict, rel: str, label: str, kind: str) -> Row:
         {**cost, "text": _cost_text(cost, f"{plants} tuning plants")},
         source=f"reports/{rel}",
     )
-    row = _with_seeds(row, _seed_runs(path, kind), lambda p: load(read_json(p)))
+    row = _with_seeds(row, _seed_runs(path, kind), lambda p: load(read_json(p)), plants)
     changes = {"friction fraction 1 (full cancellation)": {"friction_fraction": 1.0}}
     if kind == "cmpc":
         changes["observer gain 0"] = {"observer_gain": 0.0}

@@ -154,23 +154,19 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     present = [r for r in table if not r.missing]
     lines = []
 
-    def designs() -> list[tuple[str, dict]]:
-        """List every design on its own: a row of several seeds gives one design per seed (its own exact interval)."""
-        out = []
-        for row in present:
-            members = results["rows"][row.label]["members"]
-            for key, m in members.items():
-                out.append((f"{row.label} [{key}]" if len(members) > 1 else row.label, m))
-        return out
+    # every design on its own: a row of several seeds gives one design per seed, with its own exact interval
+    singles = [
+        (row, f"{row.label} [{key}]" if len(members) > 1 else row.label, m)
+        for row in present
+        for members in (results["rows"][row.label]["members"],)
+        for key, m in members.items()
+    ]
 
     def best(path: tuple) -> tuple[str, dict]:
         """Pick the design with the highest exact lower bound at ``path`` (ties: the higher rate, then table order)."""
-        scored = [
-            (lookup(m, path)["ci"][0], lookup(m, path)["rate"], -i, label, lookup(m, path))
-            for i, (label, m) in enumerate(designs())
-        ]
-        top = max(scored, key=lambda x: x[:3])
-        return top[3], top[4]
+        rates = [(lookup(m, path), -i, label) for i, (_, label, m) in enumerate(singles)]
+        r, _, label = max(rates, key=lambda x: (x[0]["ci"][0], x[0]["rate"], x[1]))
+        return label, r
 
     for at in ("torque", "chi"):
         for spec, what in (("v1", "spec v1"), ("v2", "spec v2 (both parts)")):
@@ -250,21 +246,18 @@ def _answer(table: list[Row], results: dict, names: list[str], n_all: int) -> st
     # the seeds' spread, is what a user shipping those gains gets)
     verdicts = []
     thesis_only = []
-    for row in present:
+    for row, label, x in singles:
         if row.kind == "rl":
             continue
-        members = results["rows"][row.label]["members"]
-        for key, x in members.items():
-            label = f"{row.label} [{key}]" if len(members) > 1 else row.label
-            iae = float(x["nominal"]["iae"])
-            lo = x["all_references"]["torque"]["v1"]["ci"][0]
-            v2 = x["all_references"]["chi"]["v2"]["rate"]
-            ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
-            verdicts.append((label, ok, lo, v2, iae))
-            lo = x["per_reference"][names[0]]["torque"]["v1"]["ci"][0]
-            v2 = x["per_reference"][names[0]]["chi"]["v2"]["rate"]
-            if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
-                thesis_only.append(label)
+        iae = float(x["nominal"]["iae"])
+        lo = x["all_references"]["torque"]["v1"]["ci"][0]
+        v2 = x["all_references"]["chi"]["v2"]["rate"]
+        ok = lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]
+        verdicts.append((label, ok, lo, v2, iae))
+        lo = x["per_reference"][names[0]]["torque"]["v1"]["ci"][0]
+        v2 = x["per_reference"][names[0]]["chi"]["v2"]["rate"]
+        if lo >= TARGET["v1_lower_bound"] and v2 >= TARGET["v2_chi"] and iae <= TARGET["nominal_iae"]:
+            thesis_only.append(label)
     reached = [v for v in verdicts if v[1]]
     ceiling = pass_rate_interval(n_all, n_all)[0]
     text = (
