@@ -1,15 +1,21 @@
 """The committed reports come out again: ``arm3dof report --check`` on the whole of ``reports/``.
 
 It regenerates every section into a temporary folder and compares every number with the committed one
-(:func:`arm3dof.reports.build.check_reports`); nothing is written to ``reports/``. The two longest
-tests of the suite (minutes each) are this one, every section but the tournament, and
-``test_report_check_tournament.py``, the tournament section; ``conftest.py`` schedules both first, so
-that under ``pytest -n auto`` (file by file) the two workers start one each and run the rest of the
-suite beside them.
+(:func:`arm3dof.reports.build.check_reports`); nothing is written to ``reports/``. The tournament
+section is spot-checked (``--spot``): its full re-run (every design on 1000 + 6 x 200 held-out
+plants, both injection points, spec v2 from recorded runs) costs about 15 CPU minutes, more than
+the suite's CI budget holds beside the rest; a seeded few plants of every reference are re-run
+for every design at both injection points and must equal the committed per-plant outcomes
+(``outcomes.npz``) bit for bit, and the whole section (tables, intervals, curves, the computed
+answer) rebuilt from those outcomes must equal the committed one. ``ARM3DOF_FULL_CHECK=1``
+runs the full check of the tournament too. One process checks every section, so that each
+kernel compiles once; ``conftest.py`` schedules this, the longest test of the suite, first, so
+that under ``pytest -n auto`` (file by file) one worker runs it while the other runs the rest.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -19,9 +25,8 @@ import pytest
 from arm3dof.reports.build import SECTIONS
 
 REPO = Path(__file__).resolve().parents[1]
-
-#: checked by tests/test_report_check_tournament.py, on the other worker
-SEPARATE = ("tournament",)
+#: plants per reference the tournament's spot check re-runs (of the 200 that run every reference)
+SPOT = 6
 
 
 def check_sections(sections, *extra: str) -> subprocess.CompletedProcess:
@@ -33,13 +38,14 @@ def check_sections(sections, *extra: str) -> subprocess.CompletedProcess:
         capture_output=True,
         text=True,
         check=False,
-        timeout=1800,
+        timeout=3600,
     )
 
 
 @pytest.mark.slow
 def test_committed_reports_are_reproduced():
-    assert set(SEPARATE) <= set(SECTIONS)
-    run = check_sections([name for name in SECTIONS if name not in SEPARATE])
+    assert "tournament" in SECTIONS
+    full = os.environ.get("ARM3DOF_FULL_CHECK") == "1"
+    run = check_sections(SECTIONS, *([] if full else ["--spot", str(SPOT)]))
     assert run.returncode == 0, (run.stdout + run.stderr)[-6000:]
     assert "0 difference(s)" in run.stdout
