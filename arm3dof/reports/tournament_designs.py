@@ -130,7 +130,9 @@ def _pid_rows(ctx: dict) -> list[Row]:
             source="thesis Table 5.1",
         )
     ]
-    ga = _ga_result(ctx)
+    # the committed run, not one regenerated beside this section: its gains are the same bits, but its
+    # wall time (the row's cost) is not, and a check regenerating tune-pid too would see it differ
+    ga = _ga_result({"committed": ctx["committed"]})
     cost = _timing(ga)
     out.append(
         Row(
